@@ -1,0 +1,171 @@
+//! Rigid-body dynamics of the platform with its centre-of-mass offset:
+//! eq. (9)–(15) as the Newton–Euler equations the plant integrates, and eq. (30)'s
+//! M_x, C_x, K_x as the model the sliding-mode controllers invert.
+
+use glam::{DMat3, DVec3};
+
+use crate::cables::deformation_jacobian;
+use crate::kinematics::{attitude_matrix, rate_matrix_body, skew};
+use crate::{Mat6, Params};
+
+/// Absolute state of the platform (inertial frame unless named otherwise).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct PlatformState {
+    /// Position of the platform frame origin (geometric centre) (m).
+    pub pos_m: DVec3,
+    /// Euler angles of the platform attitude (rad), eq. (1).
+    pub theta_rad: DVec3,
+    /// Velocity of the platform frame origin (m/s).
+    pub vel_mps: DVec3,
+    /// Angular velocity in the platform (body) frame (rad/s).
+    pub omega_body_radps: DVec3,
+}
+
+/// Everything that acts on the platform: total force in the inertial frame (N)
+/// and total moment about the centre of mass in the platform frame (N·m).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Loads {
+    pub force_inertial_n: DVec3,
+    pub moment_body_n_m: DVec3,
+}
+
+/// Accelerations from eq. (11) and (14) (Newton about the centre of mass, Euler
+/// in the body frame), solved for the origin's acceleration.
+///
+/// Returns `(a_origin (m/s², inertial), ω̇_b (rad/s², body))`:
+/// `J ω̇ = M − ω × Jω`,  `a_o = F/m − C(ω̇ × r_c + ω × (ω × r_c))` (eq. 10).
+#[inline]
+pub fn rigid_body_accelerations(
+    p: &Params,
+    c: DMat3,
+    omega_body: DVec3,
+    loads: &Loads,
+) -> (DVec3, DVec3) {
+    let j = p.inertia_kg_m2;
+    let omega_dot = p.inertia_inv * (loads.moment_body_n_m - omega_body.cross(j * omega_body));
+    let rc = p.com_offset_m;
+    let a_cm_rel = omega_dot.cross(rc) + omega_body.cross(omega_body.cross(rc));
+    let a_origin = loads.force_inertial_n / p.mass_kg - c * a_cm_rel;
+    (a_origin, omega_dot)
+}
+
+/// Kinetic energy (J): `½ m |v_cm|² + ½ ωᵀ J ω`.
+pub fn kinetic_energy(p: &Params, s: &PlatformState) -> f64 {
+    let c = attitude_matrix(s.theta_rad);
+    let v_cm = s.vel_mps + c * s.omega_body_radps.cross(p.com_offset_m);
+    0.5 * p.mass_kg * v_cm.length_squared()
+        + 0.5 * s.omega_body_radps.dot(p.inertia_kg_m2 * s.omega_body_radps)
+}
+
+fn put3(m: &mut Mat6, row: usize, col: usize, b: DMat3) {
+    for i in 0..3 {
+        for k in 0..3 {
+            m[(row + i, col + k)] = b.col(k)[i];
+        }
+    }
+}
+
+fn to_glam(m: &nalgebra::SMatrix<f64, 3, 6>, col: usize) -> DMat3 {
+    DMat3::from_cols(
+        DVec3::new(m[(0, col)], m[(1, col)], m[(2, col)]),
+        DVec3::new(m[(0, col + 1)], m[(1, col + 1)], m[(2, col + 1)]),
+        DVec3::new(m[(0, col + 2)], m[(1, col + 2)], m[(2, col + 2)]),
+    )
+}
+
+/// M_x, C_x, K_x of eq. (30): `M_x Ẍ + C_x Ẋ + K_x X = F_u + F_w`, rows 0–2 the
+/// force in the inertial frame, rows 3–5 the moment about the centre of mass in
+/// the inertial frame, X = [r; θ] the relative pose.
+///
+/// `theta_rad` is the attitude used for C (the controllers pass the attitude
+/// relative to the base, taking the inertial frame as the base frame as the paper
+/// does), `omega_body` the body rate for the gyroscopic terms. D of the paper is
+/// replaced by E = Cᵀ·D (see `kinematics`). Torsion K_r, C_r enter on the moment
+/// rows (eq. 25).
+pub fn paper_matrices(p: &Params, theta_rad: DVec3, omega_body: DVec3) -> (Mat6, Mat6, Mat6) {
+    let c = attitude_matrix(theta_rad);
+    let e = rate_matrix_body(theta_rad);
+    let m = p.mass_kg;
+    let rc = p.com_offset_m;
+    let j = p.inertia_kg_m2;
+
+    let mut mx = Mat6::zeros();
+    put3(&mut mx, 0, 0, DMat3::IDENTITY * m);
+    put3(&mut mx, 0, 3, -(c * skew(rc) * e) * m);
+    put3(&mut mx, 3, 3, c * j * e);
+
+    let mut cx = Mat6::zeros();
+    put3(&mut cx, 0, 3, c * skew(skew(rc) * omega_body) * e * m);
+    put3(&mut cx, 3, 3, c * skew(omega_body) * j * e);
+
+    let mut kx = Mat6::zeros();
+    for cable in &p.cables {
+        let jac = deformation_jacobian(cable.attach_m);
+        let lever = skew(c * (cable.attach_m - p.com_offset_m));
+        let kc = DMat3::from_diagonal(cable.stiffness_n_per_m);
+        let cc = DMat3::from_diagonal(cable.damping_n_s_per_m);
+        for (col, _) in [(0usize, ()), (3, ())] {
+            let jb = to_glam(&jac, col);
+            let kb = kc * jb;
+            let cb = cc * jb;
+            put3_add(&mut kx, 0, col, kb);
+            put3_add(&mut kx, 3, col, lever * kb);
+            put3_add(&mut cx, 0, col, cb);
+            put3_add(&mut cx, 3, col, lever * cb);
+        }
+        put3_add(
+            &mut kx,
+            3,
+            3,
+            DMat3::from_diagonal(cable.torsion_stiffness_n_m_per_rad),
+        );
+        put3_add(
+            &mut cx,
+            3,
+            3,
+            DMat3::from_diagonal(cable.torsion_damping_n_m_s_per_rad),
+        );
+    }
+    (mx, cx, kx)
+}
+
+fn put3_add(m: &mut Mat6, row: usize, col: usize, b: DMat3) {
+    for i in 0..3 {
+        for k in 0..3 {
+            m[(row + i, col + k)] += b.col(k)[i];
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pure_force_through_com_gives_no_rotation() {
+        let p = Params::paper();
+        let loads = Loads {
+            force_inertial_n: DVec3::new(1.6, 0.0, 0.0),
+            moment_body_n_m: DVec3::ZERO,
+        };
+        let (a, w) = rigid_body_accelerations(&p, DMat3::IDENTITY, DVec3::ZERO, &loads);
+        assert!((a - DVec3::new(0.1, 0.0, 0.0)).length() < 1e-15);
+        assert_eq!(w, DVec3::ZERO);
+    }
+
+    #[test]
+    fn paper_matrices_at_rest_are_the_linear_cable_model() {
+        let p = Params::paper();
+        let (mx, _cx, kx) = paper_matrices(&p, DVec3::ZERO, DVec3::ZERO);
+        assert!((mx[(0, 0)] - 16.0).abs() < 1e-12);
+        assert!((kx[(0, 0)] - 600.0).abs() < 1e-12);
+        // Moment rows of K_x about the CoM for a pure translation x: Σ (r_fi)~ K e_x.
+        let mut expect = DVec3::ZERO;
+        for cable in &p.cables {
+            expect += (cable.attach_m - p.com_offset_m).cross(DVec3::new(300.0, 0.0, 0.0));
+        }
+        for i in 0..3 {
+            assert!((kx[(3 + i, 0)] - expect[i]).abs() < 1e-12);
+        }
+    }
+}

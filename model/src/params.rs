@@ -1,0 +1,401 @@
+//! Physical parameters: Table 1 and section 4 of the paper plus the documented
+//! assumptions of `docs/model.md`, read from the `[platform]`, `[actuators]`,
+//! `[cables]` and `[environment]` tables of `config/paper.toml` in the paper's
+//! units (mm, kg·mm²) and converted to SI once, on load.
+
+use glam::{DMat3, DVec3};
+use serde::Deserialize;
+
+use crate::N_COILS;
+
+const MM: f64 = 1e-3;
+const KG_MM2: f64 = 1e-6;
+
+/// The physics tables of `config/paper.toml`, in the units the file uses.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ParamsFile {
+    pub platform: PlatformFile,
+    pub actuators: ActuatorsFile,
+    pub cables: CablesFile,
+    pub environment: EnvironmentFile,
+}
+
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PlatformFile {
+    /// m (kg), Table 1.
+    pub mass_kg: f64,
+    /// r_c (mm), platform frame, from the geometric centre. Table 1.
+    pub com_offset_mm: [f64; 3],
+    /// J (kg·mm²) about the centre of mass, platform axes, rows. Table 1.
+    pub inertia_kg_mm2: [[f64; 3]; 3],
+    /// r_d (mm): where the direct disturbance f_d acts. Table 1.
+    pub disturbance_point_mm: [f64; 3],
+}
+
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ActuatorsFile {
+    /// r_F1M (mm): actuator 1 from the centre of mass. Table 1.
+    pub r_f1m_mm: [f64; 3],
+    /// r_F2M (mm): actuator 2 from the centre of mass. Table 1.
+    pub r_f2m_mm: [f64; 3],
+    /// Coil force constant (N/A).
+    pub force_constant_n_per_a: f64,
+    /// Current limit of every coil amplifier (A), symmetric.
+    pub current_limit_a: f64,
+    /// First-order lag of the current amplifier (s).
+    pub amplifier_time_constant_s: f64,
+    /// Mechanical clearance at every coil along x, y, z (mm), symmetric.
+    pub clearance_mm: [f64; 3],
+}
+
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct CablesFile {
+    /// r_u1, r_u2 (mm): cable attachment points on the platform, from the
+    /// geometric centre. Table 1.
+    pub attach_mm: [[f64; 3]; 2],
+    /// Diagonal of K_ui (N/m), section 4.
+    pub stiffness_n_per_m: [f64; 3],
+    /// Diagonal of C_ui (N·s/m), section 4.
+    pub damping_n_s_per_m: [f64; 3],
+    /// Diagonal of K_ri (N·m/rad), eq. 25. The paper gives none: zero by default.
+    pub torsion_stiffness_n_m_per_rad: [f64; 3],
+    /// Diagonal of C_ri (N·m·s/rad), eq. 25. Zero by default.
+    pub torsion_damping_n_m_s_per_rad: [f64; 3],
+}
+
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct EnvironmentFile {
+    /// Gravity along −z of the inertial frame; off in orbit (the default).
+    pub gravity: bool,
+    /// Gravitational acceleration (m/s²) used when `gravity` is on.
+    pub g_m_per_s2: f64,
+}
+
+/// One Lorentz actuator in SI.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Actuator {
+    /// Coil centre from the platform's geometric centre (m), platform frame.
+    pub position_m: DVec3,
+    /// r_Fa = r_fa − r_c: coil centre from the centre of mass (m), platform frame.
+    pub lever_from_com_m: DVec3,
+    /// Pushing axis in the platform frame: 0 = x, 1 = y, 2 = z.
+    pub axis: usize,
+    /// +1 or −1: the sign of C_a in eq. (3)–(5) (C5 = −C1, C7 = −C3, C4 = C8 = −C2).
+    pub sign: f64,
+}
+
+impl Actuator {
+    /// Unit pushing direction in the platform frame at zero attitude.
+    pub fn direction(&self) -> DVec3 {
+        let mut d = DVec3::ZERO;
+        d[self.axis] = self.sign;
+        d
+    }
+}
+
+/// One umbilical cable in SI.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Cable {
+    /// r_ui (m): attachment on the platform, from the geometric centre.
+    pub attach_m: DVec3,
+    /// Diagonal of K_ui (N/m), base frame.
+    pub stiffness_n_per_m: DVec3,
+    /// Diagonal of C_ui (N·s/m), base frame.
+    pub damping_n_s_per_m: DVec3,
+    /// Diagonal of K_ri (N·m/rad).
+    pub torsion_stiffness_n_m_per_rad: DVec3,
+    /// Diagonal of C_ri (N·m·s/rad).
+    pub torsion_damping_n_m_s_per_rad: DVec3,
+}
+
+/// All physical parameters, SI.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Params {
+    pub mass_kg: f64,
+    /// r_c (m).
+    pub com_offset_m: DVec3,
+    /// J (kg·m²) about the centre of mass, platform axes.
+    pub inertia_kg_m2: DMat3,
+    /// J⁻¹ (1/(kg·m²)), kept because every dynamics evaluation needs it.
+    pub inertia_inv: DMat3,
+    /// r_d (m).
+    pub disturbance_point_m: DVec3,
+    pub actuators: [Actuator; N_COILS],
+    pub force_constant_n_per_a: f64,
+    pub current_limit_a: f64,
+    pub amplifier_time_constant_s: f64,
+    pub clearance_m: DVec3,
+    pub cables: [Cable; 2],
+    /// Gravitational acceleration (m/s²), 0 when gravity is off.
+    pub gravity_m_per_s2: f64,
+}
+
+/// A parameter that fails a physical sanity check: the TOML key and why.
+#[derive(Debug, Clone, thiserror::Error, PartialEq)]
+#[error("{key}: {reason}")]
+pub struct ParamError {
+    pub key: String,
+    pub reason: String,
+}
+
+fn v3(a: [f64; 3], scale: f64) -> DVec3 {
+    DVec3::new(a[0], a[1], a[2]) * scale
+}
+
+/// Turn a vector about z by `quarter_turns` × (−90°) (the clockwise azimuths of
+/// DESIGN.md: actuators 3/4 are 1/2 turned by −90°, 5/6 by −180°, 7/8 by −270°).
+fn turn_cw(v: DVec3, quarter_turns: usize) -> DVec3 {
+    let mut r = v;
+    for _ in 0..quarter_turns {
+        r = DVec3::new(r.y, -r.x, r.z);
+    }
+    r
+}
+
+impl ParamsFile {
+    /// Convert to SI and check every value is physically meaningful.
+    pub fn to_si(&self) -> Result<Params, ParamError> {
+        let p = &self.platform;
+        let err = |key: &str, reason: &str| ParamError {
+            key: key.to_string(),
+            reason: reason.to_string(),
+        };
+        let finite = |key: &str, vals: &[f64]| -> Result<(), ParamError> {
+            if vals.iter().all(|v| v.is_finite()) {
+                Ok(())
+            } else {
+                Err(err(key, "must be a finite number"))
+            }
+        };
+        finite("platform.mass_kg", &[p.mass_kg])?;
+        if p.mass_kg <= 0.0 {
+            return Err(err("platform.mass_kg", "must be > 0"));
+        }
+        finite("platform.com_offset_mm", &p.com_offset_mm)?;
+        finite("platform.disturbance_point_mm", &p.disturbance_point_mm)?;
+        for row in &p.inertia_kg_mm2 {
+            finite("platform.inertia_kg_mm2", row)?;
+        }
+        let j = p.inertia_kg_mm2;
+        let inertia = DMat3::from_cols(
+            DVec3::new(j[0][0], j[1][0], j[2][0]),
+            DVec3::new(j[0][1], j[1][1], j[2][1]),
+            DVec3::new(j[0][2], j[1][2], j[2][2]),
+        ) * KG_MM2;
+        let sym = (inertia - inertia.transpose())
+            .to_cols_array()
+            .iter()
+            .fold(0.0f64, |m, d| m.max(d.abs()));
+        if sym > 1e-12 {
+            return Err(err("platform.inertia_kg_mm2", "must be symmetric"));
+        }
+        // Positive definite: leading principal minors > 0.
+        let m1 = inertia.x_axis.x;
+        let m2 = m1 * inertia.y_axis.y - inertia.y_axis.x * inertia.x_axis.y;
+        let m3 = inertia.determinant();
+        if !(m1 > 0.0 && m2 > 0.0 && m3 > 0.0) {
+            return Err(err("platform.inertia_kg_mm2", "must be positive definite"));
+        }
+
+        let a = &self.actuators;
+        finite("actuators.r_f1m_mm", &a.r_f1m_mm)?;
+        finite("actuators.r_f2m_mm", &a.r_f2m_mm)?;
+        for (key, v) in [
+            ("actuators.force_constant_n_per_a", a.force_constant_n_per_a),
+            ("actuators.current_limit_a", a.current_limit_a),
+            (
+                "actuators.amplifier_time_constant_s",
+                a.amplifier_time_constant_s,
+            ),
+        ] {
+            finite(key, &[v])?;
+            if v <= 0.0 {
+                return Err(err(key, "must be > 0"));
+            }
+        }
+        finite("actuators.clearance_mm", &a.clearance_mm)?;
+        if a.clearance_mm.iter().any(|c| *c <= 0.0) {
+            return Err(err("actuators.clearance_mm", "every clearance must be > 0"));
+        }
+        let com = v3(p.com_offset_mm, MM);
+        let r1 = v3(a.r_f1m_mm, MM);
+        let r2 = v3(a.r_f2m_mm, MM);
+        // Axis and sign per actuator, eq. (3)–(5) and (16):
+        // 1: +x, 2: +z, 3: +y, 4: −z, 5: −x, 6: +z, 7: −y, 8: −z.
+        const AXIS: [usize; N_COILS] = [0, 2, 1, 2, 0, 2, 1, 2];
+        const SIGN: [f64; N_COILS] = [1.0, 1.0, 1.0, -1.0, -1.0, 1.0, -1.0, -1.0];
+        let actuators: [Actuator; N_COILS] = std::array::from_fn(|i| {
+            let base = if i % 2 == 0 { r1 } else { r2 };
+            let lever = turn_cw(base, i / 2);
+            Actuator {
+                position_m: lever + com,
+                lever_from_com_m: lever,
+                axis: AXIS[i],
+                sign: SIGN[i],
+            }
+        });
+
+        let c = &self.cables;
+        for row in &c.attach_mm {
+            finite("cables.attach_mm", row)?;
+        }
+        for (key, v) in [
+            ("cables.stiffness_n_per_m", c.stiffness_n_per_m),
+            ("cables.damping_n_s_per_m", c.damping_n_s_per_m),
+            (
+                "cables.torsion_stiffness_n_m_per_rad",
+                c.torsion_stiffness_n_m_per_rad,
+            ),
+            (
+                "cables.torsion_damping_n_m_s_per_rad",
+                c.torsion_damping_n_m_s_per_rad,
+            ),
+        ] {
+            finite(key, &v)?;
+            if v.iter().any(|x| *x < 0.0) {
+                return Err(err(key, "must be ≥ 0"));
+            }
+        }
+        let cables = std::array::from_fn(|i| Cable {
+            attach_m: v3(c.attach_mm[i], MM),
+            stiffness_n_per_m: v3(c.stiffness_n_per_m, 1.0),
+            damping_n_s_per_m: v3(c.damping_n_s_per_m, 1.0),
+            torsion_stiffness_n_m_per_rad: v3(c.torsion_stiffness_n_m_per_rad, 1.0),
+            torsion_damping_n_m_s_per_rad: v3(c.torsion_damping_n_m_s_per_rad, 1.0),
+        });
+        let e = &self.environment;
+        finite("environment.g_m_per_s2", &[e.g_m_per_s2])?;
+        if e.g_m_per_s2 < 0.0 {
+            return Err(err("environment.g_m_per_s2", "must be ≥ 0"));
+        }
+
+        Ok(Params {
+            mass_kg: p.mass_kg,
+            com_offset_m: com,
+            inertia_kg_m2: inertia,
+            inertia_inv: inertia.inverse(),
+            disturbance_point_m: v3(p.disturbance_point_mm, MM),
+            actuators,
+            force_constant_n_per_a: a.force_constant_n_per_a,
+            current_limit_a: a.current_limit_a,
+            amplifier_time_constant_s: a.amplifier_time_constant_s,
+            clearance_m: v3(a.clearance_mm, MM),
+            cables,
+            gravity_m_per_s2: if e.gravity { e.g_m_per_s2 } else { 0.0 },
+        })
+    }
+}
+
+impl Params {
+    /// The paper's parameters (Table 1, section 4) with the documented defaults,
+    /// as in `config/paper.toml`. For tests and examples; the program loads the file.
+    pub fn paper() -> Params {
+        ParamsFile {
+            platform: PlatformFile {
+                mass_kg: 16.0,
+                com_offset_mm: [10.0, 10.0, 2.0],
+                inertia_kg_mm2: [
+                    [3.81e5, -571.84, -659.74],
+                    [-571.84, 3.81e5, -855.16],
+                    [-659.74, -855.16, 6.89e5],
+                ],
+                disturbance_point_mm: [51.48, -49.45, 59.31],
+            },
+            actuators: ActuatorsFile {
+                r_f1m_mm: [-77.4, 191.29, 32.91],
+                r_f2m_mm: [80.2, 192.29, 32.91],
+                force_constant_n_per_a: 20.0,
+                current_limit_a: 3.0,
+                amplifier_time_constant_s: 5e-4,
+                clearance_mm: [5.0, 5.0, 5.0],
+            },
+            cables: CablesFile {
+                attach_mm: [[-133.8, -204.16, 38.09], [133.8, 204.16, 38.09]],
+                stiffness_n_per_m: [300.0; 3],
+                damping_n_s_per_m: [24.0; 3],
+                torsion_stiffness_n_m_per_rad: [0.0; 3],
+                torsion_damping_n_m_s_per_rad: [0.0; 3],
+            },
+            environment: EnvironmentFile {
+                gravity: false,
+                g_m_per_s2: 9.80665,
+            },
+        }
+        .to_si()
+        .expect("the built-in paper parameters are valid")
+    }
+
+    /// Position of coil `a` relative to the base at a relative pose: the gap use
+    /// is this displacement over the clearance. `rel_pos_m` is the platform origin
+    /// in the base frame, `c_rel` the platform attitude relative to the base.
+    pub fn coil_displacement_m(&self, a: usize, rel_pos_m: DVec3, c_rel: DMat3) -> DVec3 {
+        let p = self.actuators[a].position_m;
+        rel_pos_m + c_rel * p - p
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn actuator_layout_matches_design() {
+        let p = Params::paper();
+        // (1,2) on +y, (3,4) on +x, (5,6) on −y, (7,8) on −x.
+        let sides = [(1, 1.0), (0, 1.0), (1, -1.0), (0, -1.0)];
+        for (i, a) in p.actuators.iter().enumerate() {
+            let (axis, sign) = sides[i / 2];
+            assert!(
+                a.lever_from_com_m[axis] * sign > 0.15,
+                "actuator {} on the wrong side",
+                i + 1
+            );
+        }
+        // r_F3M is r_F1M turned by −90° about z.
+        let r3 = p.actuators[2].lever_from_com_m;
+        assert!((r3 - DVec3::new(0.19129, 0.0774, 0.03291)).length() < 1e-12);
+    }
+
+    #[test]
+    fn bad_values_are_named() {
+        let mut f = ParamsFile {
+            platform: PlatformFile {
+                mass_kg: -1.0,
+                com_offset_mm: [0.0; 3],
+                inertia_kg_mm2: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+                disturbance_point_mm: [0.0; 3],
+            },
+            actuators: ActuatorsFile {
+                r_f1m_mm: [0.0; 3],
+                r_f2m_mm: [0.0; 3],
+                force_constant_n_per_a: 1.0,
+                current_limit_a: 1.0,
+                amplifier_time_constant_s: 1e-3,
+                clearance_mm: [1.0; 3],
+            },
+            cables: CablesFile {
+                attach_mm: [[0.0; 3]; 2],
+                stiffness_n_per_m: [0.0; 3],
+                damping_n_s_per_m: [0.0; 3],
+                torsion_stiffness_n_m_per_rad: [0.0; 3],
+                torsion_damping_n_m_s_per_rad: [0.0; 3],
+            },
+            environment: EnvironmentFile {
+                gravity: false,
+                g_m_per_s2: 9.8,
+            },
+        };
+        assert_eq!(f.to_si().unwrap_err().key, "platform.mass_kg");
+        f.platform.mass_kg = 1.0;
+        f.platform.inertia_kg_mm2[0][1] = 0.5;
+        assert_eq!(f.to_si().unwrap_err().key, "platform.inertia_kg_mm2");
+        f.platform.inertia_kg_mm2[0][1] = 0.0;
+        f.cables.damping_n_s_per_m[1] = f64::NAN;
+        assert_eq!(f.to_si().unwrap_err().key, "cables.damping_n_s_per_m");
+    }
+}

@@ -1,0 +1,167 @@
+//! # msgs — what the nodes say to each other
+//!
+//! Fixed-size `#[repr(C)]`, `Copy` message structs, one per topic of the process
+//! graph in `../shared/DESIGN.md`, plus topic names and schema versions. Every
+//! message carries the tick it belongs to; lockstep consumers check it.
+//!
+//! What this crate must never hold: logic, heap types (`Vec`, `String`, boxed
+//! values) or library matrix types (nalgebra/glam are not zero-copy safe). Arrays
+//! of `f64` only; convert at the edges. Units are in every field's name or doc.
+//!
+//! 6-vectors are ordered [x, y, z, rx, ry, rz]: m (or m/s, m/s², N) for the first
+//! three, rad (rad/s, rad/s², N·m) for the last three. 8-vectors are coils 1…8.
+
+use serde::{Deserialize, Serialize};
+
+/// Schema version of every message in this crate. Bump on any layout change.
+pub const SCHEMA_VERSION: u32 = 1;
+
+/// Topic names (iceoryx2 service names get a per-run prefix in front).
+pub mod topic {
+    pub const SENSORS: &str = "sensors";
+    pub const TRUTH: &str = "truth";
+    pub const ESTIMATE: &str = "estimate";
+    pub const WRENCH_ABS: &str = "wrench/abs";
+    pub const WRENCH_REL: &str = "wrench/rel";
+    pub const SUPERVISION: &str = "supervision";
+    pub const COILS: &str = "coils";
+}
+
+/// Implemented by every message: the tick it belongs to.
+pub trait Stamped {
+    fn tick(&self) -> u64;
+}
+
+macro_rules! stamped {
+    ($($t:ty),*) => {$(impl Stamped for $t { #[inline] fn tick(&self) -> u64 { self.tick } })*};
+}
+
+/// Raw sensor channels, published by the plant (or the hardware bridge) at tick k.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Sensors {
+    pub tick: u64,
+    /// Three two-axis accelerometers on the base, channels (s1 tangential, s1 z,
+    /// s2 tangential, s2 z, s3 tangential, s3 z) (m/s², specific force).
+    pub base_accel_mps2: [f64; 6],
+    /// Three two-axis accelerometers on the platform, same channel order (m/s²).
+    pub platform_accel_mps2: [f64; 6],
+    /// Four two-dimensional PSDs: (psd1 u, psd1 v, …, psd4 u, psd4 v) (m of spot motion).
+    pub psd_m: [f64; 8],
+}
+
+/// Ground truth from the simulator, for analysis and recording only. No node
+/// other than the analysis may read it.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Truth {
+    pub tick: u64,
+    /// Base pose (m, rad): origin position and Euler angles.
+    pub base_pose: [f64; 6],
+    /// Base acceleration: origin (m/s²) and angular, inertial frame (rad/s²).
+    pub base_acc: [f64; 6],
+    /// Platform absolute pose (m, rad) of the platform frame origin.
+    pub platform_pose: [f64; 6],
+    /// Platform absolute velocity: origin (m/s), angular, inertial frame (rad/s).
+    pub platform_vel: [f64; 6],
+    /// Platform absolute acceleration: origin (m/s²), angular, inertial (rad/s²).
+    pub platform_acc: [f64; 6],
+    /// Platform pose relative to the base (m, rad).
+    pub rel_pose: [f64; 6],
+    /// Actual coil currents at the end of the tick (A).
+    pub coil_current_a: [f64; 8],
+    /// Largest gap use over all coils and axes (1 = contact).
+    pub max_gap_fraction: f64,
+}
+
+/// Output of the estimator at tick k.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Estimate {
+    pub tick: u64,
+    /// Relative pose X of the platform in the base frame (m, rad), from the PSDs.
+    pub rel_pose: [f64; 6],
+    /// Relative velocity Ẋ (m/s, rad/s), complementary PSD/accelerometer filter.
+    pub rel_vel: [f64; 6],
+    /// Platform absolute acceleration (m/s², rad/s²), from its accelerometers.
+    pub platform_acc: [f64; 6],
+    /// Base absolute acceleration (m/s², rad/s²), from its accelerometers.
+    pub base_acc: [f64; 6],
+    /// Band-limited absolute velocity of the platform (m/s, rad/s): the
+    /// accelerometers integrated through a high-pass (no DC, bias-free).
+    pub abs_vel: [f64; 6],
+    /// Band-limited absolute displacement of the platform (m, rad), likewise.
+    pub abs_disp: [f64; 6],
+    /// 1 when every input channel was finite and in range, else 0.
+    pub valid: u32,
+    /// Bit mask of rejected input channels (bits 0–5 base accel, 6–11 platform
+    /// accel, 12–19 PSD).
+    pub rejected_channels: u32,
+}
+
+/// Output of a sliding-mode controller at tick k: the wrench request of eq. (39)
+/// or (42), force (N, inertial frame) and moment about the centre of mass
+/// (N·m, inertial frame).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Wrench {
+    pub tick: u64,
+    /// The wrench after this loop's blending filter (band-pass for the absolute
+    /// loop, low-pass for the relative loop): what the allocator sums in Isolate.
+    pub filtered: [f64; 6],
+    /// The unfiltered wrench: eq. (39) for the absolute loop; for the relative
+    /// loop, eq. (42) with the capture gains, used when the supervisor captures.
+    pub unfiltered: [f64; 6],
+    /// Sliding variable s per DOF (m or rad), for diagnosis.
+    pub sliding: [f64; 6],
+}
+
+/// Supervisor modes.
+#[repr(u32)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum Mode {
+    /// No control (passive platform, `--control off`).
+    #[default]
+    Idle = 0,
+    /// Start-up: centre the platform with the capture law before isolating.
+    Levitate = 1,
+    /// Normal operation: blended absolute and relative loops.
+    Isolate = 2,
+    /// Hard gap limit crossed: capture law only, isolation second.
+    Capture = 3,
+    /// Estimator invalid: coils off.
+    Safe = 4,
+}
+
+/// Output of the supervisor at tick k.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Supervision {
+    pub tick: u64,
+    pub mode: Mode,
+    /// 0 = nominal blend, 1 = capture law only; between the soft and the hard
+    /// limit it rises with the gap use (collision avoidance).
+    pub capture_weight: f64,
+    /// Gap use at every coil (largest axis |displacement| / clearance).
+    pub gap_fraction: [f64; 8],
+    pub max_gap_fraction: f64,
+    /// Ticks so far with a gap fraction ≥ 1 (estimated from the sensors).
+    pub collision_ticks: u64,
+}
+
+/// Output of the allocator at tick k: applied by the plant during [k, k+1).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Coils {
+    pub tick: u64,
+    /// Commanded coil currents (A), within the current limit.
+    pub current_cmd_a: [f64; 8],
+    /// Requested wrench (N, N·m) the allocator was asked for, bias excluded.
+    pub requested: [f64; 6],
+    /// Wrench the commanded currents produce at the estimated attitude, bias excluded.
+    pub achieved: [f64; 6],
+    /// Factor (0–1] the dynamic part was scaled by to respect the current limit.
+    pub saturation_scale: f64,
+}
+
+stamped!(Sensors, Truth, Estimate, Wrench, Supervision, Coils);

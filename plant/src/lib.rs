@@ -1,0 +1,446 @@
+//! # plant — the nonlinear simulator standing in for the hardware
+//!
+//! Integrates the paper's nonlinear 6-DOF model (`model`, eq. 1–30) with a fixed
+//! step: classical Runge–Kutta 4 with `substeps` sub-steps per control tick (the
+//! choice and the convergence study are in `docs/integration.md`). The coil
+//! currents follow a first-order amplifier lag toward the commanded currents,
+//! limited to ±I_max, and are integrated exactly (the command is constant over a
+//! tick). The base moves as the scenario prescribes and a direct force f_d may act
+//! at r_d. At the end of every tick the plant samples its sensors — three
+//! two-axis accelerometers on the base, three on the platform, four 2-D PSDs —
+//! with seeded noise, bias, quantisation and saturation, and reports the truth
+//! for analysis.
+//!
+//! The plant is a node: `step(tick k, coils[k])` applies `coils[k]` during
+//! [k, k+1) and returns the sensors and truth of tick k+1. It must never read the
+//! wall clock, do I/O, allocate after construction, or draw randomness from
+//! anything but its seeded generator.
+
+pub mod sensors;
+pub mod signal;
+
+use glam::{DMat3, DVec3};
+use model::cables::{cable_load, BaseMotion};
+use model::dynamics::{rigid_body_accelerations, Loads, PlatformState};
+use model::kinematics::{
+    attitude_matrix, euler_from_matrix, euler_rates_from_body_rate, rate_matrix_inertial,
+};
+use model::sensors::SensorGeometry;
+use model::{Params, N_COILS};
+use msgs::{Coils, Sensors, Truth};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use runtime::{Node, Tick};
+use serde::Deserialize;
+
+pub use sensors::{SensorErrors, SensorNoiseFile};
+pub use signal::{Component, Sample, Signal};
+
+/// `[plant]` of `config/paper.toml`.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PlantFile {
+    /// Runge–Kutta 4 sub-steps per control tick.
+    pub substeps: u32,
+}
+
+/// Base motion per DOF (m or rad) and the direct disturbance per platform axis (N).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Excitation {
+    pub base: [Signal; 6],
+    /// f_d of eq. (26), platform frame, acting at r_d.
+    pub force: [Signal; 3],
+    /// Fade-in of sines and sweeps (s).
+    pub ramp_s: f64,
+}
+
+/// Everything the plant is built from.
+#[derive(Debug, Clone)]
+pub struct PlantSetup {
+    pub params: Params,
+    pub geometry: SensorGeometry,
+    pub noise: SensorNoiseFile,
+    pub rate_hz: f64,
+    pub substeps: u32,
+    pub excitation: Excitation,
+    /// Initial relative pose of the platform (m, rad), at rest.
+    pub initial_rel_pose: [f64; 6],
+    pub seed: u64,
+    /// Sensor noise and bias on (quantisation and saturation always apply).
+    pub noise_on: bool,
+}
+
+/// What the plant publishes at every tick.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PlantOutput {
+    pub sensors: Sensors,
+    pub truth: Truth,
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct Deriv {
+    pos: DVec3,
+    theta: DVec3,
+    vel: DVec3,
+    omega: DVec3,
+}
+
+/// The simulator.
+#[derive(Debug, Clone)]
+pub struct Plant {
+    params: Params,
+    geometry: SensorGeometry,
+    errors: SensorErrors,
+    rng: ChaCha8Rng,
+    excitation: Excitation,
+    state: PlatformState,
+    /// Actual coil currents (A).
+    current_a: [f64; N_COILS],
+    dt_s: f64,
+    substeps: u32,
+    gravity: DVec3,
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PlantError {
+    #[error("plant.substeps: must be between 1 and 1000, got {0}")]
+    Substeps(u32),
+    #[error("control rate: must be a finite number > 0 Hz, got {0}")]
+    Rate(f64),
+    #[error("{0}")]
+    Noise(#[from] sensors::NoiseError),
+}
+
+impl Plant {
+    pub fn new(setup: PlantSetup) -> Result<Self, PlantError> {
+        if setup.substeps == 0 || setup.substeps > 1000 {
+            return Err(PlantError::Substeps(setup.substeps));
+        }
+        if !(setup.rate_hz.is_finite() && setup.rate_hz > 0.0) {
+            return Err(PlantError::Rate(setup.rate_hz));
+        }
+        setup.noise.validate()?;
+        let mut rng = ChaCha8Rng::seed_from_u64(setup.seed);
+        let errors = setup.noise.build(setup.rate_hz, &mut rng, setup.noise_on);
+        let mut plant = Plant {
+            gravity: DVec3::new(0.0, 0.0, -setup.params.gravity_m_per_s2),
+            params: setup.params,
+            geometry: setup.geometry,
+            errors,
+            rng,
+            excitation: setup.excitation,
+            state: PlatformState::default(),
+            current_a: [0.0; N_COILS],
+            dt_s: 1.0 / setup.rate_hz,
+            substeps: setup.substeps,
+        };
+        let base = plant.base_motion(0.0);
+        let r = setup.initial_rel_pose;
+        let c_b = attitude_matrix(base.theta_rad);
+        let c_rel = attitude_matrix(DVec3::new(r[3], r[4], r[5]));
+        plant.state = PlatformState {
+            pos_m: base.pos_m + c_b * DVec3::new(r[0], r[1], r[2]),
+            theta_rad: euler_from_matrix(c_b * c_rel),
+            vel_mps: base.vel_mps,
+            omega_body_radps: DVec3::ZERO,
+        };
+        Ok(plant)
+    }
+
+    /// The parameters the plant simulates with.
+    pub fn params(&self) -> &Params {
+        &self.params
+    }
+
+    /// The drawn sensor errors (biases) of this run.
+    pub fn sensor_errors(&self) -> &SensorErrors {
+        &self.errors
+    }
+
+    /// The absolute platform state (for tests and the energy check).
+    pub fn state(&self) -> &PlatformState {
+        &self.state
+    }
+
+    /// The outputs of tick 0, before any coil command.
+    pub fn initial_output(&mut self) -> PlantOutput {
+        self.sample(0)
+    }
+
+    /// Base pose, rates and accelerations at `t` (s), inertial frame.
+    #[inline]
+    pub fn base_motion(&self, t: f64) -> BaseMotion {
+        let ramp = self.excitation.ramp_s;
+        let s: [Sample; 6] = std::array::from_fn(|i| self.excitation.base[i].eval(t, ramp));
+        let theta = DVec3::new(s[3].x, s[4].x, s[5].x);
+        let thd = DVec3::new(s[3].v, s[4].v, s[5].v);
+        let thdd = DVec3::new(s[3].a, s[4].a, s[5].a);
+        let d = rate_matrix_inertial(theta);
+        // Ḋ θ̇ of eq. (2), for the angular acceleration.
+        let (sx, cx) = theta.x.sin_cos();
+        let (sy, cy) = theta.y.sin_cos();
+        let d_dot = DMat3::from_cols(
+            DVec3::ZERO,
+            DVec3::new(0.0, -sx * thd.x, cx * thd.x),
+            DVec3::new(
+                cy * thd.y,
+                sy * sx * thd.y - cy * cx * thd.x,
+                -sx * cy * thd.x - cx * sy * thd.y,
+            ),
+        );
+        BaseMotion {
+            pos_m: DVec3::new(s[0].x, s[1].x, s[2].x),
+            theta_rad: theta,
+            vel_mps: DVec3::new(s[0].v, s[1].v, s[2].v),
+            omega_radps: d * thd,
+            acc_mps2: DVec3::new(s[0].a, s[1].a, s[2].a),
+            alpha_radps2: d * thdd + d_dot * thd,
+        }
+    }
+
+    /// Right-hand side of the equations of motion at time `t` with coil currents
+    /// `current_a`. Also returns the base motion it used.
+    #[inline]
+    fn deriv(&self, t: f64, s: &PlatformState, current_a: &[f64; N_COILS]) -> (Deriv, BaseMotion) {
+        let p = &self.params;
+        let base = self.base_motion(t);
+        let c = attitude_matrix(s.theta_rad);
+        let c_b = attitude_matrix(base.theta_rad);
+        let c_rel = c_b.transpose() * c;
+        let theta_rel = euler_from_matrix(c_rel);
+        let omega_rel_body = s.omega_body_radps - c.transpose() * base.omega_radps;
+
+        // Eq. (16)–(20): Lorentz forces at the current relative attitude.
+        let mut f0 = [0.0; N_COILS];
+        for (f, i) in f0.iter_mut().zip(current_a) {
+            *f = p.force_constant_n_per_a * i;
+        }
+        let (f_act_body, m_act_body) = model::actuators::body_wrench(p, &f0, theta_rel);
+        // Eq. (21)–(25): cables.
+        let cab = cable_load(
+            p,
+            c,
+            s.pos_m,
+            s.vel_mps,
+            s.omega_body_radps,
+            &base,
+            c_b,
+            theta_rel,
+            omega_rel_body,
+        );
+        // Eq. (26)–(27): direct disturbance f_d at r_d.
+        let ramp = self.excitation.ramp_s;
+        let fd = DVec3::new(
+            self.excitation.force[0].eval(t, ramp).x,
+            self.excitation.force[1].eval(t, ramp).x,
+            self.excitation.force[2].eval(t, ramp).x,
+        );
+        let m_d = (p.disturbance_point_m - p.com_offset_m).cross(fd);
+        let loads = Loads {
+            force_inertial_n: c * (f_act_body + fd)
+                + cab.force_inertial_n
+                + self.gravity * p.mass_kg,
+            moment_body_n_m: m_act_body + cab.moment_body_n_m + m_d,
+        };
+        let (acc, omega_dot) = rigid_body_accelerations(p, c, s.omega_body_radps, &loads);
+        (
+            Deriv {
+                pos: s.vel_mps,
+                theta: euler_rates_from_body_rate(s.theta_rad, s.omega_body_radps),
+                vel: acc,
+                omega: omega_dot,
+            },
+            base,
+        )
+    }
+
+    #[inline]
+    fn advance(s: &PlatformState, d: &Deriv, h: f64) -> PlatformState {
+        PlatformState {
+            pos_m: s.pos_m + d.pos * h,
+            theta_rad: s.theta_rad + d.theta * h,
+            vel_mps: s.vel_mps + d.vel * h,
+            omega_body_radps: s.omega_body_radps + d.omega * h,
+        }
+    }
+
+    /// Coil currents at `u` seconds into the tick: the exact first-order response
+    /// `i(u) = i_c + (i_0 − i_c) e^{−u/τ}` toward the limited command `i_c`.
+    #[inline]
+    fn currents_at(&self, i0: &[f64; N_COILS], ic: &[f64; N_COILS], u: f64) -> [f64; N_COILS] {
+        let decay = (-u / self.params.amplifier_time_constant_s).exp();
+        std::array::from_fn(|a| ic[a] + (i0[a] - ic[a]) * decay)
+    }
+
+    /// Integrate over one tick starting at `t0` with commanded currents `cmd_a`.
+    fn integrate_tick(&mut self, t0: f64, cmd_a: &[f64; N_COILS]) {
+        let lim = self.params.current_limit_a;
+        let ic: [f64; N_COILS] = std::array::from_fn(|a| {
+            let c = cmd_a[a];
+            // A non-finite command (a sensor fault upstream) leaves the coil off.
+            if c.is_finite() {
+                c.clamp(-lim, lim)
+            } else {
+                0.0
+            }
+        });
+        let i0 = self.current_a;
+        let h = self.dt_s / self.substeps as f64;
+        let mut s = self.state;
+        for j in 0..self.substeps {
+            let u0 = j as f64 * h;
+            let t = t0 + u0;
+            let ia = self.currents_at(&i0, &ic, u0);
+            let im = self.currents_at(&i0, &ic, u0 + 0.5 * h);
+            let ib = self.currents_at(&i0, &ic, u0 + h);
+            let (k1, _) = self.deriv(t, &s, &ia);
+            let (k2, _) = self.deriv(t + 0.5 * h, &Self::advance(&s, &k1, 0.5 * h), &im);
+            let (k3, _) = self.deriv(t + 0.5 * h, &Self::advance(&s, &k2, 0.5 * h), &im);
+            let (k4, _) = self.deriv(t + h, &Self::advance(&s, &k3, h), &ib);
+            let w = h / 6.0;
+            s = PlatformState {
+                pos_m: s.pos_m + (k1.pos + (k2.pos + k3.pos) * 2.0 + k4.pos) * w,
+                theta_rad: s.theta_rad + (k1.theta + (k2.theta + k3.theta) * 2.0 + k4.theta) * w,
+                vel_mps: s.vel_mps + (k1.vel + (k2.vel + k3.vel) * 2.0 + k4.vel) * w,
+                omega_body_radps: s.omega_body_radps
+                    + (k1.omega + (k2.omega + k3.omega) * 2.0 + k4.omega) * w,
+            };
+        }
+        self.state = s;
+        self.current_a = self.currents_at(&i0, &ic, self.dt_s);
+    }
+
+    /// Sensors and truth of tick `k` at the current state.
+    fn sample(&mut self, k: u64) -> PlantOutput {
+        let t = k as f64 * self.dt_s;
+        let s = self.state;
+        let currents = self.current_a;
+        let (d, base) = self.deriv(t, &s, &currents);
+        let c = attitude_matrix(s.theta_rad);
+        let c_b = attitude_matrix(base.theta_rad);
+        let c_rel = c_b.transpose() * c;
+        let theta_rel = euler_from_matrix(c_rel);
+        let r_rel = c_b.transpose() * (s.pos_m - base.pos_m);
+
+        let p_ideal =
+            self.geometry
+                .accel_channels(c, d.vel, s.omega_body_radps, d.omega, self.gravity);
+        let b_ideal = self.geometry.accel_channels(
+            c_b,
+            base.acc_mps2,
+            c_b.transpose() * base.omega_radps,
+            c_b.transpose() * base.alpha_radps2,
+            self.gravity,
+        );
+        let psd_ideal = self.geometry.psd_channels(r_rel, c_rel);
+        let e = &self.errors;
+        let rng = &mut self.rng;
+        let mut sensors = Sensors {
+            tick: k,
+            ..Default::default()
+        };
+        for ch in 0..6 {
+            sensors.platform_accel_mps2[ch] =
+                e.platform_accel
+                    .read(p_ideal[ch], e.platform_accel_bias[ch], rng, e.noise_on);
+        }
+        for ch in 0..6 {
+            sensors.base_accel_mps2[ch] =
+                e.base_accel
+                    .read(b_ideal[ch], e.base_accel_bias[ch], rng, e.noise_on);
+        }
+        for ch in 0..8 {
+            sensors.psd_m[ch] = e.psd.read(psd_ideal[ch], e.psd_bias[ch], rng, e.noise_on);
+        }
+
+        let p = &self.params;
+        let mut max_gap = 0.0f64;
+        for a in 0..N_COILS {
+            let disp = p.coil_displacement_m(a, r_rel, c_rel);
+            let frac = (disp / p.clearance_m).abs().max_element();
+            max_gap = max_gap.max(frac);
+        }
+        let omega_in = c * s.omega_body_radps;
+        let alpha_in = c * d.omega;
+        let six = |a: DVec3, b: DVec3| [a.x, a.y, a.z, b.x, b.y, b.z];
+        let truth = Truth {
+            tick: k,
+            base_pose: six(base.pos_m, base.theta_rad),
+            base_acc: six(base.acc_mps2, base.alpha_radps2),
+            platform_pose: six(s.pos_m, s.theta_rad),
+            platform_vel: six(s.vel_mps, omega_in),
+            platform_acc: six(d.vel, alpha_in),
+            rel_pose: six(r_rel, theta_rel),
+            coil_current_a: currents,
+            max_gap_fraction: max_gap,
+        };
+        PlantOutput { sensors, truth }
+    }
+
+    /// Total mechanical energy (J) with the base at rest: kinetic + cable springs.
+    pub fn mechanical_energy(&self, t: f64) -> f64 {
+        let base = self.base_motion(t);
+        let c = attitude_matrix(self.state.theta_rad);
+        let c_b = attitude_matrix(base.theta_rad);
+        model::dynamics::kinetic_energy(&self.params, &self.state)
+            + model::cables::cable_energy(&self.params, c, self.state.pos_m, &base, c_b)
+    }
+}
+
+impl Node for Plant {
+    type Input = Coils;
+    type Output = PlantOutput;
+    const NAME: &'static str = "plant";
+
+    /// Apply `coils[k]` during [k, k+1); return the outputs of tick k+1.
+    fn step(&mut self, tick: Tick, coils: &Coils) -> PlantOutput {
+        self.integrate_tick(tick.t_s(), &coils.current_cmd_a);
+        self.sample(tick.index + 1)
+    }
+}
+
+/// The plant's acceleration function for the linearisation test: generalized
+/// acceleration [a_origin; θ̈] of the passive platform (no currents, base at rest)
+/// at pose `q` and rate `qd` (θ̇), plus an applied force/moment about the origin.
+pub fn passive_acceleration(
+    params: &Params,
+    q: [f64; 6],
+    qd: [f64; 6],
+    applied_origin: [f64; 6],
+) -> [f64; 6] {
+    let setup_theta = DVec3::new(q[3], q[4], q[5]);
+    let thd = DVec3::new(qd[3], qd[4], qd[5]);
+    let omega_body = model::kinematics::rate_matrix_body(setup_theta) * thd;
+    let s = PlatformState {
+        pos_m: DVec3::new(q[0], q[1], q[2]),
+        theta_rad: setup_theta,
+        vel_mps: DVec3::new(qd[0], qd[1], qd[2]),
+        omega_body_radps: omega_body,
+    };
+    let c = attitude_matrix(s.theta_rad);
+    let base = BaseMotion::default();
+    let cab = cable_load(
+        params,
+        c,
+        s.pos_m,
+        s.vel_mps,
+        s.omega_body_radps,
+        &base,
+        DMat3::IDENTITY,
+        euler_from_matrix(c),
+        s.omega_body_radps,
+    );
+    // Applied moment about the origin → about the CoM: M_cm = M_o − (C r_c) × F.
+    let f_app = DVec3::new(applied_origin[0], applied_origin[1], applied_origin[2]);
+    let m_app_o = DVec3::new(applied_origin[3], applied_origin[4], applied_origin[5]);
+    let m_app_cm = m_app_o - (c * params.com_offset_m).cross(f_app);
+    let loads = Loads {
+        force_inertial_n: cab.force_inertial_n + f_app,
+        moment_body_n_m: cab.moment_body_n_m + c.transpose() * m_app_cm,
+    };
+    let (acc, omega_dot) = rigid_body_accelerations(params, c, s.omega_body_radps, &loads);
+    // θ̈ = E⁻¹(ω̇ − Ė θ̇): at rest the second term vanishes to first order; keep the
+    // exact inverse for the first term.
+    let thdd = euler_rates_from_body_rate(s.theta_rad, omega_dot);
+    [acc.x, acc.y, acc.z, thdd.x, thdd.y, thdd.z]
+}

@@ -1,0 +1,151 @@
+//! Sensor error models: white noise, a constant per-channel bias drawn from the
+//! seed, quantisation and range saturation, for the accelerometers and the PSDs.
+//! Documented values and their sources are in `docs/model.md` ("Sensors").
+
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+use serde::Deserialize;
+
+/// Standard gravity, for the µg and g units of the datasheets (m/s²).
+pub const G0: f64 = 9.80665;
+
+/// `[sensor_noise]` of `config/paper.toml`.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SensorNoiseFile {
+    /// Accelerometer noise density (µg/√Hz).
+    pub accel_noise_density_ug_per_rthz: f64,
+    /// 1σ of the residual accelerometer bias after start-up calibration (µg).
+    pub accel_bias_sigma_ug: f64,
+    /// Accelerometer quantisation step (µg).
+    pub accel_lsb_ug: f64,
+    /// Full-scale range of the platform accelerometers (±g).
+    pub platform_accel_range_g: f64,
+    /// Full-scale range of the base accelerometers (±g).
+    pub base_accel_range_g: f64,
+    /// PSD noise, 1σ per sample (µm): the 1.5 µm resolution of a 12 mm PSD.
+    pub psd_noise_sigma_um: f64,
+    /// 1σ of the PSD zero offset (µm).
+    pub psd_bias_sigma_um: f64,
+    /// PSD quantisation step (µm).
+    pub psd_lsb_um: f64,
+    /// PSD half range (mm): spots beyond it saturate.
+    pub psd_range_mm: f64,
+}
+
+/// One channel's error model in SI.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ChannelModel {
+    /// White noise 1σ per sample.
+    pub sigma: f64,
+    pub lsb: f64,
+    pub range: f64,
+}
+
+impl ChannelModel {
+    /// Corrupt an ideal reading. `bias` is the channel's constant offset.
+    #[inline]
+    pub fn read(&self, ideal: f64, bias: f64, rng: &mut ChaCha8Rng, noise_on: bool) -> f64 {
+        let mut v = ideal;
+        if noise_on {
+            let n: f64 = rng.sample(StandardNormal);
+            v += bias + self.sigma * n;
+        }
+        if self.lsb > 0.0 {
+            v = (v / self.lsb).round() * self.lsb;
+        }
+        v.clamp(-self.range, self.range)
+    }
+}
+
+/// All sensor error models and the biases drawn for this run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SensorErrors {
+    pub platform_accel: ChannelModel,
+    pub base_accel: ChannelModel,
+    pub psd: ChannelModel,
+    pub platform_accel_bias: [f64; 6],
+    pub base_accel_bias: [f64; 6],
+    pub psd_bias: [f64; 8],
+    pub noise_on: bool,
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("sensor_noise.{key}: {reason}")]
+pub struct NoiseError {
+    pub key: &'static str,
+    pub reason: &'static str,
+}
+
+impl SensorNoiseFile {
+    pub fn validate(&self) -> Result<(), NoiseError> {
+        let nonneg = [
+            (
+                "accel_noise_density_ug_per_rthz",
+                self.accel_noise_density_ug_per_rthz,
+            ),
+            ("accel_bias_sigma_ug", self.accel_bias_sigma_ug),
+            ("accel_lsb_ug", self.accel_lsb_ug),
+            ("psd_noise_sigma_um", self.psd_noise_sigma_um),
+            ("psd_bias_sigma_um", self.psd_bias_sigma_um),
+            ("psd_lsb_um", self.psd_lsb_um),
+        ];
+        for (key, v) in nonneg {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(NoiseError {
+                    key,
+                    reason: "must be a finite number ≥ 0",
+                });
+            }
+        }
+        let pos = [
+            ("platform_accel_range_g", self.platform_accel_range_g),
+            ("base_accel_range_g", self.base_accel_range_g),
+            ("psd_range_mm", self.psd_range_mm),
+        ];
+        for (key, v) in pos {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(NoiseError {
+                    key,
+                    reason: "must be a finite number > 0",
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// Build the error models for a sampling rate `rate_hz` and draw the biases
+    /// from `rng`. The white-noise σ per sample of a density ρ sampled at f_s
+    /// behind an ideal anti-alias filter at f_s/2 is ρ·√(f_s/2).
+    pub fn build(&self, rate_hz: f64, rng: &mut ChaCha8Rng, noise_on: bool) -> SensorErrors {
+        let ug = G0 * 1e-6;
+        let accel_sigma = self.accel_noise_density_ug_per_rthz * ug * (rate_hz / 2.0).sqrt();
+        let accel = |range_g: f64| ChannelModel {
+            sigma: accel_sigma,
+            lsb: self.accel_lsb_ug * ug,
+            range: range_g * G0,
+        };
+        let psd = ChannelModel {
+            sigma: self.psd_noise_sigma_um * 1e-6,
+            lsb: self.psd_lsb_um * 1e-6,
+            range: self.psd_range_mm * 1e-3,
+        };
+        let mut draw = |sigma: f64| -> f64 {
+            let n: f64 = rng.sample(StandardNormal);
+            sigma * n
+        };
+        let platform_accel_bias = std::array::from_fn(|_| draw(self.accel_bias_sigma_ug * ug));
+        let base_accel_bias = std::array::from_fn(|_| draw(self.accel_bias_sigma_ug * ug));
+        let psd_bias = std::array::from_fn(|_| draw(self.psd_bias_sigma_um * 1e-6));
+        SensorErrors {
+            platform_accel: accel(self.platform_accel_range_g),
+            base_accel: accel(self.base_accel_range_g),
+            psd,
+            platform_accel_bias,
+            base_accel_bias,
+            psd_bias,
+            noise_on,
+        }
+    }
+}
