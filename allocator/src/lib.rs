@@ -1,0 +1,312 @@
+//! # allocator — from the wrench the loops ask for to eight coil currents
+//!
+//! Blends the two loops' wrenches as the supervisor directs, then solves
+//! `B(θ)·f₀ = W` for the coil forces f₀, where B is the effectiveness matrix of
+//! eq. (19)–(20) at the estimated attitude (`model::actuators::effectiveness`):
+//!
+//! * minimum norm, `f₀ = Bᵀ(BBᵀ)⁻¹W` (a 6×6 Cholesky solve per tick; SVD
+//!   pseudo-inverse when failed coils leave BBᵀ singular);
+//! * a failed coil is a zeroed column: the others take its share;
+//! * the ground DC bias — the coil forces that carry the weight, `B⁺·[0 0 mg 0 0 0]`
+//!   — is added on top (only when gravity is on);
+//! * saturation scales the dynamic part alone by the largest factor in (0, 1]
+//!   that keeps every coil within ±I_max, so the wrench keeps its direction and
+//!   the weight stays carried.
+//!
+//! What it must never do: read the wall clock, do I/O, allocate in `step`, or
+//! command a current beyond the limit or a non-finite one.
+
+use glam::DVec3;
+use model::actuators::effectiveness;
+use model::kinematics::attitude_matrix;
+use model::{Mat6, Mat6x8, Params, Vec6, Vec8, N_COILS};
+use msgs::{Coils, Estimate, Mode, Supervision, Wrench};
+use runtime::{Node, Tick};
+use serde::Deserialize;
+
+/// `[allocator]` of `config/paper.toml`.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct AllocatorFile {
+    /// Coils (1–8) known to have failed; they are never commanded.
+    pub failed_coils: Vec<u32>,
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum AllocatorError {
+    #[error("allocator.failed_coils: coil {0} does not exist (coils are 1–8)")]
+    NoSuchCoil(u32),
+    #[error("allocator.failed_coils: without coils {0:?} the rest cannot produce all six wrench components")]
+    Uncontrollable(Vec<u32>),
+}
+
+/// Everything the allocator reads on one tick.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct AllocatorInput {
+    pub estimate: Estimate,
+    pub abs: Wrench,
+    pub rel: Wrench,
+    pub supervision: Supervision,
+}
+
+/// The allocator node.
+#[derive(Debug, Clone)]
+pub struct Allocator {
+    params: Params,
+    /// 1 for a working coil, 0 for a failed one.
+    mask: [f64; N_COILS],
+    all_working: bool,
+    weight_wrench: Vec6,
+}
+
+impl Allocator {
+    pub fn new(params: Params, cfg: &AllocatorFile) -> Result<Self, AllocatorError> {
+        let mut mask = [1.0; N_COILS];
+        for &c in &cfg.failed_coils {
+            if !(1..=N_COILS as u32).contains(&c) {
+                return Err(AllocatorError::NoSuchCoil(c));
+            }
+            mask[(c - 1) as usize] = 0.0;
+        }
+        let mut b = effectiveness(&params, glam::DMat3::IDENTITY, DVec3::ZERO);
+        for (a, m) in mask.iter().enumerate() {
+            b.column_mut(a).scale_mut(*m);
+        }
+        if b.rank(1e-9) < 6 {
+            return Err(AllocatorError::Uncontrollable(cfg.failed_coils.clone()));
+        }
+        let weight = params.mass_kg * params.gravity_m_per_s2;
+        Ok(Allocator {
+            all_working: mask.iter().all(|m| *m == 1.0),
+            mask,
+            weight_wrench: Vec6::new(0.0, 0.0, weight, 0.0, 0.0, 0.0),
+            params,
+        })
+    }
+
+    /// The coil forces (N) of minimum norm that produce `w` with matrix `b`.
+    fn min_norm(&self, b: &Mat6x8, w: &Vec6) -> Vec8 {
+        if self.all_working {
+            let bbt: Mat6 = b * b.transpose();
+            if let Some(ch) = bbt.cholesky() {
+                return b.transpose() * ch.solve(w);
+            }
+        }
+        let pinv = b
+            .pseudo_inverse(1e-12)
+            .unwrap_or_else(|_| nalgebra::SMatrix::zeros());
+        pinv * w
+    }
+
+    /// The blended wrench request of this tick (N, N·m), before allocation.
+    pub fn blend(input: &AllocatorInput) -> [f64; 6] {
+        let sup = &input.supervision;
+        let lambda = match sup.mode {
+            Mode::Levitate | Mode::Capture => 1.0,
+            _ => sup.capture_weight.clamp(0.0, 1.0),
+        };
+        std::array::from_fn(|i| {
+            let nominal = input.abs.filtered[i] + input.rel.filtered[i];
+            let w = (1.0 - lambda) * nominal + lambda * input.rel.unfiltered[i];
+            if w.is_finite() {
+                w
+            } else {
+                0.0
+            }
+        })
+    }
+}
+
+impl Node for Allocator {
+    type Input = AllocatorInput;
+    type Output = Coils;
+    const NAME: &'static str = "allocator";
+
+    fn step(&mut self, tick: Tick, input: &AllocatorInput) -> Coils {
+        let mut out = Coils {
+            tick: tick.index,
+            saturation_scale: 1.0,
+            ..Default::default()
+        };
+        if matches!(input.supervision.mode, Mode::Idle | Mode::Safe) {
+            return out;
+        }
+        let requested = Self::blend(input);
+        let pose = &input.estimate.rel_pose;
+        let theta = if pose[3..].iter().all(|v| v.is_finite()) {
+            DVec3::new(pose[3], pose[4], pose[5])
+        } else {
+            DVec3::ZERO
+        };
+        let mut b = effectiveness(&self.params, attitude_matrix(theta), theta);
+        if !self.all_working {
+            for (a, m) in self.mask.iter().enumerate() {
+                b.column_mut(a).scale_mut(*m);
+            }
+        }
+        let w = Vec6::from_row_slice(&requested);
+        let kf = self.params.force_constant_n_per_a;
+        let i_dyn = self.min_norm(&b, &w) / kf;
+        let i_bias = if self.weight_wrench[2] != 0.0 {
+            self.min_norm(&b, &self.weight_wrench) / kf
+        } else {
+            Vec8::zeros()
+        };
+        // Largest s ∈ [0, 1] with |i_bias + s·i_dyn| ≤ I_max on every coil.
+        let lim = self.params.current_limit_a;
+        let mut scale: f64 = 1.0;
+        for a in 0..N_COILS {
+            let (ib, id) = (i_bias[a], i_dyn[a]);
+            if id.abs() < 1e-300 {
+                continue;
+            }
+            let room = if id > 0.0 { lim - ib } else { -lim - ib };
+            scale = scale.min((room / id).max(0.0));
+        }
+        let cmd: Vec8 = i_bias + i_dyn * scale;
+        for a in 0..N_COILS {
+            let c = cmd[a] * self.mask[a];
+            out.current_cmd_a[a] = if c.is_finite() {
+                c.clamp(-lim, lim)
+            } else {
+                0.0
+            };
+        }
+        let achieved = b * (i_dyn * (scale * kf));
+        out.requested = requested;
+        out.achieved = std::array::from_fn(|i| achieved[i]);
+        out.saturation_scale = scale;
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn input(w: [f64; 6]) -> AllocatorInput {
+        AllocatorInput {
+            abs: Wrench {
+                filtered: w,
+                ..Default::default()
+            },
+            supervision: Supervision {
+                mode: Mode::Isolate,
+                ..Default::default()
+            },
+            ..Default::default()
+        }
+    }
+
+    fn tick() -> Tick {
+        Tick {
+            index: 0,
+            dt_s: 2e-4,
+        }
+    }
+
+    #[test]
+    fn produces_the_requested_wrench() {
+        let mut a = Allocator::new(
+            Params::paper(),
+            &AllocatorFile {
+                failed_coils: vec![],
+            },
+        )
+        .unwrap();
+        let w = [1.0, -2.0, 3.0, 0.1, -0.2, 0.3];
+        let out = a.step(tick(), &input(w));
+        for i in 0..6 {
+            assert!((out.achieved[i] - w[i]).abs() < 1e-12, "{i}");
+        }
+        assert_eq!(out.saturation_scale, 1.0);
+    }
+
+    #[test]
+    fn saturation_keeps_the_direction() {
+        let mut a = Allocator::new(
+            Params::paper(),
+            &AllocatorFile {
+                failed_coils: vec![],
+            },
+        )
+        .unwrap();
+        let w = [500.0, 0.0, 200.0, 0.0, 10.0, 0.0];
+        let out = a.step(tick(), &input(w));
+        assert!(out.saturation_scale < 1.0);
+        let peak = out.current_cmd_a.iter().fold(0.0f64, |m, c| m.max(c.abs()));
+        assert!((peak - 3.0).abs() < 1e-9, "one coil at the limit: {peak}");
+        for i in 0..6 {
+            assert!((out.achieved[i] - w[i] * out.saturation_scale).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn a_failed_coil_is_masked_and_the_rest_reallocate() {
+        let mut a = Allocator::new(
+            Params::paper(),
+            &AllocatorFile {
+                failed_coils: vec![2],
+            },
+        )
+        .unwrap();
+        let w = [0.5, 0.2, 1.0, 0.05, -0.03, 0.02];
+        let out = a.step(tick(), &input(w));
+        assert_eq!(out.current_cmd_a[1], 0.0);
+        for i in 0..6 {
+            assert!((out.achieved[i] - w[i]).abs() < 1e-9, "{i}");
+        }
+        assert!(matches!(
+            Allocator::new(
+                Params::paper(),
+                &AllocatorFile {
+                    failed_coils: vec![9]
+                }
+            ),
+            Err(AllocatorError::NoSuchCoil(9))
+        ));
+        assert!(matches!(
+            Allocator::new(
+                Params::paper(),
+                &AllocatorFile {
+                    failed_coils: vec![2, 4]
+                }
+            ),
+            Err(AllocatorError::Uncontrollable(_))
+        ));
+    }
+
+    #[test]
+    fn ground_bias_carries_the_weight_on_the_vertical_coils() {
+        let mut p = Params::paper();
+        p.gravity_m_per_s2 = 9.80665;
+        let mut a = Allocator::new(
+            p.clone(),
+            &AllocatorFile {
+                failed_coils: vec![],
+            },
+        )
+        .unwrap();
+        let out = a.step(tick(), &input([0.0; 6]));
+        let b = effectiveness(&p, glam::DMat3::IDENTITY, DVec3::ZERO);
+        let f = b * Vec8::from_row_slice(&out.current_cmd_a) * p.force_constant_n_per_a;
+        assert!((f[2] - 16.0 * 9.80665).abs() < 1e-9);
+        // About 2 A in each vertical coil (DESIGN.md), ±: coils 4 and 8 push −z.
+        for &v in &[1usize, 3, 5, 7] {
+            assert!(
+                (out.current_cmd_a[v].abs() - 1.96).abs() < 0.2,
+                "coil {}: {}",
+                v + 1,
+                out.current_cmd_a[v]
+            );
+        }
+        // Idle and Safe command nothing.
+        let mut idle = input([1.0; 6]);
+        idle.supervision.mode = Mode::Safe;
+        assert!(a
+            .step(tick(), &idle)
+            .current_cmd_a
+            .iter()
+            .all(|c| *c == 0.0));
+    }
+}

@@ -1,0 +1,184 @@
+//! # controller-abs — isolation: hold the platform still in inertial space
+//!
+//! The absolute sliding-mode loop of eq. (31)–(39). Its error is the platform's
+//! absolute displacement and velocity — which no sensor measures. They come from
+//! the platform accelerometers through the high-pass half of the crossover pair
+//! (`smc::CrossoverFilter`): `H(s)/s²·a` and `H(s)/s·a`, a band-pass from
+//! acceleration to displacement that is exact in the isolation band and has no
+//! DC response to accelerometer bias. The model terms of eq. (39),
+//! `C_x Ẋ + K_x X` (the cable forces, cancelled with the measured relative
+//! motion), are passed through the same high-pass, so that with the low-passed
+//! relative loop the two wrenches sum to one full eq. (39)/(42) wrench.
+//!
+//! The base-acceleration terms of eq. (39), `−M_x R̈_d0 − F_w`, cancel exactly
+//! when F_w's base part is written consistently as `−M_x R̈_d0` (see
+//! `docs/control.md`): the loop needs no base accelerometer.
+//!
+//! What it must never do: read the wall clock, do I/O, allocate in `step`.
+
+use model::{Params, Vec6};
+use msgs::{Estimate, Wrench};
+use runtime::{Node, Tick};
+use smc::{finite6, model_terms, sliding_accel, ControlFile, CrossoverFilter6, SlidingGains};
+
+/// The absolute sliding-mode controller.
+#[derive(Debug, Clone)]
+pub struct ControllerAbs {
+    params: Params,
+    gains: SlidingGains,
+    /// Crossover filters on the platform's 6-DOF acceleration.
+    acc_filter: CrossoverFilter6,
+    /// Crossover filters on the cable-cancellation wrench.
+    model_filter: CrossoverFilter6,
+}
+
+impl ControllerAbs {
+    pub fn new(params: Params, control: &ControlFile) -> Self {
+        let dt = 1.0 / control.rate_hz;
+        ControllerAbs {
+            params,
+            gains: control.abs,
+            acc_filter: CrossoverFilter6::new(control.crossover_hz, dt),
+            model_filter: CrossoverFilter6::new(control.crossover_hz, dt),
+        }
+    }
+
+    /// Override the gains (replay `--set`, scenario tuning).
+    pub fn set_gains(&mut self, gains: SlidingGains) {
+        self.gains = gains;
+    }
+}
+
+impl Node for ControllerAbs {
+    type Input = Estimate;
+    type Output = Wrench;
+    const NAME: &'static str = "controller-abs";
+
+    fn step(&mut self, tick: Tick, est: &Estimate) -> Wrench {
+        let rel_pose = finite6(&est.rel_pose);
+        let rel_vel = finite6(&est.rel_vel);
+        let acc = finite6(&est.platform_acc);
+        let (mx, cancel) = model_terms(&self.params, &rel_pose, &rel_vel);
+        let band = self.acc_filter.update(&acc);
+        let cancel_arr: [f64; 6] = std::array::from_fn(|i| cancel[i]);
+        let cancel_hp = self.model_filter.update(&cancel_arr);
+        let mut a_band = Vec6::zeros();
+        let mut a_est = Vec6::zeros();
+        let mut sliding = [0.0; 6];
+        let abs_disp = finite6(&est.abs_disp);
+        let abs_vel = finite6(&est.abs_vel);
+        for i in 0..6 {
+            // Eq. (31): e_a = X₀ᴰ − Xᴰ with the target X₀ᴰ = 0 in the band.
+            let (a, s) = sliding_accel(
+                &self.gains,
+                -band[i].high_over_s2,
+                -band[i].high_over_s,
+                0.0,
+            );
+            a_band[i] = a;
+            sliding[i] = s;
+            a_est[i] = sliding_accel(&self.gains, -abs_disp[i], -abs_vel[i], 0.0).0;
+        }
+        let filtered = mx * a_band + Vec6::from_fn(|i, _| cancel_hp[i].high);
+        let unfiltered = mx * a_est + cancel;
+        Wrench {
+            tick: tick.index,
+            filtered: std::array::from_fn(|i| filtered[i]),
+            unfiltered: std::array::from_fn(|i| unfiltered[i]),
+            sliding,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn control() -> ControlFile {
+        let g = SlidingGains {
+            c1: 2.0,
+            c2: 0.01,
+            k1: 300.0,
+            k2: 1.0,
+            alpha: 1.1,
+            beta: 0.05,
+        };
+        ControlFile {
+            rate_hz: 5000.0,
+            crossover_hz: 0.01,
+            base_accel_feedforward: false,
+            abs: g,
+            rel: g,
+            capture: g,
+        }
+    }
+
+    #[test]
+    fn at_rest_it_asks_for_nothing() {
+        let mut c = ControllerAbs::new(Params::paper(), &control());
+        let w = c.step(
+            Tick {
+                index: 0,
+                dt_s: 2e-4,
+            },
+            &Estimate::default(),
+        );
+        assert!(w.filtered.iter().chain(&w.unfiltered).all(|v| *v == 0.0));
+    }
+
+    #[test]
+    fn cancels_the_cable_spring_by_hand() {
+        // X = 1 mm along x, at rest, no acceleration: the unfiltered wrench is the
+        // cable force K_x X = 600 N/m · 1 mm on x (plus its moment about the CoM).
+        let mut c = ControllerAbs::new(Params::paper(), &control());
+        let est = Estimate {
+            rel_pose: [1e-3, 0.0, 0.0, 0.0, 0.0, 0.0],
+            ..Default::default()
+        };
+        let w = c.step(
+            Tick {
+                index: 0,
+                dt_s: 2e-4,
+            },
+            &est,
+        );
+        assert!((w.unfiltered[0] - 0.6).abs() < 1e-12, "{}", w.unfiltered[0]);
+        // The filtered wrench starts with the high-pass of a step: all of it.
+        assert!((w.filtered[0] - 0.6).abs() < 1e-6, "{}", w.filtered[0]);
+    }
+
+    #[test]
+    fn pushes_against_absolute_velocity() {
+        // A platform accelerating along +x for 10 ms: the loop pushes back (−x).
+        let mut c = ControllerAbs::new(Params::paper(), &control());
+        let est = Estimate {
+            platform_acc: [0.1, 0.0, 0.0, 0.0, 0.0, 0.0],
+            ..Default::default()
+        };
+        let mut w = Wrench::default();
+        for k in 0..50 {
+            w = c.step(
+                Tick {
+                    index: k,
+                    dt_s: 2e-4,
+                },
+                &Estimate { tick: k, ..est },
+            );
+        }
+        assert!(w.filtered[0] < -0.1, "{}", w.filtered[0]);
+        // NaN in, finite out.
+        let bad = Estimate {
+            platform_acc: [f64::NAN; 6],
+            rel_pose: [f64::INFINITY; 6],
+            ..Default::default()
+        };
+        let w = c.step(
+            Tick {
+                index: 50,
+                dt_s: 2e-4,
+            },
+            &bad,
+        );
+        assert!(w.filtered.iter().all(|v| v.is_finite()));
+    }
+}

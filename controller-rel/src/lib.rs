@@ -1,0 +1,163 @@
+//! # controller-rel — tracking: keep the platform centred on the base
+//!
+//! The relative sliding-mode loop of eq. (40)–(42): its error is the relative
+//! pose measured by the PSDs and the relative velocity of the estimator. Its
+//! nominal wrench goes through the low-pass half of the crossover pair
+//! (`smc::CrossoverFilter`), so it governs only below the crossover, where the
+//! platform must follow the base; with the band-passed absolute loop the two
+//! blend to one wrench (`docs/control.md`). A second set of gains gives the
+//! capture law, unfiltered, that the supervisor switches to near the gap limit
+//! and at start-up.
+//!
+//! What it must never do: read the wall clock, do I/O, allocate in `step`.
+
+use model::{Params, Vec6};
+use msgs::{Estimate, Wrench};
+use runtime::{Node, Tick};
+use smc::{finite6, model_terms, sliding_accel, ControlFile, CrossoverFilter6, SlidingGains};
+
+/// The relative sliding-mode controller and the capture law.
+#[derive(Debug, Clone)]
+pub struct ControllerRel {
+    params: Params,
+    gains: SlidingGains,
+    capture: SlidingGains,
+    feedforward: bool,
+    wrench_filter: CrossoverFilter6,
+}
+
+impl ControllerRel {
+    pub fn new(params: Params, control: &ControlFile) -> Self {
+        ControllerRel {
+            params,
+            gains: control.rel,
+            capture: control.capture,
+            feedforward: control.base_accel_feedforward,
+            wrench_filter: CrossoverFilter6::new(control.crossover_hz, 1.0 / control.rate_hz),
+        }
+    }
+
+    pub fn set_gains(&mut self, gains: SlidingGains) {
+        self.gains = gains;
+    }
+}
+
+impl Node for ControllerRel {
+    type Input = Estimate;
+    type Output = Wrench;
+    const NAME: &'static str = "controller-rel";
+
+    fn step(&mut self, tick: Tick, est: &Estimate) -> Wrench {
+        let rel_pose = finite6(&est.rel_pose);
+        let rel_vel = finite6(&est.rel_vel);
+        let (mx, model) = model_terms(&self.params, &rel_pose, &rel_vel);
+        let mut a_nom = Vec6::zeros();
+        let mut a_cap = Vec6::zeros();
+        let mut sliding = [0.0; 6];
+        for i in 0..6 {
+            // Eq. (40): e_p = X₀ − X, target X₀ = 0 (centred).
+            let (a, s) = sliding_accel(&self.gains, -rel_pose[i], -rel_vel[i], 0.0);
+            a_nom[i] = a;
+            sliding[i] = s;
+            a_cap[i] = sliding_accel(&self.capture, -rel_pose[i], -rel_vel[i], 0.0).0;
+        }
+        let mut nominal = mx * a_nom + model;
+        if self.feedforward {
+            // Eq. (42)'s −F_w: the platform is given the base's acceleration.
+            let base = finite6(&est.base_acc);
+            nominal += mx * Vec6::from_row_slice(&base);
+        }
+        let unfiltered = mx * a_cap + model;
+        let nominal_arr: [f64; 6] = std::array::from_fn(|i| nominal[i]);
+        let low = self.wrench_filter.update(&nominal_arr);
+        Wrench {
+            tick: tick.index,
+            filtered: std::array::from_fn(|i| low[i].low),
+            unfiltered: std::array::from_fn(|i| unfiltered[i]),
+            sliding,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn control() -> ControlFile {
+        let g = SlidingGains {
+            c1: 2.0,
+            c2: 0.01,
+            k1: 300.0,
+            k2: 1.0,
+            alpha: 1.1,
+            beta: 0.05,
+        };
+        ControlFile {
+            rate_hz: 5000.0,
+            crossover_hz: 0.01,
+            base_accel_feedforward: false,
+            abs: g,
+            rel: g,
+            capture: SlidingGains {
+                c1: 12.6,
+                c2: 1.0,
+                k1: 12.6,
+                k2: 0.0,
+                alpha: 1.0,
+                beta: 0.01,
+            },
+        }
+    }
+
+    #[test]
+    fn capture_law_by_hand() {
+        // X = 1 mm on z at rest: capture a = −(k c1/c2)·X = −158.76·1e-3 m/s²,
+        // wrench = m·a + K_x X = 16·(−0.15876) + 600·1e-3 on z.
+        let mut c = ControllerRel::new(Params::paper(), &control());
+        let est = Estimate {
+            rel_pose: [0.0, 0.0, 1e-3, 0.0, 0.0, 0.0],
+            ..Default::default()
+        };
+        let w = c.step(
+            Tick {
+                index: 0,
+                dt_s: 2e-4,
+            },
+            &est,
+        );
+        let expect = 16.0 * (-12.6 * 12.6 * 1e-3) + 0.6;
+        assert!(
+            (w.unfiltered[2] - expect).abs() < 1e-9,
+            "{} vs {expect}",
+            w.unfiltered[2]
+        );
+        // The low-passed nominal wrench starts at (almost) nothing.
+        assert!(w.filtered[2].abs() < 1e-6 * expect.abs());
+    }
+
+    #[test]
+    fn low_pass_settles_to_the_full_wrench() {
+        let mut c = ControllerRel::new(Params::paper(), &control());
+        let est = Estimate {
+            rel_pose: [1e-4, 0.0, 0.0, 0.0, 0.0, 0.0],
+            ..Default::default()
+        };
+        let mut w = Wrench::default();
+        // 20 / ω_c ≈ 320 s.
+        for k in 0..(5000 * 320) {
+            w = c.step(
+                Tick {
+                    index: k,
+                    dt_s: 2e-4,
+                },
+                &Estimate { tick: k, ..est },
+            );
+        }
+        let full = 16.0 * (-6.0e4 * 1e-4) + 0.06;
+        assert!(
+            (w.filtered[0] - full).abs() < 1e-3 * full.abs(),
+            "{} vs {full}",
+            w.filtered[0]
+        );
+    }
+}

@@ -1,0 +1,397 @@
+//! # smc — the control law both loops share
+//!
+//! The sliding-mode law of the paper (eq. 31–42): a surface `s = c₁e + c₂ė`, the
+//! power reaching law `ṡ = −k₁s − k₂|s|^α sgn(s)` (eq. 34) with the boundary-layer
+//! sign function of eq. (35), solved for the commanded acceleration (eq. 38).
+//! And the complementary crossover filter pair that blends the two loops: a
+//! low-pass on the relative path and, on the absolute path, the complementary
+//! high-pass realised directly on the measured acceleration (a band-pass from
+//! acceleration to displacement), so the two sum to one exactly.
+//!
+//! Shared by `controller-abs` and `controller-rel`, which differ in what their
+//! error is (absolute or relative motion) and in which half of the filter pair
+//! they use. This crate must never do I/O or allocate in `step`-path functions.
+
+use glam::DVec3;
+use model::dynamics::paper_matrices;
+use model::kinematics::rate_matrix_body;
+use model::{Params, Vec6};
+use nalgebra::{SMatrix, SVector};
+use serde::Deserialize;
+
+/// Gains of one sliding-mode loop, in the paper's names. Section 4 writes
+/// `k` and `m` for eq. (34)'s `k₁` and `k₂`.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SlidingGains {
+    /// c₁ (or c₃) of eq. (32)/(41): weight of the error in the surface (1/s).
+    pub c1: f64,
+    /// c₂ (or c₄): weight of the error rate in the surface (dimensionless, with c₁ in 1/s).
+    pub c2: f64,
+    /// k₁ of eq. (34): linear reaching gain (1/s). The paper's `k`.
+    pub k1: f64,
+    /// k₂ of eq. (34): power reaching gain. The paper's `m`.
+    pub k2: f64,
+    /// α of eq. (34), 0–2.
+    pub alpha: f64,
+    /// β of eq. (35): boundary-layer half width (m or rad of s).
+    pub beta: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{key}: {reason}")]
+pub struct GainError {
+    pub key: &'static str,
+    pub reason: &'static str,
+}
+
+impl SlidingGains {
+    pub fn validate(&self) -> Result<(), GainError> {
+        let pos = |key, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(GainError {
+                    key,
+                    reason: "must be a finite number > 0",
+                })
+            }
+        };
+        pos("c1", self.c1)?;
+        pos("c2", self.c2)?;
+        pos("beta", self.beta)?;
+        if !(self.k1.is_finite() && self.k1 >= 0.0) {
+            return Err(GainError {
+                key: "k1",
+                reason: "must be a finite number ≥ 0",
+            });
+        }
+        if !(self.k2.is_finite() && self.k2 >= 0.0) {
+            return Err(GainError {
+                key: "k2",
+                reason: "must be a finite number ≥ 0",
+            });
+        }
+        if !(self.alpha.is_finite() && (0.0..=2.0).contains(&self.alpha)) {
+            return Err(GainError {
+                key: "alpha",
+                reason: "must be between 0 and 2 (section 4)",
+            });
+        }
+        Ok(())
+    }
+
+    /// Stiffness of the linear part of the closed loop, `ë = −K_p e − K_v ė`:
+    /// K_p = k₁c₁/c₂ (1/s²).
+    pub fn linear_stiffness(&self) -> f64 {
+        self.k1 * self.c1 / self.c2
+    }
+
+    /// Damping of the linear part: K_v = (c₁ + k₁c₂)/c₂ (1/s).
+    pub fn linear_damping(&self) -> f64 {
+        (self.c1 + self.k1 * self.c2) / self.c2
+    }
+}
+
+/// Eq. (35): the sign function with a boundary layer, continuous with
+/// `k_s = 1/β` inside the layer (the paper leaves k_s free; 1/β is the value that
+/// makes it continuous).
+#[inline]
+pub fn sgn_boundary(s: f64, beta: f64) -> f64 {
+    if s > beta {
+        1.0
+    } else if s < -beta {
+        -1.0
+    } else {
+        s / beta
+    }
+}
+
+/// Eq. (32)–(38) for one DOF: the surface `s = c₁e + c₂ė` and the commanded
+/// acceleration of the controlled coordinate,
+/// `Ẍ = Ẍ₀ + (c₁ė + k₁s + k₂|s|^α sgn(s)) / c₂` with e = X₀ − X.
+/// Returns `(ẍ_command, s)`.
+#[inline]
+pub fn sliding_accel(g: &SlidingGains, e: f64, e_dot: f64, target_acc: f64) -> (f64, f64) {
+    let s = g.c1 * e + g.c2 * e_dot;
+    let reach = g.k1 * s + g.k2 * s.abs().powf(g.alpha) * sgn_boundary(s, g.beta);
+    (target_acc + (g.c1 * e_dot + reach) / g.c2, s)
+}
+
+/// Sanitise an input vector: a non-finite value becomes 0 so that nothing a
+/// sensor can send turns into a NaN wrench.
+#[inline]
+pub fn finite6(v: &[f64; 6]) -> [f64; 6] {
+    std::array::from_fn(|i| if v[i].is_finite() { v[i] } else { 0.0 })
+}
+
+/// Eq. (39)/(42)'s model part `C_x Ẋ + K_x X` and the mass matrix M_x, at the
+/// estimated relative pose and rate.
+#[inline]
+pub fn model_terms(
+    params: &Params,
+    rel_pose: &[f64; 6],
+    rel_vel: &[f64; 6],
+) -> (model::Mat6, Vec6) {
+    let theta = DVec3::new(rel_pose[3], rel_pose[4], rel_pose[5]);
+    let omega = rate_matrix_body(theta) * DVec3::new(rel_vel[3], rel_vel[4], rel_vel[5]);
+    let (mx, cx, kx) = paper_matrices(params, theta, omega);
+    let x = Vec6::from_row_slice(rel_pose);
+    let xd = Vec6::from_row_slice(rel_vel);
+    (mx, cx * xd + kx * x)
+}
+
+type Mat4 = SMatrix<f64, 4, 4>;
+type Vec4 = SVector<f64, 4>;
+
+/// The complementary crossover pair with denominator `(s + ω_c)⁴`:
+///
+/// * low-pass  `L(s) = (6ω²s² + 4ω³s + ω⁴)/(s+ω)⁴`, rolling off as 1/s² above ω_c;
+/// * high-pass `H(s) = 1 − L(s) = s³(s + 4ω)/(s+ω)⁴`, rolling off as s³ below ω_c,
+///   so a constant accelerometer bias integrated twice still leaves no offset.
+///
+/// One instance filters one channel. It is the exact zero-order-hold
+/// discretisation of the companion form of `1/(s+ω)⁴`, and every output is a
+/// linear read-out of the same four states, so `low + high = input` holds to
+/// rounding on every tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CrossoverFilter {
+    phi: Mat4,
+    gamma: Vec4,
+    /// Denominator coefficients d0…d3 of (s+ω)⁴ = s⁴ + d3 s³ + d2 s² + d1 s + d0.
+    d: [f64; 4],
+    z: Vec4,
+    last_input: f64,
+}
+
+/// What the filter reads out after one update.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct CrossoverOutput {
+    /// L(s)·u.
+    pub low: f64,
+    /// H(s)·u = u − L(s)·u.
+    pub high: f64,
+    /// H(s)/s²·u: for u an acceleration, the band-limited displacement.
+    pub high_over_s2: f64,
+    /// H(s)/s·u: for u an acceleration, the band-limited velocity.
+    pub high_over_s: f64,
+}
+
+impl CrossoverFilter {
+    /// A filter with crossover `crossover_hz` for samples every `dt_s`.
+    pub fn new(crossover_hz: f64, dt_s: f64) -> Self {
+        let w = 2.0 * std::f64::consts::PI * crossover_hz;
+        let d = [w.powi(4), 4.0 * w.powi(3), 6.0 * w * w, 4.0 * w];
+        let mut aug = SMatrix::<f64, 5, 5>::zeros();
+        for i in 0..3 {
+            aug[(i, i + 1)] = 1.0;
+        }
+        for (j, dj) in d.iter().enumerate() {
+            aug[(3, j)] = -dj;
+        }
+        aug[(3, 4)] = 1.0;
+        let e = (aug * dt_s).exp();
+        let phi = e.fixed_view::<4, 4>(0, 0).into_owned();
+        let gamma = e.fixed_view::<4, 1>(0, 4).into_owned();
+        CrossoverFilter {
+            phi,
+            gamma,
+            d,
+            z: Vec4::zeros(),
+            last_input: 0.0,
+        }
+    }
+
+    /// Start in the steady state of a constant input `u` (no start-up transient).
+    pub fn settle(&mut self, u: f64) {
+        self.z = Vec4::new(u / self.d[0], 0.0, 0.0, 0.0);
+        self.last_input = u;
+    }
+
+    /// Feed one sample; read out the outputs at the new state.
+    #[inline]
+    pub fn update(&mut self, u: f64) -> CrossoverOutput {
+        self.z = self.phi * self.z + self.gamma * u;
+        self.last_input = u;
+        self.read()
+    }
+
+    /// The outputs at the current state.
+    #[inline]
+    pub fn read(&self) -> CrossoverOutput {
+        let z = &self.z;
+        let d = &self.d;
+        let low = d[0] * z[0] + d[1] * z[1] + d[2] * z[2];
+        CrossoverOutput {
+            low,
+            high: self.last_input - low,
+            high_over_s2: d[3] * z[1] + z[2],
+            high_over_s: d[3] * z[2] + z[3],
+        }
+    }
+}
+
+/// Six crossover filters, one per DOF.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CrossoverFilter6 {
+    pub channels: [CrossoverFilter; 6],
+}
+
+impl CrossoverFilter6 {
+    pub fn new(crossover_hz: f64, dt_s: f64) -> Self {
+        let f = CrossoverFilter::new(crossover_hz, dt_s);
+        CrossoverFilter6 { channels: [f; 6] }
+    }
+
+    #[inline]
+    pub fn update(&mut self, u: &[f64; 6]) -> [CrossoverOutput; 6] {
+        std::array::from_fn(|i| self.channels[i].update(u[i]))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn boundary_layer_is_continuous() {
+        assert_eq!(sgn_boundary(0.2, 0.1), 1.0);
+        assert_eq!(sgn_boundary(-0.2, 0.1), -1.0);
+        assert!((sgn_boundary(0.05, 0.1) - 0.5).abs() < 1e-15);
+        assert!((sgn_boundary(0.1, 0.1) - 1.0).abs() < 1e-15);
+    }
+
+    #[test]
+    fn sliding_law_by_hand() {
+        // c1 = 2, c2 = 0.01, k1 = 300, k2 = 1, α = 1.1, β = 0.05 (section 5).
+        let g = SlidingGains {
+            c1: 2.0,
+            c2: 0.01,
+            k1: 300.0,
+            k2: 1.0,
+            alpha: 1.1,
+            beta: 0.05,
+        };
+        let (e, ed) = (1e-3, -2e-3);
+        let s: f64 = 2.0 * 1e-3 + 0.01 * -2e-3; // 1.98e-3
+        let expect = (2.0 * ed + 300.0 * s + s.powf(1.1) * (s / 0.05)) / 0.01;
+        let (a, s_out) = sliding_accel(&g, e, ed, 0.0);
+        assert!((s_out - s).abs() < 1e-18);
+        assert!((a - expect).abs() < 1e-12, "{a} vs {expect}");
+        assert!((g.linear_stiffness() - 6.0e4).abs() < 1e-9);
+        assert!((g.linear_damping() - 500.0).abs() < 1e-9);
+        let bad = SlidingGains { c2: 0.0, ..g };
+        assert_eq!(bad.validate().unwrap_err().key, "c2");
+    }
+
+    #[test]
+    fn crossover_pair_is_complementary_and_rejects_bias() {
+        let dt = 2e-4;
+        let mut f = CrossoverFilter::new(0.01, dt);
+        // A constant "bias" of 1: low → 1, high → 0, band-limited displacement → 0.
+        let mut out = CrossoverOutput::default();
+        for _ in 0..(5000.0 * 2000.0) as usize / 10 {
+            out = f.update(1.0);
+            assert!((out.low + out.high - 1.0).abs() < 1e-9);
+        }
+        // After 200 s (≈ 12.6 / ω_c) the transient has died away to a few %.
+        assert!((out.low - 1.0).abs() < 0.05, "low {}", out.low);
+        assert!(out.high_over_s2.abs() < 30.0, "x {}", out.high_over_s2);
+        // Long after: the displacement of a constant acceleration returns to 0.
+        for _ in 0..(5000 * 3000) {
+            out = f.update(1.0);
+        }
+        assert!(out.high_over_s2.abs() < 1e-3, "x {}", out.high_over_s2);
+        assert!(out.high_over_s.abs() < 1e-4, "v {}", out.high_over_s);
+    }
+
+    #[test]
+    fn high_over_s2_integrates_twice_in_band() {
+        // 5 Hz acceleration sine: displacement amplitude a/ω².
+        let dt = 2e-4;
+        let mut f = CrossoverFilter::new(0.01, dt);
+        let w = 2.0 * std::f64::consts::PI * 5.0;
+        let (mut lo, mut hi) = (f64::MAX, f64::MIN);
+        for k in 0..(5000 * 300) {
+            let t = k as f64 * dt;
+            // cos: the velocity from rest, sin(ωt)/ω, has no mean, so the only
+            // start-up transient is a displacement offset, constant over the window.
+            let out = f.update((w * t).cos());
+            if t > 299.0 {
+                lo = lo.min(out.high_over_s2);
+                hi = hi.max(out.high_over_s2);
+            }
+        }
+        let amp = 0.5 * (hi - lo);
+        assert!(
+            (amp - 1.0 / (w * w)).abs() / (1.0 / (w * w)) < 2e-3,
+            "amplitude {amp}"
+        );
+    }
+}
+
+/// `[control]` of `config/paper.toml` (a scenario file may override any key).
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ControlFile {
+    /// Control tick rate (Hz).
+    pub rate_hz: f64,
+    /// Crossover of the complementary blend (Hz): below it the relative loop
+    /// governs (tracking), above it the absolute loop (isolation).
+    pub crossover_hz: f64,
+    /// Add eq. (42)'s −F_w base-acceleration feed-forward to the relative loop.
+    pub base_accel_feedforward: bool,
+    /// Absolute loop, eq. (31)–(39).
+    pub abs: SlidingGains,
+    /// Relative loop, eq. (40)–(42): c₃, c₄ are written c1, c2.
+    pub rel: SlidingGains,
+    /// Relative loop used alone when the supervisor captures the platform.
+    pub capture: SlidingGains,
+}
+
+impl ControlFile {
+    pub fn validate(&self) -> Result<(), GainError> {
+        if !(self.rate_hz.is_finite() && self.rate_hz >= 100.0 && self.rate_hz <= 100_000.0) {
+            return Err(GainError {
+                key: "control.rate_hz",
+                reason: "must be between 100 and 100000",
+            });
+        }
+        if !(self.crossover_hz.is_finite()
+            && self.crossover_hz > 0.0
+            && self.crossover_hz < 0.01 * self.rate_hz)
+        {
+            return Err(GainError {
+                key: "control.crossover_hz",
+                reason: "must be > 0 and below a hundredth of the rate",
+            });
+        }
+        let prefix = |e: GainError, p: &'static str| GainError {
+            key: match (p, e.key) {
+                ("abs", "c1") => "control.abs.c1",
+                ("abs", "c2") => "control.abs.c2",
+                ("abs", "k1") => "control.abs.k1",
+                ("abs", "k2") => "control.abs.k2",
+                ("abs", "alpha") => "control.abs.alpha",
+                ("abs", _) => "control.abs.beta",
+                ("rel", "c1") => "control.rel.c1",
+                ("rel", "c2") => "control.rel.c2",
+                ("rel", "k1") => "control.rel.k1",
+                ("rel", "k2") => "control.rel.k2",
+                ("rel", "alpha") => "control.rel.alpha",
+                ("rel", _) => "control.rel.beta",
+                (_, "c1") => "control.capture.c1",
+                (_, "c2") => "control.capture.c2",
+                (_, "k1") => "control.capture.k1",
+                (_, "k2") => "control.capture.k2",
+                (_, "alpha") => "control.capture.alpha",
+                _ => "control.capture.beta",
+            },
+            reason: e.reason,
+        };
+        self.abs.validate().map_err(|e| prefix(e, "abs"))?;
+        self.rel.validate().map_err(|e| prefix(e, "rel"))?;
+        self.capture.validate().map_err(|e| prefix(e, "capture"))?;
+        Ok(())
+    }
+}
