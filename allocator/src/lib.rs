@@ -98,16 +98,21 @@ impl Allocator {
         pinv * w
     }
 
-    /// The blended wrench request of this tick (N, N·m), before allocation.
+    /// The blended wrench request of this tick (N, N·m), before allocation:
+    /// Levitate and Capture use the capture law alone; Isolate blends the
+    /// nominal pair (band-passed absolute + low-passed relative) with the
+    /// centring law by the supervisor's weight.
     pub fn blend(input: &AllocatorInput) -> [f64; 6] {
         let sup = &input.supervision;
-        let lambda = match sup.mode {
-            Mode::Levitate | Mode::Capture => 1.0,
-            _ => sup.capture_weight.clamp(0.0, 1.0),
-        };
+        let capture = matches!(sup.mode, Mode::Levitate | Mode::Capture);
+        let lambda = sup.capture_weight.clamp(0.0, 1.0);
         std::array::from_fn(|i| {
             let nominal = input.abs.filtered[i] + input.rel.filtered[i];
-            let w = (1.0 - lambda) * nominal + lambda * input.rel.unfiltered[i];
+            let w = if capture {
+                input.rel.unfiltered[i]
+            } else {
+                (1.0 - lambda) * nominal + lambda * input.rel.centring[i]
+            };
             if w.is_finite() {
                 w
             } else {

@@ -10,6 +10,15 @@
 //! motion), are passed through the same high-pass, so that with the low-passed
 //! relative loop the two wrenches sum to one full eq. (39)/(42) wrench.
 //!
+//! Bumpless transfer: the band-limited displacement is the platform's memory of
+//! where it was in inertial space. While the supervisor has the capture law in
+//! charge (Levitate, Capture) or the coils off (Safe, Idle), the reference is
+//! re-anchored at the current displacement on every tick (the velocity memory
+//! is kept: it is the platform's real motion), so that returning to Isolate
+//! does not pull the platform back to where it was before it was captured
+//! (docs/control.md). This is why the loop reads the supervision of the same
+//! tick besides the estimate.
+//!
 //! The base-acceleration terms of eq. (39), `−M_x R̈_d0 − F_w`, cancel exactly
 //! when F_w's base part is written consistently as `−M_x R̈_d0` (see
 //! `docs/control.md`): the loop needs no base accelerometer.
@@ -17,9 +26,17 @@
 //! What it must never do: read the wall clock, do I/O, allocate in `step`.
 
 use model::{Params, Vec6};
-use msgs::{Estimate, Wrench};
+use msgs::{Estimate, Mode, Supervision, Wrench};
 use runtime::{Node, Tick};
 use smc::{finite6, model_terms, sliding_accel, ControlFile, CrossoverFilter6, SlidingGains};
+
+/// What the absolute loop reads on one tick.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct AbsInput {
+    pub estimate: Estimate,
+    /// The supervisor's decision for the same tick.
+    pub supervision: Supervision,
+}
 
 /// The absolute sliding-mode controller.
 #[derive(Debug, Clone)]
@@ -30,6 +47,12 @@ pub struct ControllerAbs {
     acc_filter: CrossoverFilter6,
     /// Crossover filters on the cable-cancellation wrench.
     model_filter: CrossoverFilter6,
+    /// Band-limited displacement (m, rad) at the last tick the capture law
+    /// had authority: the inertial reference is re-anchored there.
+    anchor: [f64; 6],
+    /// Per-tick decay of the anchor, e^(−ω_c·dt): the band-pass forgets an old
+    /// displacement on the crossover's time scale, so must the anchor.
+    anchor_decay: [f64; 6],
 }
 
 impl ControllerAbs {
@@ -38,8 +61,25 @@ impl ControllerAbs {
         ControllerAbs {
             params,
             gains: control.abs,
-            acc_filter: CrossoverFilter6::new(control.crossover_hz, dt),
-            model_filter: CrossoverFilter6::new(control.crossover_hz, dt),
+            acc_filter: CrossoverFilter6::new(
+                control.crossover_hz,
+                control.rotation_crossover_hz,
+                dt,
+            ),
+            model_filter: CrossoverFilter6::new(
+                control.crossover_hz,
+                control.rotation_crossover_hz,
+                dt,
+            ),
+            anchor: [0.0; 6],
+            anchor_decay: std::array::from_fn(|i| {
+                let f = if i < 3 {
+                    control.crossover_hz
+                } else {
+                    control.rotation_crossover_hz
+                };
+                (-2.0 * std::f64::consts::PI * f * dt).exp()
+            }),
         }
     }
 
@@ -50,16 +90,25 @@ impl ControllerAbs {
 }
 
 impl Node for ControllerAbs {
-    type Input = Estimate;
+    type Input = AbsInput;
     type Output = Wrench;
     const NAME: &'static str = "controller-abs";
 
-    fn step(&mut self, tick: Tick, est: &Estimate) -> Wrench {
+    fn step(&mut self, tick: Tick, input: &AbsInput) -> Wrench {
+        let est = &input.estimate;
         let rel_pose = finite6(&est.rel_pose);
         let rel_vel = finite6(&est.rel_vel);
         let acc = finite6(&est.platform_acc);
         let (mx, cancel) = model_terms(&self.params, &rel_pose, &rel_vel);
         let band = self.acc_filter.update(&acc);
+        let captured = input.supervision.mode != Mode::Isolate;
+        for i in 0..6 {
+            if captured {
+                self.anchor[i] = band[i].high_over_s2;
+            } else {
+                self.anchor[i] *= self.anchor_decay[i];
+            }
+        }
         let cancel_arr: [f64; 6] = std::array::from_fn(|i| cancel[i]);
         let cancel_hp = self.model_filter.update(&cancel_arr);
         let mut a_band = Vec6::zeros();
@@ -71,7 +120,7 @@ impl Node for ControllerAbs {
             // Eq. (31): e_a = X₀ᴰ − Xᴰ with the target X₀ᴰ = 0 in the band.
             let (a, s) = sliding_accel(
                 &self.gains,
-                -band[i].high_over_s2,
+                self.anchor[i] - band[i].high_over_s2,
                 -band[i].high_over_s,
                 0.0,
             );
@@ -85,6 +134,7 @@ impl Node for ControllerAbs {
             tick: tick.index,
             filtered: std::array::from_fn(|i| filtered[i]),
             unfiltered: std::array::from_fn(|i| unfiltered[i]),
+            centring: [0.0; 6],
             sliding,
         }
     }
@@ -106,10 +156,23 @@ mod tests {
         ControlFile {
             rate_hz: 5000.0,
             crossover_hz: 0.01,
+            rotation_crossover_hz: 0.01,
             base_accel_feedforward: false,
             abs: g,
             rel: g,
             capture: g,
+            centring: g,
+            centring_filter_hz: 0.5,
+        }
+    }
+
+    fn isolate(estimate: Estimate) -> AbsInput {
+        AbsInput {
+            estimate,
+            supervision: Supervision {
+                mode: Mode::Isolate,
+                ..Default::default()
+            },
         }
     }
 
@@ -121,7 +184,7 @@ mod tests {
                 index: 0,
                 dt_s: 2e-4,
             },
-            &Estimate::default(),
+            &isolate(Estimate::default()),
         );
         assert!(w.filtered.iter().chain(&w.unfiltered).all(|v| *v == 0.0));
     }
@@ -140,7 +203,7 @@ mod tests {
                 index: 0,
                 dt_s: 2e-4,
             },
-            &est,
+            &isolate(est),
         );
         assert!((w.unfiltered[0] - 0.6).abs() < 1e-12, "{}", w.unfiltered[0]);
         // The filtered wrench starts with the high-pass of a step: all of it.
@@ -162,7 +225,7 @@ mod tests {
                     index: k,
                     dt_s: 2e-4,
                 },
-                &Estimate { tick: k, ..est },
+                &isolate(Estimate { tick: k, ..est }),
             );
         }
         assert!(w.filtered[0] < -0.1, "{}", w.filtered[0]);
@@ -177,7 +240,72 @@ mod tests {
                 index: 50,
                 dt_s: 2e-4,
             },
-            &bad,
+            &isolate(bad),
+        );
+        assert!(w.filtered.iter().all(|v| v.is_finite()));
+    }
+
+    #[test]
+    fn capture_re_anchors_the_inertial_reference() {
+        // The platform is pushed 0.1 m/s² for 10 ms, then braked as long: it
+        // has moved (≈ 1e-5 m) and stopped. In Isolate the loop pushes it back;
+        // after one captured tick the reference is where it is, so it does not.
+        let run = |capture_at_end: bool| {
+            let mut c = ControllerAbs::new(Params::paper(), &control());
+            let mut w = Wrench::default();
+            for k in 0..101u64 {
+                let a = if k < 50 {
+                    0.1
+                } else if k < 100 {
+                    -0.1
+                } else {
+                    0.0
+                };
+                let mut input = isolate(Estimate {
+                    tick: k,
+                    platform_acc: [a, 0.0, 0.0, 0.0, 0.0, 0.0],
+                    ..Default::default()
+                });
+                if capture_at_end && k == 99 {
+                    input.supervision.mode = Mode::Capture;
+                }
+                w = c.step(
+                    Tick {
+                        index: k,
+                        dt_s: 2e-4,
+                    },
+                    &input,
+                );
+            }
+            w.filtered[0]
+        };
+        let isolated = run(false);
+        let re_anchored = run(true);
+        assert!(
+            isolated < -0.05,
+            "pushes back against the displacement: {isolated}"
+        );
+        assert!(
+            re_anchored.abs() < 0.02 * isolated.abs(),
+            "{re_anchored} vs {isolated}"
+        );
+    }
+
+    #[test]
+    fn bad_input_is_sanitised() {
+        let mut c = ControllerAbs::new(Params::paper(), &control());
+        // NaN in, finite out.
+        let bad = Estimate {
+            platform_acc: [f64::NAN; 6],
+            rel_pose: [f64::INFINITY; 6],
+            ..Default::default()
+        };
+        let w = c.step(
+            Tick {
+                index: 51,
+                dt_s: 2e-4,
+            },
+            &isolate(bad),
         );
         assert!(w.filtered.iter().all(|v| v.is_finite()));
     }

@@ -14,7 +14,9 @@
 use model::{Params, Vec6};
 use msgs::{Estimate, Wrench};
 use runtime::{Node, Tick};
-use smc::{finite6, model_terms, sliding_accel, ControlFile, CrossoverFilter6, SlidingGains};
+use smc::{
+    finite6, model_terms, sliding_accel, ControlFile, CrossoverFilter6, LowPass2, SlidingGains,
+};
 
 /// The relative sliding-mode controller and the capture law.
 #[derive(Debug, Clone)]
@@ -22,8 +24,12 @@ pub struct ControllerRel {
     params: Params,
     gains: SlidingGains,
     capture: SlidingGains,
+    centring: SlidingGains,
     feedforward: bool,
     wrench_filter: CrossoverFilter6,
+    /// Low-pass on the relative pose and velocity for the centring law.
+    centring_pose: [LowPass2; 6],
+    centring_vel: [LowPass2; 6],
 }
 
 impl ControllerRel {
@@ -32,8 +38,15 @@ impl ControllerRel {
             params,
             gains: control.rel,
             capture: control.capture,
+            centring: control.centring,
+            centring_pose: [LowPass2::new(control.centring_filter_hz, 1.0 / control.rate_hz); 6],
+            centring_vel: [LowPass2::new(control.centring_filter_hz, 1.0 / control.rate_hz); 6],
             feedforward: control.base_accel_feedforward,
-            wrench_filter: CrossoverFilter6::new(control.crossover_hz, 1.0 / control.rate_hz),
+            wrench_filter: CrossoverFilter6::new(
+                control.crossover_hz,
+                control.rotation_crossover_hz,
+                1.0 / control.rate_hz,
+            ),
         }
     }
 
@@ -53,8 +66,12 @@ impl Node for ControllerRel {
         let (mx, model) = model_terms(&self.params, &rel_pose, &rel_vel);
         let mut a_nom = Vec6::zeros();
         let mut a_cap = Vec6::zeros();
+        let mut a_cen = Vec6::zeros();
         let mut sliding = [0.0; 6];
         for i in 0..6 {
+            let x_lp = self.centring_pose[i].update(rel_pose[i]);
+            let v_lp = self.centring_vel[i].update(rel_vel[i]);
+            a_cen[i] = sliding_accel(&self.centring, -x_lp, -v_lp, 0.0).0;
             // Eq. (40): e_p = X₀ − X, target X₀ = 0 (centred).
             let (a, s) = sliding_accel(&self.gains, -rel_pose[i], -rel_vel[i], 0.0);
             a_nom[i] = a;
@@ -68,12 +85,14 @@ impl Node for ControllerRel {
             nominal += mx * Vec6::from_row_slice(&base);
         }
         let unfiltered = mx * a_cap + model;
+        let centring = mx * a_cen + model;
         let nominal_arr: [f64; 6] = std::array::from_fn(|i| nominal[i]);
         let low = self.wrench_filter.update(&nominal_arr);
         Wrench {
             tick: tick.index,
             filtered: std::array::from_fn(|i| low[i].low),
             unfiltered: std::array::from_fn(|i| unfiltered[i]),
+            centring: std::array::from_fn(|i| centring[i]),
             sliding,
         }
     }
@@ -95,6 +114,7 @@ mod tests {
         ControlFile {
             rate_hz: 5000.0,
             crossover_hz: 0.01,
+            rotation_crossover_hz: 0.01,
             base_accel_feedforward: false,
             abs: g,
             rel: g,
@@ -106,6 +126,15 @@ mod tests {
                 alpha: 1.0,
                 beta: 0.01,
             },
+            centring: SlidingGains {
+                c1: 1.2566,
+                c2: 1.0,
+                k1: 1.2566,
+                k2: 0.0,
+                alpha: 1.0,
+                beta: 0.001,
+            },
+            centring_filter_hz: 0.5,
         }
     }
 

@@ -112,6 +112,11 @@ pub struct Wrench {
     /// The unfiltered wrench: eq. (39) for the absolute loop; for the relative
     /// loop, eq. (42) with the capture gains, used when the supervisor captures.
     pub unfiltered: [f64; 6],
+    /// Relative loop only (zero from the absolute loop): eq. (42) with the
+    /// centring gains on the low-passed relative motion — the gentle pull the
+    /// supervisor blends in between the soft and the hard gap limit, which
+    /// re-centres the platform without passing the base vibration through.
+    pub centring: [f64; 6],
     /// Sliding variable s per DOF (m or rad), for diagnosis.
     pub sliding: [f64; 6],
 }
@@ -139,8 +144,10 @@ pub enum Mode {
 pub struct Supervision {
     pub tick: u64,
     pub mode: Mode,
-    /// 0 = nominal blend, 1 = capture law only; between the soft and the hard
-    /// limit it rises with the gap use (collision avoidance).
+    /// Weight (0–1) of the relative loop's centring law against the nominal
+    /// blend in Isolate: 0 below the soft gap limit, rising linearly to 1 at the
+    /// hard limit (collision avoidance). 1 in Levitate and Capture, where the
+    /// capture law acts alone.
     pub capture_weight: f64,
     /// Gap use at every coil (largest axis |displacement| / clearance).
     pub gap_fraction: [f64; 8],

@@ -208,6 +208,12 @@ impl CrossoverFilter {
         self.last_input = u;
     }
 
+    /// Forget the past: all states to zero.
+    pub fn reset(&mut self) {
+        self.z = Vec4::zeros();
+        self.last_input = 0.0;
+    }
+
     /// Feed one sample; read out the outputs at the new state.
     #[inline]
     pub fn update(&mut self, u: f64) -> CrossoverOutput {
@@ -231,6 +237,43 @@ impl CrossoverFilter {
     }
 }
 
+/// Second-order Butterworth low-pass, Tustin-discretised, one channel.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LowPass2 {
+    b: [f64; 3],
+    a: [f64; 2],
+    x: [f64; 2],
+    y: [f64; 2],
+}
+
+impl LowPass2 {
+    pub fn new(corner_hz: f64, dt_s: f64) -> Self {
+        // Pre-warped bilinear transform of ω²/(s² + √2ωs + ω²).
+        let k = (std::f64::consts::PI * corner_hz * dt_s).tan();
+        let norm = 1.0 / (1.0 + std::f64::consts::SQRT_2 * k + k * k);
+        let b0 = k * k * norm;
+        LowPass2 {
+            b: [b0, 2.0 * b0, b0],
+            a: [
+                2.0 * (k * k - 1.0) * norm,
+                (1.0 - std::f64::consts::SQRT_2 * k + k * k) * norm,
+            ],
+            x: [0.0; 2],
+            y: [0.0; 2],
+        }
+    }
+
+    #[inline]
+    pub fn update(&mut self, u: f64) -> f64 {
+        let y = self.b[0] * u + self.b[1] * self.x[0] + self.b[2] * self.x[1]
+            - self.a[0] * self.y[0]
+            - self.a[1] * self.y[1];
+        self.x = [u, self.x[0]];
+        self.y = [y, self.y[0]];
+        y
+    }
+}
+
 /// Six crossover filters, one per DOF.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CrossoverFilter6 {
@@ -238,14 +281,24 @@ pub struct CrossoverFilter6 {
 }
 
 impl CrossoverFilter6 {
-    pub fn new(crossover_hz: f64, dt_s: f64) -> Self {
-        let f = CrossoverFilter::new(crossover_hz, dt_s);
-        CrossoverFilter6 { channels: [f; 6] }
+    /// Translations (x, y, z) cross over at `translation_hz`, rotations at `rotation_hz`.
+    pub fn new(translation_hz: f64, rotation_hz: f64, dt_s: f64) -> Self {
+        let t = CrossoverFilter::new(translation_hz, dt_s);
+        let r = CrossoverFilter::new(rotation_hz, dt_s);
+        CrossoverFilter6 {
+            channels: [t, t, t, r, r, r],
+        }
     }
 
     #[inline]
     pub fn update(&mut self, u: &[f64; 6]) -> [CrossoverOutput; 6] {
         std::array::from_fn(|i| self.channels[i].update(u[i]))
+    }
+
+    pub fn reset(&mut self) {
+        for c in &mut self.channels {
+            c.reset();
+        }
     }
 }
 
@@ -336,9 +389,13 @@ mod tests {
 pub struct ControlFile {
     /// Control tick rate (Hz).
     pub rate_hz: f64,
-    /// Crossover of the complementary blend (Hz): below it the relative loop
-    /// governs (tracking), above it the absolute loop (isolation).
+    /// Crossover of the complementary blend for the translations (Hz): below it
+    /// the relative loop governs (tracking), above it the absolute loop (isolation).
     pub crossover_hz: f64,
+    /// Crossover for the rotations (Hz). Higher than the translations' because
+    /// the accelerometers' angular noise, integrated twice below the crossover,
+    /// would otherwise walk the platform's attitude into the gap (docs/control.md).
+    pub rotation_crossover_hz: f64,
     /// Add eq. (42)'s −F_w base-acceleration feed-forward to the relative loop.
     pub base_accel_feedforward: bool,
     /// Absolute loop, eq. (31)–(39).
@@ -347,6 +404,12 @@ pub struct ControlFile {
     pub rel: SlidingGains,
     /// Relative loop used alone when the supervisor captures the platform.
     pub capture: SlidingGains,
+    /// Relative loop on the low-passed relative motion, blended in between the
+    /// soft and the hard gap limit.
+    pub centring: SlidingGains,
+    /// Corner of the second-order low-pass on the relative pose and velocity that
+    /// the centring law acts on (Hz).
+    pub centring_filter_hz: f64,
 }
 
 impl ControlFile {
@@ -392,6 +455,19 @@ impl ControlFile {
         self.abs.validate().map_err(|e| prefix(e, "abs"))?;
         self.rel.validate().map_err(|e| prefix(e, "rel"))?;
         self.capture.validate().map_err(|e| prefix(e, "capture"))?;
+        self.centring.validate().map_err(|e| GainError {
+            key: "control.centring",
+            reason: e.reason,
+        })?;
+        if !(self.centring_filter_hz.is_finite()
+            && self.centring_filter_hz > 0.0
+            && self.centring_filter_hz < 0.1 * self.rate_hz)
+        {
+            return Err(GainError {
+                key: "control.centring_filter_hz",
+                reason: "must be > 0 and below a tenth of the rate",
+            });
+        }
         Ok(())
     }
 }

@@ -7,9 +7,10 @@
 //!
 //! * **Levitate** for the first `levitate_s`: capture law only, to centre the
 //!   platform before isolating;
-//! * **Isolate**: nominal blend; between the soft and the hard limit the capture
-//!   weight rises linearly from 0 to 1 (collision avoidance shifts authority to
-//!   the relative loop);
+//! * **Isolate**: nominal blend; between the soft and the hard limit the weight
+//!   of the relative loop's centring law rises linearly from 0 to 1 (collision
+//!   avoidance shifts authority to the relative loop, gently: the centring law
+//!   acts on the low-passed relative motion, so the base vibration is not let in);
 //! * **Capture** once the hard limit is crossed: capture law only, until the gap
 //!   use falls below `release_limit` (hysteresis);
 //! * **Safe** when the estimate has been invalid for `invalid_ticks_to_safe`

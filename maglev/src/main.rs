@@ -1,0 +1,294 @@
+//! `maglev`: run the paper's scenarios, linearise, measure transmissibility.
+//! Bad input (configuration, scenario, options, output paths) ends with a
+//! one-line error and exit code 2; a failure inside a run with exit code 1.
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand, ValueEnum};
+use maglev::commands;
+use maglev::config::{ConfigError, Loaded, Source};
+use maglev::sim::RunOptions;
+use model::DOF_NAMES;
+
+#[derive(Parser)]
+#[command(
+    name = "maglev",
+    version,
+    about = "6-DOF maglev vibration isolation: simulation and analysis"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum OnOff {
+    On,
+    Off,
+}
+
+#[derive(clap::Args, Clone)]
+struct Common {
+    /// Configuration file (default: the built-in config/paper.toml).
+    #[arg(long, value_name = "FILE")]
+    config: Option<String>,
+    /// Override a configuration or scenario key, e.g. --set control.abs.k1=200.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    sets: Vec<String>,
+    /// Seed of the sensor noise.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Control on (closed loop) or off (passive platform, cables only).
+    #[arg(long, value_enum, default_value_t = OnOff::On)]
+    control: OnOff,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run a scenario (default table2) and print the per-DOF isolation table.
+    Run {
+        /// table2, sweep, step, sine-track, table2-{2,10,20,50}hz, or a scenario file.
+        #[arg(long, default_value = "table2")]
+        scenario: String,
+        #[command(flatten)]
+        common: Common,
+        /// Write the summary JSON here.
+        #[arg(long, value_name = "F.json")]
+        summary: Option<PathBuf>,
+        /// Write PNG plots into this directory (runs the scenario a second time
+        /// with control off, for comparison).
+        #[arg(long, value_name = "DIR")]
+        plots: Option<PathBuf>,
+    },
+    /// Write the passive plant linearised about rest: M, C, K, modes.
+    Linearize {
+        #[arg(long, value_name = "FILE")]
+        config: Option<String>,
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        sets: Vec<String>,
+        /// Write the JSON here (default: standard output).
+        #[arg(long, value_name = "F.json")]
+        json: Option<PathBuf>,
+    },
+    /// Stepped-sine transmissibility: platform / base acceleration on one axis.
+    Transmissibility {
+        #[arg(long, value_enum)]
+        axis: Axis,
+        #[command(flatten)]
+        common: Common,
+        #[arg(long, default_value_t = 0.01)]
+        from: f64,
+        #[arg(long, default_value_t = 100.0)]
+        to: f64,
+        #[arg(long, default_value_t = 25)]
+        points: usize,
+        #[arg(long, value_name = "F.json")]
+        json: Option<PathBuf>,
+        #[arg(long, value_name = "F.png")]
+        plot: Option<PathBuf>,
+    },
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum Axis {
+    X,
+    Y,
+    Z,
+    Rx,
+    Ry,
+    Rz,
+}
+
+/// Print to standard output; a closed pipe (`maglev run | head`) is not an error.
+fn say(text: &str) {
+    let mut out = std::io::stdout().lock();
+    let _ = out.write_all(text.as_bytes()).and_then(|_| out.flush());
+}
+
+/// Errors that are the user's input: exit 2.
+struct Usage(String);
+
+fn usage<E: std::fmt::Display>(e: E) -> Usage {
+    Usage(e.to_string())
+}
+
+fn load(config: &Option<String>, scenario: &str, sets: &[String]) -> Result<Loaded, ConfigError> {
+    let cfg = match config {
+        Some(path) => Source::file(path)?,
+        None => Source::paper(),
+    };
+    Loaded::load(&cfg, &Source::scenario(scenario)?, sets)
+}
+
+fn write_json<T: serde::Serialize>(path: &Option<PathBuf>, value: &T) -> Result<(), Usage> {
+    let text = serde_json::to_string_pretty(value).map_err(usage)?;
+    match path {
+        Some(p) => std::fs::write(p, text + "\n")
+            .map_err(|e| Usage(format!("cannot write {}: {e}", p.display()))),
+        None => {
+            say(&(text + "\n"));
+            Ok(())
+        }
+    }
+}
+
+fn check_writable(path: &Option<PathBuf>) -> Result<(), Usage> {
+    if let Some(p) = path {
+        let dir = p
+            .parent()
+            .filter(|d| !d.as_os_str().is_empty())
+            .unwrap_or(std::path::Path::new("."));
+        if !dir.is_dir() {
+            return Err(Usage(format!(
+                "cannot write {}: directory {} does not exist",
+                p.display(),
+                dir.display()
+            )));
+        }
+    }
+    Ok(())
+}
+
+fn run(cli: Cli) -> Result<Result<(), anyhow::Error>, Usage> {
+    let command = cli.command.unwrap_or(Command::Run {
+        scenario: "table2".into(),
+        common: Common {
+            config: None,
+            sets: vec![],
+            seed: 1,
+            control: OnOff::On,
+            quiet: false,
+        },
+        summary: None,
+        plots: None,
+    });
+    match command {
+        Command::Run {
+            scenario,
+            common,
+            summary,
+            plots,
+        } => {
+            let cfg = load(&common.config, &scenario, &common.sets).map_err(usage)?;
+            check_writable(&summary)?;
+            let opts = RunOptions {
+                control_on: common.control == OnOff::On,
+                seed: common.seed,
+            };
+            let result = match commands::run_loaded(&cfg, opts, !common.quiet) {
+                Ok(r) => r,
+                Err(e) => return Ok(Err(e)),
+            };
+            say(&result.summary.table());
+            if summary.is_some() {
+                write_json(&summary, &result.summary)?;
+            }
+            if let Some(dir) = plots {
+                let off = if opts.control_on {
+                    let off_opts = RunOptions {
+                        control_on: false,
+                        ..opts
+                    };
+                    match commands::run_loaded(&cfg, off_opts, !common.quiet) {
+                        Ok(r) => Some(r),
+                        Err(e) => return Ok(Err(e)),
+                    }
+                } else {
+                    None
+                };
+                match commands::write_run_plots(&dir, &result, off.as_ref()) {
+                    Ok(files) => {
+                        for f in files {
+                            say(&format!("plot: {f}\n"));
+                        }
+                    }
+                    Err(e) => return Err(usage(format!("{e:#}"))),
+                }
+            }
+            Ok(Ok(()))
+        }
+        Command::Linearize { config, sets, json } => {
+            let cfg = load(&config, "table2", &sets).map_err(usage)?;
+            check_writable(&json)?;
+            write_json(&json, &commands::linearize_json(&cfg))?;
+            Ok(Ok(()))
+        }
+        Command::Transmissibility {
+            axis,
+            common,
+            from,
+            to,
+            points,
+            json,
+            plot,
+        } => {
+            if !(from.is_finite() && to.is_finite() && from > 0.0 && to > from) {
+                return Err(Usage(format!(
+                    "--from {from} --to {to}: need 0 < from < to"
+                )));
+            }
+            if !(1..=1000).contains(&points) {
+                return Err(Usage(format!("--points {points}: need 1–1000")));
+            }
+            let cfg = load(&common.config, "table2", &common.sets).map_err(usage)?;
+            if to > 0.25 * cfg.config.control.rate_hz {
+                return Err(Usage(format!(
+                    "--to {to}: above a quarter of the control rate"
+                )));
+            }
+            check_writable(&json)?;
+            check_writable(&plot)?;
+            let opts = RunOptions {
+                control_on: common.control == OnOff::On,
+                seed: common.seed,
+            };
+            let axis = axis as usize;
+            let freqs = commands::log_space(from, to, points);
+            let t = match commands::transmissibility(&cfg, axis, &freqs, opts, !common.quiet) {
+                Ok(t) => t,
+                Err(e) => return Ok(Err(e)),
+            };
+            let mut table = format!(
+                "transmissibility {} (control {}):\n",
+                DOF_NAMES[axis], t.control
+            );
+            table += "  freq (Hz)    ratio        dB    passive dB\n";
+            for p in &t.points {
+                table += &format!(
+                    "  {:>9.4} {:>9.3e} {:>9.2} {:>9.2}\n",
+                    p.freq_hz, p.ratio, p.db, p.passive_linear_db
+                );
+            }
+            say(&table);
+            if json.is_some() {
+                write_json(&json, &t)?;
+            }
+            if let Some(p) = plot {
+                commands::write_trans_plot(&p, &t, &cfg.params)
+                    .map_err(|e| usage(format!("{e:#}")))?;
+                say(&format!("plot: {}\n", p.display()));
+            }
+            Ok(Ok(()))
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(Ok(())) => ExitCode::SUCCESS,
+        Ok(Err(e)) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(1)
+        }
+        Err(Usage(m)) => {
+            eprintln!("error: {m}");
+            ExitCode::from(2)
+        }
+    }
+}

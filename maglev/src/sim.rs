@@ -1,0 +1,185 @@
+//! The closed loop in one process: every node of the process graph of
+//! `../shared/DESIGN.md`, wired through tick-bound mailboxes (the direct
+//! transport of `runtime`) and run in lockstep by the plant's clock.
+//!
+//! Tick k: the estimator reads sensors[k]; the supervisor and the relative loop
+//! read estimate[k]; the absolute loop reads estimate[k] and supervision[k]
+//! (for bumpless transfer, docs/control.md); the allocator reads all of them and writes
+//! coils[k]; the plant applies coils[k] during [k, k+1) and publishes
+//! sensors[k+1]. The next issue runs the same nodes as threads and processes.
+
+use allocator::{Allocator, AllocatorInput};
+use controller_abs::{AbsInput, ControllerAbs};
+use controller_rel::ControllerRel;
+use estimator::Estimator;
+use msgs::{topic, Coils, Estimate, Sensors, Supervision, Truth, Wrench};
+use plant::{Excitation, Plant, PlantSetup, Signal};
+use runtime::{DeliveryError, LockstepClock, Mailbox, Node, Tick};
+use supervisor::Supervisor;
+
+use crate::config::Loaded;
+
+/// Everything that was said on one tick.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TickRecord {
+    pub sensors: Sensors,
+    /// The true state at tick k (the plant's output of the previous step).
+    pub truth: Truth,
+    pub estimate: Estimate,
+    pub wrench_abs: Wrench,
+    pub wrench_rel: Wrench,
+    pub supervision: Supervision,
+    pub coils: Coils,
+}
+
+/// Run options that are not part of the configuration.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RunOptions {
+    pub control_on: bool,
+    pub seed: u64,
+}
+
+/// The six nodes and their mailboxes.
+pub struct ClosedLoop {
+    pub clock: LockstepClock,
+    plant: Plant,
+    estimator: Estimator,
+    controller_abs: ControllerAbs,
+    controller_rel: ControllerRel,
+    supervisor: Supervisor,
+    allocator: Allocator,
+    sensors: Mailbox<Sensors>,
+    estimate: Mailbox<Estimate>,
+    wrench_abs: Mailbox<Wrench>,
+    wrench_rel: Mailbox<Wrench>,
+    supervision: Mailbox<Supervision>,
+    coils: Mailbox<Coils>,
+    truth: Truth,
+}
+
+fn signal(components: &[plant::Component]) -> Signal {
+    Signal {
+        components: components.to_vec(),
+    }
+}
+
+impl ClosedLoop {
+    /// Build every node from a loaded configuration.
+    pub fn new(cfg: &Loaded, opts: RunOptions) -> anyhow::Result<ClosedLoop> {
+        let c = &cfg.config;
+        let s = &cfg.scenario;
+        let rate = c.control.rate_hz;
+        let b = &s.base;
+        let d = &s.disturbance;
+        let excitation = Excitation {
+            base: [
+                signal(&b.x),
+                signal(&b.y),
+                signal(&b.z),
+                signal(&b.rx),
+                signal(&b.ry),
+                signal(&b.rz),
+            ],
+            force: [signal(&d.x), signal(&d.y), signal(&d.z)],
+            ramp_s: s.ramp_s,
+        };
+        let r = s.initial_rel_pose_mm_mrad;
+        let mut plant = Plant::new(PlantSetup {
+            params: cfg.params.clone(),
+            geometry: cfg.geometry,
+            noise: c.sensor_noise.clone(),
+            rate_hz: rate,
+            substeps: c.plant.substeps,
+            excitation,
+            initial_rel_pose: r.map(|v| v * 1e-3),
+            seed: opts.seed,
+            noise_on: s.noise,
+        })?;
+        let estimator = Estimator::new(
+            &c.estimator,
+            cfg.geometry,
+            rate,
+            cfg.params.gravity_m_per_s2,
+            c.sensor_noise.psd_range_mm * 1e-3,
+        )?;
+        let controller_abs = ControllerAbs::new(cfg.params.clone(), &c.control);
+        let controller_rel = ControllerRel::new(cfg.params.clone(), &c.control);
+        let supervisor =
+            Supervisor::new(cfg.params.clone(), c.supervisor.clone(), opts.control_on)?;
+        let allocator = Allocator::new(cfg.params.clone(), &c.allocator)?;
+        let first = plant.initial_output();
+        let mut sensors = Mailbox::new(topic::SENSORS);
+        sensors.publish(first.sensors)?;
+        Ok(ClosedLoop {
+            clock: LockstepClock::new(rate, s.duration_s),
+            plant,
+            estimator,
+            controller_abs,
+            controller_rel,
+            supervisor,
+            allocator,
+            sensors,
+            estimate: Mailbox::new(topic::ESTIMATE),
+            wrench_abs: Mailbox::new(topic::WRENCH_ABS),
+            wrench_rel: Mailbox::new(topic::WRENCH_REL),
+            supervision: Mailbox::new(topic::SUPERVISION),
+            coils: Mailbox::new(topic::COILS),
+            truth: first.truth,
+        })
+    }
+
+    /// Run one tick of every node, in the order of the process graph.
+    #[inline]
+    pub fn step(&mut self, tick: Tick) -> Result<TickRecord, DeliveryError> {
+        let k = tick.index;
+        let sensors = self.sensors.take(k)?;
+        self.estimate.publish(self.estimator.step(tick, &sensors))?;
+        let estimate = self.estimate.peek(k)?;
+        self.supervision
+            .publish(self.supervisor.step(tick, &estimate))?;
+        let supervision = self.supervision.peek(k)?;
+        let abs_input = AbsInput {
+            estimate,
+            supervision,
+        };
+        self.wrench_abs
+            .publish(self.controller_abs.step(tick, &abs_input))?;
+        self.wrench_rel
+            .publish(self.controller_rel.step(tick, &estimate))?;
+        let input = AllocatorInput {
+            estimate: self.estimate.take(k)?,
+            abs: self.wrench_abs.take(k)?,
+            rel: self.wrench_rel.take(k)?,
+            supervision: self.supervision.take(k)?,
+        };
+        self.coils.publish(self.allocator.step(tick, &input))?;
+        let coils = self.coils.take(k)?;
+        let out = self.plant.step(tick, &coils);
+        let record = TickRecord {
+            sensors,
+            truth: self.truth,
+            estimate: input.estimate,
+            wrench_abs: input.abs,
+            wrench_rel: input.rel,
+            supervision: input.supervision,
+            coils,
+        };
+        self.truth = out.truth;
+        self.sensors.publish(out.sensors)?;
+        Ok(record)
+    }
+
+    /// Run every tick, handing each record to `observe`.
+    pub fn run(&mut self, mut observe: impl FnMut(&TickRecord)) -> Result<(), DeliveryError> {
+        let clock = self.clock;
+        for tick in clock.iter() {
+            let rec = self.step(tick)?;
+            observe(&rec);
+        }
+        Ok(())
+    }
+
+    pub fn plant(&self) -> &Plant {
+        &self.plant
+    }
+}

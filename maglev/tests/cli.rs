@@ -1,0 +1,182 @@
+//! The command line: contracts of DESIGN.md and one-line errors with exit code 2.
+
+use std::process::Command;
+
+fn maglev(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_maglev"))
+        .args(args)
+        .output()
+        .expect("maglev runs")
+}
+
+fn tmp(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("maglev-cli-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+#[test]
+fn bad_scenario_file_names_file_key_and_line() {
+    let d = tmp("bad");
+    let f = d.join("bad.toml");
+    std::fs::write(&f, "duration_s = 5.0\nanalysis_window_s = [0.0, 5.0]\n\n[[base.x]]\nkind = \"sine\"\namplitude = 1e-3\nfreq_hz = 0.0\n").unwrap();
+    let out = maglev(&["run", "--scenario", f.to_str().unwrap(), "--quiet"]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.lines().count(), 1, "one line: {err}");
+    assert!(
+        err.contains("bad.toml:7") && err.contains("base.x[0].freq_hz"),
+        "{err}"
+    );
+
+    std::fs::write(
+        &f,
+        "duration_s = 5.0\nanalysis_window_s = [0.0, 5.0]\n[control.abs]\nk1 = \"fast\"\n",
+    )
+    .unwrap();
+    let out = maglev(&["run", "--scenario", f.to_str().unwrap(), "--quiet"]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("bad.toml:4") && err.contains("control.abs.k1"),
+        "{err}"
+    );
+
+    let out = maglev(&["run", "--scenario", "nonexistent-scenario", "--quiet"]);
+    assert_eq!(out.status.code(), Some(2));
+    let out = maglev(&["run", "--seed", "many"]);
+    assert_eq!(out.status.code(), Some(2));
+    let out = maglev(&[
+        "transmissibility",
+        "--axis",
+        "x",
+        "--from",
+        "10",
+        "--to",
+        "1",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let out = maglev(&["run", "--summary", "/nonexistent-dir/s.json", "--quiet"]);
+    assert_eq!(out.status.code(), Some(2));
+}
+
+#[test]
+fn run_writes_the_summary_contract_and_is_reproducible() {
+    let d = tmp("run");
+    let s1 = d.join("s1.json");
+    let s2 = d.join("s2.json");
+    for s in [&s1, &s2] {
+        let out = maglev(&[
+            "run",
+            "--scenario",
+            "table2",
+            "--set",
+            "duration_s=6",
+            "--set",
+            "analysis_window_s=[3.0, 6.0]",
+            "--summary",
+            s.to_str().unwrap(),
+            "--quiet",
+        ]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    let a: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&s1).unwrap()).unwrap();
+    let mut b: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&s2).unwrap()).unwrap();
+    for key in [
+        "scenario",
+        "rate_hz",
+        "duration_s",
+        "transport",
+        "control",
+        "isolation",
+        "max_gap_fraction",
+        "collisions",
+        "deadline_misses",
+        "wall_s",
+        "real_time_factor",
+    ] {
+        assert!(a.get(key).is_some(), "summary lacks {key}");
+    }
+    for dof in ["x", "y", "z", "rx", "ry", "rz"] {
+        for k in ["disturbance_pp", "platform_pp", "ratio"] {
+            assert!(a["isolation"][dof][k].is_number(), "isolation.{dof}.{k}");
+        }
+    }
+    assert_eq!(a["transport"], "in-process");
+    // Identical apart from the wall-clock figures.
+    for k in ["wall_s", "real_time_factor"] {
+        b[k] = a[k].clone();
+    }
+    assert_eq!(a, b);
+}
+
+#[test]
+fn linearize_writes_m_c_k_and_finite_modes() {
+    let d = tmp("lin");
+    let f = d.join("lin.json");
+    let out = maglev(&["linearize", "--json", f.to_str().unwrap()]);
+    assert!(out.status.success());
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&f).unwrap()).unwrap();
+    for k in ["M", "C", "K"] {
+        assert_eq!(v[k].as_array().unwrap().len(), 6);
+    }
+    let fr: Vec<f64> = v["natural_frequencies_hz"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    assert_eq!(fr.len(), 6);
+    assert!(fr.windows(2).all(|w| w[0] <= w[1]), "ascending");
+    assert_eq!(
+        fr[0], 0.0,
+        "the free rotation about the line through both cables"
+    );
+    assert!(v["damping_ratios"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .all(|z| z.as_f64().is_some_and(f64::is_finite)));
+}
+
+#[test]
+fn run_plots_are_written() {
+    let d = tmp("plots");
+    let out = maglev(&[
+        "run",
+        "--set",
+        "duration_s=3",
+        "--set",
+        "analysis_window_s=[1.0, 3.0]",
+        "--plots",
+        d.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for f in [
+        "displacement",
+        "velocity",
+        "acceleration",
+        "relative",
+        "spectrum",
+    ] {
+        let p = d.join(format!("table2-{f}.png"));
+        assert!(
+            std::fs::metadata(&p)
+                .map(|m| m.len() > 10_000)
+                .unwrap_or(false),
+            "{}",
+            p.display()
+        );
+    }
+}
