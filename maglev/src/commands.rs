@@ -356,21 +356,33 @@ pub struct TransPoint {
 pub struct TransJson {
     pub axis: String,
     pub control: String,
+    /// Sensor noise and bias were on during the measurement.
+    pub noise: bool,
     pub points: Vec<TransPoint>,
 }
 
-/// Settling and measuring time of a stepped-sine point (s).
-fn point_durations(freq_hz: f64, control_on: bool) -> (f64, f64) {
+/// Settling and measuring time of a stepped-sine point (s). With control on
+/// the blend's slow poles sit at the crossover: settle 10/ω_c first. Below 1 Hz
+/// the platform's own low-frequency walk (accelerometer noise, docs/control.md)
+/// is in the same band as the excitation, so measure over ten cycles: the Hann
+/// window's leakage then keeps the walk out of the excitation's bin.
+fn point_durations(freq_hz: f64, control_on: bool, crossover_hz: f64) -> (f64, f64) {
     let period = 1.0 / freq_hz;
-    let (settle_cycles, measure_cycles): (f64, f64) = if freq_hz < 0.05 {
+    let min_settle = if control_on {
+        10.0 / (2.0 * std::f64::consts::PI * crossover_hz)
+    } else {
+        8.0
+    };
+    let (settle_cycles, measure_cycles) = if freq_hz < 0.05 {
         (2.0, 2.0)
+    } else if freq_hz < 1.0 {
+        (3.0, 10.0)
     } else {
         (3.0, 4.0)
     };
-    let min_settle = if control_on { 20.0 } else { 8.0 };
-    let settle = (settle_cycles * period).max(min_settle);
+    let settle: f64 = (settle_cycles * period).max(min_settle);
     // Measure over a whole number of cycles, at least 4 s.
-    let cycles = measure_cycles.max((4.0 / period).ceil());
+    let cycles: f64 = f64::max(measure_cycles, (4.0 / period).ceil());
     (settle, cycles * period)
 }
 
@@ -427,14 +439,21 @@ pub fn log_space(from: f64, to: f64, n: usize) -> Vec<f64> {
         .collect()
 }
 
-/// Measure one point on the nonlinear closed loop.
+/// Measure one point on the nonlinear closed loop. `noise`: sensor noise and
+/// bias on. A transfer function is measured without them by default: at the
+/// low end the platform's accelerometer-noise walk (≈ 2 mm rms at a 0.01 Hz
+/// crossover, docs/control.md) is larger than the transmitted motion and can
+/// bring in the supervisor's centring law, so a noisy stepped sine measures
+/// the walk, not the transfer.
 pub fn transmissibility_point(
     base: &Loaded,
     axis: usize,
     freq_hz: f64,
     opts: RunOptions,
+    noise: bool,
 ) -> anyhow::Result<f64> {
-    let (settle, measure) = point_durations(freq_hz, opts.control_on);
+    let (settle, measure) =
+        point_durations(freq_hz, opts.control_on, base.config.control.crossover_hz);
     let mut cfg = base.clone();
     let sine = Component::Sine {
         amplitude: Some(excitation_amplitude(freq_hz)),
@@ -458,6 +477,7 @@ pub fn transmissibility_point(
     cfg.scenario.ramp_s = 0.5 * settle;
     cfg.scenario.analysis_window_s = [settle, settle + measure];
     cfg.scenario.initial_rel_pose_mm_mrad = [0.0; 6];
+    cfg.scenario.noise = noise;
     let mut sim = ClosedLoop::new(&cfg, opts)?;
     let dt = 1.0 / cfg.config.control.rate_hz;
     let mut lock = LockIn {
@@ -485,6 +505,7 @@ pub fn transmissibility(
     axis: usize,
     freqs: &[f64],
     opts: RunOptions,
+    noise: bool,
     show_progress: bool,
 ) -> anyhow::Result<TransJson> {
     let lin = linearize(&base.params);
@@ -507,7 +528,7 @@ pub fn transmissibility(
                 if i >= freqs.len() {
                     break;
                 }
-                let r = transmissibility_point(base, axis, freqs[i], opts);
+                let r = transmissibility_point(base, axis, freqs[i], opts, noise);
                 if let Ok(mut slot) = results[i].lock() {
                     *slot = Some(r);
                 }
@@ -535,6 +556,7 @@ pub fn transmissibility(
     Ok(TransJson {
         axis: DOF_NAMES[axis].to_string(),
         control: if opts.control_on { "on" } else { "off" }.into(),
+        noise,
         points,
     })
 }

@@ -91,6 +91,10 @@ enum Command {
         json: Option<PathBuf>,
         #[arg(long, value_name = "F.png")]
         plot: Option<PathBuf>,
+        /// Keep sensor noise and bias on during the measurement (default off:
+        /// a transfer function; see docs/control.md for what noise does).
+        #[arg(long)]
+        noise: bool,
     },
 }
 
@@ -226,8 +230,13 @@ fn run(cli: Cli) -> Result<Result<(), anyhow::Error>, Usage> {
             points,
             json,
             plot,
+            noise,
         } => {
-            if !(from.is_finite() && to.is_finite() && from > 0.0 && to > from) {
+            if !(from.is_finite()
+                && to.is_finite()
+                && from > 0.0
+                && (to > from || (to == from && points == 1)))
+            {
                 return Err(Usage(format!(
                     "--from {from} --to {to}: need 0 < from < to"
                 )));
@@ -249,7 +258,8 @@ fn run(cli: Cli) -> Result<Result<(), anyhow::Error>, Usage> {
             };
             let axis = axis as usize;
             let freqs = commands::log_space(from, to, points);
-            let t = match commands::transmissibility(&cfg, axis, &freqs, opts, !common.quiet) {
+            let t = match commands::transmissibility(&cfg, axis, &freqs, opts, noise, !common.quiet)
+            {
                 Ok(t) => t,
                 Err(e) => return Ok(Err(e)),
             };

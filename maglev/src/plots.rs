@@ -274,15 +274,19 @@ const PALETTE: [RGBColor; 10] = [
 ];
 
 fn draw_panel(area: &Area, spec: &PanelSpec) -> Result<()> {
-    let prepared: Vec<Vec<Vec<(f64, f64)>>> = spec
+    let prepared: Vec<Prepared> = spec
         .lines
         .iter()
         .map(|l| prepare(l, spec.x_scale, spec.y_scale))
         .collect();
 
-    let all_points = || prepared.iter().flatten().flatten();
-    let x_data = min_max(all_points().map(|p| p.0));
-    let y_data = min_max(all_points().map(|p| p.1));
+    let merge = |a: Option<(f64, f64)>, b: Option<(f64, f64)>| match (a, b) {
+        (Some((lo, hi)), Some(_)) => Some(widen(Some(widen(b, lo)), hi)),
+        (a, None) => a,
+        (None, b) => b,
+    };
+    let x_data = prepared.iter().fold(None, |acc, p| merge(acc, p.x_range));
+    let y_data = prepared.iter().fold(None, |acc, p| merge(acc, p.y_range));
 
     let (x0, x1) = match spec.x_scale {
         Scale::Linear => linear_range(x_data, 0.0),
@@ -357,7 +361,7 @@ impl Sizes {
 fn draw_chart<X, Y>(
     area: &Area,
     spec: &PanelSpec,
-    prepared: &[Vec<Vec<(f64, f64)>>],
+    prepared: &[Prepared],
     x_coord: X,
     y_coord: Y,
 ) -> Result<()>
@@ -448,7 +452,8 @@ where
     }
 
     let mut any_label = false;
-    for (idx, (line, runs)) in spec.lines.iter().zip(prepared).enumerate() {
+    for (idx, (line, prep)) in spec.lines.iter().zip(prepared).enumerate() {
+        let runs = &prep.runs;
         let color = PALETTE[idx % PALETTE.len()];
         let style = color.stroke_width(sz.stroke_px);
         let marker_px = sz.stroke_px + 2;
@@ -500,11 +505,7 @@ where
 
 /// Corner of the plot with the fewest data points, so the legend box hides
 /// as little data as possible (a cheap version of matplotlib's "best").
-fn quietest_corner<X, Y>(
-    prepared: &[Vec<Vec<(f64, f64)>>],
-    x_coord: &X,
-    y_coord: &Y,
-) -> SeriesLabelPosition
+fn quietest_corner<X, Y>(prepared: &[Prepared], x_coord: &X, y_coord: &Y) -> SeriesLabelPosition
 where
     X: Ranged<ValueType = f64>,
     Y: Ranged<ValueType = f64>,
@@ -512,7 +513,7 @@ where
     const FULL: i32 = 1000;
     // Pixel-like mapping on a 0..FULL square; y grows upwards here.
     let mut counts = [0usize; 4]; // upper right, upper left, lower right, lower left
-    for &(x, y) in prepared.iter().flatten().flatten() {
+    for &(x, y) in prepared.iter().flat_map(|p| p.runs.iter().flatten()) {
         let u = x_coord.map(&x, (0, FULL));
         let v = y_coord.map(&y, (0, FULL));
         let right = u > FULL * 55 / 100;
@@ -551,6 +552,8 @@ const LINEAR_LIMIT: f64 = 1e300;
 /// Log axes must stay strictly positive and finite for the same reason.
 const LOG_MIN: f64 = 1e-300;
 const LOG_MAX: f64 = 1e300;
+/// Widest log axis, in decades; see `log_range`.
+const MAX_LOG_DECADES: f64 = 300.0;
 /// Dynamic range kept on a log y axis, as a fraction of the largest value.
 const LOG_Y_FLOOR: f64 = 1e-10;
 /// Above this many drawable points per line, min/max decimation kicks in.
@@ -559,7 +562,15 @@ const MAX_DRAWN_POINTS: usize = 4000;
 /// Drawable points of one line, split into runs wherever a sample cannot be
 /// drawn (non-finite, or <= 0 on a log axis) so gaps show as gaps instead of
 /// a straight line bridging them.
-fn prepare(line: &Line, x_scale: Scale, y_scale: Scale) -> Vec<Vec<(f64, f64)>> {
+struct Prepared {
+    runs: Vec<Vec<(f64, f64)>>,
+    /// Extremes of all drawable samples, taken before decimation so the axes
+    /// cover the data exactly.
+    x_range: Option<(f64, f64)>,
+    y_range: Option<(f64, f64)>,
+}
+
+fn prepare(line: &Line, x_scale: Scale, y_scale: Scale) -> Prepared {
     let fit = |v: f64, scale: Scale| -> Option<f64> {
         if !v.is_finite() {
             return None;
@@ -570,63 +581,106 @@ fn prepare(line: &Line, x_scale: Scale, y_scale: Scale) -> Vec<Vec<(f64, f64)>> 
             Scale::Log => None,
         }
     };
+    let points = || {
+        line.x
+            .iter()
+            .zip(line.y.iter())
+            .map(|(&x, &y)| fit(x, x_scale).zip(fit(y, y_scale)))
+    };
 
-    let mut runs: Vec<Vec<(f64, f64)>> = Vec::new();
+    // Counting first lets the decimation run in the same pass that splits
+    // runs, so a long line is never copied in full (6e6 samples = 96 MB).
+    let total = points().flatten().count();
+    // Each bucket contributes at most two points, so this lands at or below
+    // the cap (plus one partial bucket per gap).
+    let bucket = if total > MAX_DRAWN_POINTS {
+        total.div_ceil(MAX_DRAWN_POINTS / 2)
+    } else {
+        1
+    };
+
+    let mut out = Prepared {
+        runs: Vec::new(),
+        x_range: None,
+        y_range: None,
+    };
     let mut current = Vec::new();
-    let mut total = 0usize;
-    for (&x, &y) in line.x.iter().zip(line.y.iter()) {
-        match (fit(x, x_scale), fit(y, y_scale)) {
-            (Some(x), Some(y)) => {
-                current.push((x, y));
-                total += 1;
+    let mut acc = MinMaxBucket::default();
+    for p in points() {
+        match p {
+            Some(p) => {
+                out.x_range = Some(widen(out.x_range, p.0));
+                out.y_range = Some(widen(out.y_range, p.1));
+                acc.push(p);
+                if acc.count == bucket {
+                    acc.flush_into(&mut current);
+                }
             }
-            _ => {
+            None => {
+                acc.flush_into(&mut current);
                 if !current.is_empty() {
-                    runs.push(std::mem::take(&mut current));
+                    out.runs.push(std::mem::take(&mut current));
                 }
             }
         }
     }
+    acc.flush_into(&mut current);
     if !current.is_empty() {
-        runs.push(current);
-    }
-
-    if total > MAX_DRAWN_POINTS {
-        // Each bucket contributes two points, so this lands at or below the cap.
-        let bucket = total.div_ceil(MAX_DRAWN_POINTS / 2);
-        runs = runs.iter().map(|r| decimate(r, bucket)).collect();
-    }
-    runs
-}
-
-/// Keeps the min and max sample of every `bucket` consecutive samples, in
-/// their original order, so peaks and spikes survive decimation.
-fn decimate(run: &[(f64, f64)], bucket: usize) -> Vec<(f64, f64)> {
-    let mut out = Vec::with_capacity(run.len() / bucket.max(1) * 2 + 2);
-    for chunk in run.chunks(bucket.max(1)) {
-        let (mut i_min, mut i_max) = (0, 0);
-        for (i, p) in chunk.iter().enumerate() {
-            if p.1 < chunk[i_min].1 {
-                i_min = i;
-            }
-            if p.1 > chunk[i_max].1 {
-                i_max = i;
-            }
-        }
-        let (a, b) = (i_min.min(i_max), i_min.max(i_max));
-        out.push(chunk[a]);
-        if b != a {
-            out.push(chunk[b]);
-        }
+        out.runs.push(current);
     }
     out
 }
 
-fn min_max(values: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
-    values.fold(None, |acc, v| match acc {
-        None => Some((v, v)),
-        Some((lo, hi)) => Some((lo.min(v), hi.max(v))),
-    })
+fn widen(range: Option<(f64, f64)>, v: f64) -> (f64, f64) {
+    match range {
+        None => (v, v),
+        Some((lo, hi)) => (lo.min(v), hi.max(v)),
+    }
+}
+
+/// Min/max decimation: of each bucket of consecutive samples only the lowest
+/// and highest (in their original order) are kept, so peaks and spikes
+/// survive where plain subsampling would drop them.
+#[derive(Default)]
+struct MinMaxBucket {
+    count: usize,
+    /// (sample index within the bucket, point)
+    min: Option<(usize, (f64, f64))>,
+    max: Option<(usize, (f64, f64))>,
+}
+
+impl MinMaxBucket {
+    fn push(&mut self, p: (f64, f64)) {
+        let i = self.count;
+        self.count += 1;
+        // Written as matches (not `Option::is_none_or`) to stay within the
+        // workspace's rust-version 1.80.
+        let new_min = match self.min {
+            None => true,
+            Some((_, m)) => p.1 < m.1,
+        };
+        if new_min {
+            self.min = Some((i, p));
+        }
+        let new_max = match self.max {
+            None => true,
+            Some((_, m)) => p.1 > m.1,
+        };
+        if new_max {
+            self.max = Some((i, p));
+        }
+    }
+
+    fn flush_into(&mut self, out: &mut Vec<(f64, f64)>) {
+        if let (Some(lo), Some(hi)) = (self.min, self.max) {
+            let (first, second) = if lo.0 <= hi.0 { (lo, hi) } else { (hi, lo) };
+            out.push(first.1);
+            if second.0 != first.0 {
+                out.push(second.1);
+            }
+        }
+        *self = MinMaxBucket::default();
+    }
 }
 
 /// Axis range for a linear axis, padded by `pad_frac` of the span. Constant
@@ -682,6 +736,9 @@ fn log_range(data: Option<(f64, f64)>, pad: bool) -> (f64, f64) {
     // can land just outside the range.
     a = (a - EPS).clamp(lo_min, lo_max - 1.0);
     b = (b + EPS).clamp(a + 1.0, lo_max);
+    // plotters' log tick search loops over hi / lo, which must stay finite
+    // (an infinite ratio never terminates); keep the upper decades.
+    a = a.max(b - MAX_LOG_DECADES);
     (10f64.powf(a), 10f64.powf(b))
 }
 
@@ -727,7 +784,7 @@ impl TickFormat {
             f.zero_eps = step * 1e-6;
             // The small epsilon keeps exact powers of ten (log10 = 1.0000001)
             // from asking for one decimal too many.
-            if mag >= 1e5 || mag < 1e-3 {
+            if !(1e-3..1e5).contains(&mag) {
                 f.sci = true;
                 f.decimals = ((mag / step).log10() - 1e-6).ceil().clamp(0.0, 10.0) as usize;
             } else {
@@ -758,7 +815,7 @@ impl TickFormat {
 /// Log ticks are 1..9 times a power of ten; print them compactly ("0.01",
 /// "200", "1e6") with the float noise of `10^k` arithmetic rounded away.
 fn format_log_tick(v: f64) -> String {
-    if !(v > 0.0) || !v.is_finite() {
+    if !v.is_finite() || v <= 0.0 {
         return String::new();
     }
     let mut exp = v.log10().floor();
@@ -925,6 +982,9 @@ mod tests {
         let constant = [2.5; 10];
         let zeros = [0.0; 10];
         let huge = [1e308, -1e308, f64::MAX, f64::INFINITY, 5e-324];
+        // Spans more decades than f64 can take as a ratio (used to hang
+        // plotters' log tick search).
+        let wide = [1e-200, 1.0, 1e300];
         let mut gappy: Vec<f64> = idx.iter().map(|v| v.sin()).collect();
         gappy[3] = f64::NAN;
         gappy[7] = f64::NEG_INFINITY;
@@ -991,6 +1051,11 @@ mod tests {
                         x: &idx[..5],
                         y: &huge,
                     },
+                    Line {
+                        label: "wide",
+                        x: &wide,
+                        y: &wide,
+                    },
                 ],
             },
             Panel {
@@ -1044,7 +1109,9 @@ mod tests {
             Scale::Linear,
             Scale::Linear,
         );
-        let pts: Vec<_> = runs.into_iter().flatten().collect();
+        assert_eq!(runs.x_range, Some((0.0, f64::from(n - 1))));
+        assert_eq!(runs.y_range, Some((-3.0, 7.0)));
+        let pts: Vec<_> = runs.runs.into_iter().flatten().collect();
         assert!(pts.len() <= MAX_DRAWN_POINTS, "{} points", pts.len());
         assert!(pts.iter().any(|p| p.1 == 7.0));
         assert!(pts.iter().any(|p| p.1 == -3.0));

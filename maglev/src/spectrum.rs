@@ -18,8 +18,8 @@ use rustfft::{num_complex::Complex, FftPlanner};
 /// FFT would.
 pub fn amplitude_spectrum(signal: &[f64], dt_s: f64) -> (Vec<f64>, Vec<f64>) {
     let n = signal.len();
-    // `!(dt_s > 0.0)` also rejects NaN.
-    if n == 0 || !(dt_s > 0.0) || !dt_s.is_finite() {
+    // NaN is not finite, so this also rejects a NaN step.
+    if n == 0 || !dt_s.is_finite() || dt_s <= 0.0 {
         return (Vec::new(), Vec::new());
     }
 
@@ -71,11 +71,7 @@ pub fn amplitude_spectrum(signal: &[f64], dt_s: f64) -> (Vec<f64>, Vec<f64>) {
         .take(n_bins)
         .enumerate()
         .map(|(k, c)| {
-            let fold = if k == 0 || (n % 2 == 0 && k == n / 2) {
-                1.0
-            } else {
-                2.0
-            };
+            let fold = if k == 0 || 2 * k == n { 1.0 } else { 2.0 };
             fold * c.norm() / window_sum * scale
         })
         .collect();

@@ -76,7 +76,7 @@ fn control_off_isolates_less() {
 /// `maglev linearize`'s M, C, K within 1 %, on x, y and z.
 #[test]
 fn passive_transmissibility_matches_the_linear_model() {
-    let cfg = load("table2", &["noise=false"]);
+    let cfg = load("table2", &[]);
     let lin = linearize(&cfg.params);
     let off = RunOptions {
         control_on: false,
@@ -84,7 +84,7 @@ fn passive_transmissibility_matches_the_linear_model() {
     };
     for axis in 0..3 {
         let freqs = [0.2, 0.97, 3.0, 20.0, 100.0];
-        let t = transmissibility(&cfg, axis, &freqs, off, false).unwrap();
+        let t = transmissibility(&cfg, axis, &freqs, off, false, false).unwrap();
         for p in &t.points {
             let expect = lin.base_transmissibility(axis, p.freq_hz)[axis].norm();
             assert!(
@@ -100,14 +100,15 @@ fn passive_transmissibility_matches_the_linear_model() {
 }
 
 /// With control on: ≤ −20 dB from 0.1 to 100 Hz, and below the passive curve
-/// from 0.05 Hz up (a coarse grid here; `maglev transmissibility` gives the fine one).
+/// from 0.05 Hz up (a coarse grid here; `maglev transmissibility` gives the fine
+/// one). Measured as a transfer function, sensor noise off (docs/control.md).
 #[test]
 fn controlled_transmissibility_is_below_minus_20_db_and_the_passive_curve() {
     let cfg = load("table2", &[]);
     let lin = linearize(&cfg.params);
     for axis in 0..3 {
         for f in [0.05, 0.1, 1.0, 10.0, 100.0] {
-            let r = transmissibility_point(&cfg, axis, f, ON).unwrap();
+            let r = transmissibility_point(&cfg, axis, f, ON, false).unwrap();
             let db = 20.0 * r.log10();
             let passive = lin.base_transmissibility(axis, f)[axis].norm();
             assert!(

@@ -16,6 +16,17 @@ pub fn unit_force_body(p: &Params, a: usize, theta_rel_rad: DVec3) -> DVec3 {
     act.direction() * actuator_attitude_factor(act.axis, theta_rel_rad)
 }
 
+/// The three cos factors of eq. (3)–(5), one per pushing axis, computed once
+/// for all eight actuators.
+#[inline]
+fn cos_factors(theta_rel_rad: DVec3) -> [f64; 3] {
+    [
+        actuator_attitude_factor(0, theta_rel_rad),
+        actuator_attitude_factor(1, theta_rel_rad),
+        actuator_attitude_factor(2, theta_rel_rad),
+    ]
+}
+
 /// The effectiveness matrix of eq. (19)–(20):
 /// rows 0–2: `C·[C_1 … C_8]·U` (force in the inertial frame, N per N of f_0),
 /// rows 3–5: `C·[R_1C_1 … R_8C_8]·U` (moment about the centre of mass, inertial frame).
@@ -23,8 +34,10 @@ pub fn unit_force_body(p: &Params, a: usize, theta_rel_rad: DVec3) -> DVec3 {
 /// the base that the cos factors of C_a use.
 pub fn effectiveness(p: &Params, c: DMat3, theta_rel_rad: DVec3) -> Mat6x8 {
     let mut b = Mat6x8::zeros();
+    let cos = cos_factors(theta_rel_rad);
     for a in 0..N_COILS {
-        let u = unit_force_body(p, a, theta_rel_rad);
+        let act = &p.actuators[a];
+        let u = act.direction() * cos[act.axis];
         let f = c * u;
         let m = c * p.actuators[a].lever_from_com_m.cross(u);
         for i in 0..3 {
@@ -41,8 +54,10 @@ pub fn effectiveness(p: &Params, c: DMat3, theta_rel_rad: DVec3) -> Mat6x8 {
 pub fn body_wrench(p: &Params, f0_n: &[f64; N_COILS], theta_rel_rad: DVec3) -> (DVec3, DVec3) {
     let mut force = DVec3::ZERO;
     let mut moment = DVec3::ZERO;
+    let cos = cos_factors(theta_rel_rad);
     for (a, f) in f0_n.iter().enumerate() {
-        let u = unit_force_body(p, a, theta_rel_rad) * *f;
+        let act = &p.actuators[a];
+        let u = act.direction() * (cos[act.axis] * *f);
         force += u;
         moment += p.actuators[a].lever_from_com_m.cross(u);
     }

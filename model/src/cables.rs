@@ -76,9 +76,9 @@ pub fn cable_load(
         // Eq. (25): torsion about the relative angles. The spring part is applied
         // as the generalised force of the potential ½ θᵀK_rθ, τ = −E⁻ᵀ K_r θ, so
         // that it is exactly conservative; to first order it is eq. (25)'s −K_r θ.
-        let e = crate::kinematics::rate_matrix_body(theta_rel_rad);
         let k_theta = cable.torsion_stiffness_n_m_per_rad * theta_rel_rad;
         if k_theta != DVec3::ZERO {
+            let e = crate::kinematics::rate_matrix_body(theta_rel_rad);
             moment_body -= e.transpose().inverse() * k_theta;
         }
         moment_body -= cable.torsion_damping_n_m_s_per_rad * omega_rel_body;

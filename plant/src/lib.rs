@@ -77,6 +77,16 @@ pub struct PlantOutput {
     pub truth: Truth,
 }
 
+/// What surrounds the platform at one instant.
+#[derive(Debug, Clone, Copy)]
+struct Surroundings {
+    base: BaseMotion,
+    /// Base attitude matrix C_b.
+    c_base: DMat3,
+    /// Direct disturbance f_d (N, platform frame).
+    force_n: DVec3,
+}
+
 #[derive(Debug, Clone, Copy, Default)]
 struct Deriv {
     pos: DVec3,
@@ -164,7 +174,8 @@ impl Plant {
 
     /// The outputs of tick 0, before any coil command.
     pub fn initial_output(&mut self) -> PlantOutput {
-        self.sample(0)
+        let env = self.surroundings(0.0);
+        self.sample(0, &env)
     }
 
     /// Base pose, rates and accelerations at `t` (s), inertial frame.
@@ -198,14 +209,32 @@ impl Plant {
         }
     }
 
-    /// Right-hand side of the equations of motion at time `t` with coil currents
-    /// `current_a`. Also returns the base motion it used.
+    /// The base motion, its attitude matrix and the direct force at `t` (s):
+    /// everything outside the platform, evaluated once per stage time.
     #[inline]
-    fn deriv(&self, t: f64, s: &PlatformState, current_a: &[f64; N_COILS]) -> (Deriv, BaseMotion) {
-        let p = &self.params;
+    fn surroundings(&self, t: f64) -> Surroundings {
         let base = self.base_motion(t);
+        let ramp = self.excitation.ramp_s;
+        let f = &self.excitation.force;
+        Surroundings {
+            c_base: attitude_matrix(base.theta_rad),
+            base,
+            force_n: DVec3::new(
+                f[0].eval(t, ramp).x,
+                f[1].eval(t, ramp).x,
+                f[2].eval(t, ramp).x,
+            ),
+        }
+    }
+
+    /// Right-hand side of the equations of motion in surroundings `env` with
+    /// coil currents `current_a`.
+    #[inline]
+    fn deriv(&self, env: &Surroundings, s: &PlatformState, current_a: &[f64; N_COILS]) -> Deriv {
+        let p = &self.params;
+        let base = &env.base;
         let c = attitude_matrix(s.theta_rad);
-        let c_b = attitude_matrix(base.theta_rad);
+        let c_b = env.c_base;
         let c_rel = c_b.transpose() * c;
         let theta_rel = euler_from_matrix(c_rel);
         let omega_rel_body = s.omega_body_radps - c.transpose() * base.omega_radps;
@@ -223,18 +252,13 @@ impl Plant {
             s.pos_m,
             s.vel_mps,
             s.omega_body_radps,
-            &base,
+            base,
             c_b,
             theta_rel,
             omega_rel_body,
         );
         // Eq. (26)–(27): direct disturbance f_d at r_d.
-        let ramp = self.excitation.ramp_s;
-        let fd = DVec3::new(
-            self.excitation.force[0].eval(t, ramp).x,
-            self.excitation.force[1].eval(t, ramp).x,
-            self.excitation.force[2].eval(t, ramp).x,
-        );
+        let fd = env.force_n;
         let m_d = (p.disturbance_point_m - p.com_offset_m).cross(fd);
         let loads = Loads {
             force_inertial_n: c * (f_act_body + fd)
@@ -243,15 +267,12 @@ impl Plant {
             moment_body_n_m: m_act_body + cab.moment_body_n_m + m_d,
         };
         let (acc, omega_dot) = rigid_body_accelerations(p, c, s.omega_body_radps, &loads);
-        (
-            Deriv {
-                pos: s.vel_mps,
-                theta: euler_rates_from_body_rate(s.theta_rad, s.omega_body_radps),
-                vel: acc,
-                omega: omega_dot,
-            },
-            base,
-        )
+        Deriv {
+            pos: s.vel_mps,
+            theta: euler_rates_from_body_rate(s.theta_rad, s.omega_body_radps),
+            vel: acc,
+            omega: omega_dot,
+        }
     }
 
     #[inline]
@@ -272,8 +293,9 @@ impl Plant {
         std::array::from_fn(|a| ic[a] + (i0[a] - ic[a]) * decay)
     }
 
-    /// Integrate over one tick starting at `t0` with commanded currents `cmd_a`.
-    fn integrate_tick(&mut self, t0: f64, cmd_a: &[f64; N_COILS]) {
+    /// Integrate over one tick from `t0` to `t_end` with commanded currents
+    /// `cmd_a`; returns the surroundings at `t_end` for the sampling.
+    fn integrate_tick(&mut self, t0: f64, t_end: f64, cmd_a: &[f64; N_COILS]) -> Surroundings {
         let lim = self.params.current_limit_a;
         let ic: [f64; N_COILS] = std::array::from_fn(|a| {
             let c = cmd_a[a];
@@ -287,16 +309,26 @@ impl Plant {
         let i0 = self.current_a;
         let h = self.dt_s / self.substeps as f64;
         let mut s = self.state;
+        // The end of one sub-step is the start of the next: evaluate the
+        // surroundings once per stage time (2n + 1 per tick, not 4n).
+        let mut env_start = self.surroundings(t0);
         for j in 0..self.substeps {
             let u0 = j as f64 * h;
             let t = t0 + u0;
             let ia = self.currents_at(&i0, &ic, u0);
             let im = self.currents_at(&i0, &ic, u0 + 0.5 * h);
             let ib = self.currents_at(&i0, &ic, u0 + h);
-            let (k1, _) = self.deriv(t, &s, &ia);
-            let (k2, _) = self.deriv(t + 0.5 * h, &Self::advance(&s, &k1, 0.5 * h), &im);
-            let (k3, _) = self.deriv(t + 0.5 * h, &Self::advance(&s, &k2, 0.5 * h), &im);
-            let (k4, _) = self.deriv(t + h, &Self::advance(&s, &k3, h), &ib);
+            let env_mid = self.surroundings(t + 0.5 * h);
+            let env_end = if j + 1 == self.substeps {
+                self.surroundings(t_end)
+            } else {
+                self.surroundings(t + h)
+            };
+            let k1 = self.deriv(&env_start, &s, &ia);
+            let k2 = self.deriv(&env_mid, &Self::advance(&s, &k1, 0.5 * h), &im);
+            let k3 = self.deriv(&env_mid, &Self::advance(&s, &k2, 0.5 * h), &im);
+            let k4 = self.deriv(&env_end, &Self::advance(&s, &k3, h), &ib);
+            env_start = env_end;
             let w = h / 6.0;
             s = PlatformState {
                 pos_m: s.pos_m + (k1.pos + (k2.pos + k3.pos) * 2.0 + k4.pos) * w,
@@ -308,16 +340,18 @@ impl Plant {
         }
         self.state = s;
         self.current_a = self.currents_at(&i0, &ic, self.dt_s);
+        env_start
     }
 
-    /// Sensors and truth of tick `k` at the current state.
-    fn sample(&mut self, k: u64) -> PlantOutput {
-        let t = k as f64 * self.dt_s;
+    /// Sensors and truth of tick `k` at the current state, in surroundings `env`
+    /// (those of time k·dt).
+    fn sample(&mut self, k: u64, env: &Surroundings) -> PlantOutput {
         let s = self.state;
         let currents = self.current_a;
-        let (d, base) = self.deriv(t, &s, &currents);
+        let d = self.deriv(env, &s, &currents);
+        let base = env.base;
         let c = attitude_matrix(s.theta_rad);
-        let c_b = attitude_matrix(base.theta_rad);
+        let c_b = env.c_base;
         let c_rel = c_b.transpose() * c;
         let theta_rel = euler_from_matrix(c_rel);
         let r_rel = c_b.transpose() * (s.pos_m - base.pos_m);
@@ -394,8 +428,9 @@ impl Node for Plant {
 
     /// Apply `coils[k]` during [k, k+1); return the outputs of tick k+1.
     fn step(&mut self, tick: Tick, coils: &Coils) -> PlantOutput {
-        self.integrate_tick(tick.t_s(), &coils.current_cmd_a);
-        self.sample(tick.index + 1)
+        let next = tick.next();
+        let env = self.integrate_tick(tick.t_s(), next.t_s(), &coils.current_cmd_a);
+        self.sample(next.index, &env)
     }
 }
 

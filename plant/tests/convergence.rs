@@ -95,9 +95,9 @@ fn rk4_sub_steps_converge_at_fourth_order() {
         );
         errors.push(ep);
     }
-    // The default, 2 sub-steps, is within 1e-9 of the reference after 1 s:
+    // The default, 1 sub-step, is within 1e-9 of the reference after 1 s:
     // a thousandth of the PSD resolution.
-    assert!(errors[1] < 1e-9, "2 sub-steps: {:e}", errors[1]);
+    assert!(errors[0] < 1e-9, "1 sub-step: {:e}", errors[0]);
     // Fourth order: halving the step divides the error by about 16.
     let ratio = errors[1] / errors[2];
     assert!(ratio > 8.0, "error ratio 2→4 sub-steps {ratio}");

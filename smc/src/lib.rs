@@ -114,7 +114,13 @@ pub fn sgn_boundary(s: f64, beta: f64) -> f64 {
 #[inline]
 pub fn sliding_accel(g: &SlidingGains, e: f64, e_dot: f64, target_acc: f64) -> (f64, f64) {
     let s = g.c1 * e + g.c2 * e_dot;
-    let reach = g.k1 * s + g.k2 * s.abs().powf(g.alpha) * sgn_boundary(s, g.beta);
+    // k₂ = 0 (the capture and centring laws) skips the costly powf.
+    let power = if g.k2 != 0.0 {
+        g.k2 * s.abs().powf(g.alpha) * sgn_boundary(s, g.beta)
+    } else {
+        0.0
+    };
+    let reach = g.k1 * s + power;
     (target_acc + (g.c1 * e_dot + reach) / g.c2, s)
 }
 
