@@ -26,17 +26,12 @@
 //! What it must never do: read the wall clock, do I/O, allocate in `step`.
 
 use model::{Params, Vec6};
-use msgs::{Estimate, Mode, Supervision, Wrench};
+use msgs::Wrench;
 use runtime::{Node, Tick};
 use smc::{finite6, model_terms, sliding_accel, ControlFile, CrossoverFilter6, SlidingGains};
 
 /// What the absolute loop reads on one tick.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct AbsInput {
-    pub estimate: Estimate,
-    /// The supervisor's decision for the same tick.
-    pub supervision: Supervision,
-}
+pub type AbsInput = smc::LoopInput;
 
 /// The absolute sliding-mode controller.
 #[derive(Debug, Clone)]
@@ -101,7 +96,7 @@ impl Node for ControllerAbs {
         let acc = finite6(&est.platform_acc);
         let (mx, cancel) = model_terms(&self.params, &rel_pose, &rel_vel);
         let band = self.acc_filter.update(&acc);
-        let captured = input.supervision.mode != Mode::Isolate;
+        let captured = !input.isolating();
         for i in 0..6 {
             if captured {
                 self.anchor[i] = band[i].high_over_s2;
@@ -143,6 +138,7 @@ impl Node for ControllerAbs {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use msgs::{Estimate, Mode, Supervision};
 
     fn control() -> ControlFile {
         let g = SlidingGains {

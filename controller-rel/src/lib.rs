@@ -12,10 +12,11 @@
 //! What it must never do: read the wall clock, do I/O, allocate in `step`.
 
 use model::{Params, Vec6};
-use msgs::{Estimate, Wrench};
+use msgs::Wrench;
 use runtime::{Node, Tick};
 use smc::{
-    finite6, model_terms, sliding_accel, ControlFile, CrossoverFilter6, LowPass2, SlidingGains,
+    finite6, model_terms, sliding_accel, ControlFile, CrossoverFilter6, LoopInput, LowPass2,
+    SlidingGains,
 };
 
 /// The relative sliding-mode controller and the capture law.
@@ -26,7 +27,12 @@ pub struct ControllerRel {
     capture: SlidingGains,
     centring: SlidingGains,
     feedforward: bool,
-    wrench_filter: CrossoverFilter6,
+    /// Low-pass on the feedback part of eq. (42), M_x·Ẍ_cmd: the loop's memory,
+    /// cleared while the capture law acts (bumpless transfer).
+    feedback_filter: CrossoverFilter6,
+    /// Low-pass on the model part, C_x Ẋ + K_x X: never cleared, so that with
+    /// the absolute loop's high-pass the cables stay cancelled exactly.
+    model_filter: CrossoverFilter6,
     /// Low-pass on the relative pose and velocity for the centring law.
     centring_pose: [LowPass2; 6],
     centring_vel: [LowPass2; 6],
@@ -42,7 +48,12 @@ impl ControllerRel {
             centring_pose: [LowPass2::new(control.centring_filter_hz, 1.0 / control.rate_hz); 6],
             centring_vel: [LowPass2::new(control.centring_filter_hz, 1.0 / control.rate_hz); 6],
             feedforward: control.base_accel_feedforward,
-            wrench_filter: CrossoverFilter6::new(
+            feedback_filter: CrossoverFilter6::new(
+                control.crossover_hz,
+                control.rotation_crossover_hz,
+                1.0 / control.rate_hz,
+            ),
+            model_filter: CrossoverFilter6::new(
                 control.crossover_hz,
                 control.rotation_crossover_hz,
                 1.0 / control.rate_hz,
@@ -56,11 +67,15 @@ impl ControllerRel {
 }
 
 impl Node for ControllerRel {
-    type Input = Estimate;
+    type Input = LoopInput;
     type Output = Wrench;
     const NAME: &'static str = "controller-rel";
 
-    fn step(&mut self, tick: Tick, est: &Estimate) -> Wrench {
+    fn step(&mut self, tick: Tick, input: &LoopInput) -> Wrench {
+        let est = &input.estimate;
+        if !input.isolating() {
+            self.feedback_filter.reset();
+        }
         let rel_pose = finite6(&est.rel_pose);
         let rel_vel = finite6(&est.rel_vel);
         let (mx, model) = model_terms(&self.params, &rel_pose, &rel_vel);
@@ -78,19 +93,21 @@ impl Node for ControllerRel {
             sliding[i] = s;
             a_cap[i] = sliding_accel(&self.capture, -rel_pose[i], -rel_vel[i], 0.0).0;
         }
-        let mut nominal = mx * a_nom + model;
+        let mut feedback = mx * a_nom;
         if self.feedforward {
             // Eq. (42)'s −F_w: the platform is given the base's acceleration.
             let base = finite6(&est.base_acc);
-            nominal += mx * Vec6::from_row_slice(&base);
+            feedback += mx * Vec6::from_row_slice(&base);
         }
         let unfiltered = mx * a_cap + model;
         let centring = mx * a_cen + model;
-        let nominal_arr: [f64; 6] = std::array::from_fn(|i| nominal[i]);
-        let low = self.wrench_filter.update(&nominal_arr);
+        let low_fb = self
+            .feedback_filter
+            .update(&std::array::from_fn(|i| feedback[i]));
+        let low_model = self.model_filter.update(&std::array::from_fn(|i| model[i]));
         Wrench {
             tick: tick.index,
-            filtered: std::array::from_fn(|i| low[i].low),
+            filtered: std::array::from_fn(|i| low_fb[i].low + low_model[i].low),
             unfiltered: std::array::from_fn(|i| unfiltered[i]),
             centring: std::array::from_fn(|i| centring[i]),
             sliding,
@@ -101,6 +118,7 @@ impl Node for ControllerRel {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use msgs::{Estimate, Mode, Supervision};
 
     fn control() -> ControlFile {
         let g = SlidingGains {
@@ -138,6 +156,16 @@ mod tests {
         }
     }
 
+    fn isolate(estimate: Estimate) -> LoopInput {
+        LoopInput {
+            estimate,
+            supervision: Supervision {
+                mode: Mode::Isolate,
+                ..Default::default()
+            },
+        }
+    }
+
     #[test]
     fn capture_law_by_hand() {
         // X = 1 mm on z at rest: capture a = −(k c1/c2)·X = −158.76·1e-3 m/s²,
@@ -152,7 +180,7 @@ mod tests {
                 index: 0,
                 dt_s: 2e-4,
             },
-            &est,
+            &isolate(est),
         );
         let expect = 16.0 * (-12.6 * 12.6 * 1e-3) + 0.6;
         assert!(
@@ -179,7 +207,7 @@ mod tests {
                     index: k,
                     dt_s: 2e-4,
                 },
-                &Estimate { tick: k, ..est },
+                &isolate(Estimate { tick: k, ..est }),
             );
         }
         let full = 16.0 * (-6.0e4 * 1e-4) + 0.06;
@@ -188,5 +216,17 @@ mod tests {
             "{} vs {full}",
             w.filtered[0]
         );
+        // Captured: the feedback memory is cleared, only the cable model's
+        // low-passed part (0.06 N) remains.
+        let mut captured = isolate(Estimate { tick: 0, ..est });
+        captured.supervision.mode = Mode::Capture;
+        let w = c.step(
+            Tick {
+                index: 0,
+                dt_s: 2e-4,
+            },
+            &captured,
+        );
+        assert!((w.filtered[0] - 0.06).abs() < 1e-3, "{}", w.filtered[0]);
     }
 }

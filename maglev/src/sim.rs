@@ -2,19 +2,20 @@
 //! `../shared/DESIGN.md`, wired through tick-bound mailboxes (the direct
 //! transport of `runtime`) and run in lockstep by the plant's clock.
 //!
-//! Tick k: the estimator reads sensors[k]; the supervisor and the relative loop
-//! read estimate[k]; the absolute loop reads estimate[k] and supervision[k]
-//! (for bumpless transfer, docs/control.md); the allocator reads all of them and writes
+//! Tick k: the estimator reads sensors[k]; the supervisor reads estimate[k];
+//! both loops read estimate[k] and supervision[k] (for bumpless transfer,
+//! docs/control.md); the allocator reads all of them and writes
 //! coils[k]; the plant applies coils[k] during [k, k+1) and publishes
 //! sensors[k+1]. The next issue runs the same nodes as threads and processes.
 
 use allocator::{Allocator, AllocatorInput};
-use controller_abs::{AbsInput, ControllerAbs};
+use controller_abs::ControllerAbs;
 use controller_rel::ControllerRel;
 use estimator::Estimator;
 use msgs::{topic, Coils, Estimate, Sensors, Supervision, Truth, Wrench};
 use plant::{Excitation, Plant, PlantSetup, Signal};
 use runtime::{DeliveryError, LockstepClock, Mailbox, Node, Tick};
+use smc::LoopInput;
 use supervisor::Supervisor;
 
 use crate::config::Loaded;
@@ -138,14 +139,14 @@ impl ClosedLoop {
         self.supervision
             .publish(self.supervisor.step(tick, &estimate))?;
         let supervision = self.supervision.peek(k)?;
-        let abs_input = AbsInput {
+        let loop_input = LoopInput {
             estimate,
             supervision,
         };
         self.wrench_abs
-            .publish(self.controller_abs.step(tick, &abs_input))?;
+            .publish(self.controller_abs.step(tick, &loop_input))?;
         self.wrench_rel
-            .publish(self.controller_rel.step(tick, &estimate))?;
+            .publish(self.controller_rel.step(tick, &loop_input))?;
         let input = AllocatorInput {
             estimate: self.estimate.take(k)?,
             abs: self.wrench_abs.take(k)?,

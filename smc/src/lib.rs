@@ -389,6 +389,23 @@ mod tests {
     }
 }
 
+/// What either loop reads on one tick: the estimate and the supervisor's
+/// decision for the same tick (for bumpless transfer, docs/control.md).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct LoopInput {
+    pub estimate: msgs::Estimate,
+    pub supervision: msgs::Supervision,
+}
+
+impl LoopInput {
+    /// True when the nominal blend has authority (Isolate); false while the
+    /// capture law acts or the coils are off, when the loops' memories of the
+    /// past must not build up.
+    pub fn isolating(&self) -> bool {
+        self.supervision.mode == msgs::Mode::Isolate
+    }
+}
+
 /// `[control]` of `config/paper.toml` (a scenario file may override any key).
 #[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
