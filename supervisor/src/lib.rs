@@ -205,7 +205,7 @@ mod tests {
         SupervisorFile {
             soft_limit: 0.6,
             hard_limit: 0.85,
-            release_limit: 0.5,
+            release_limit: 0.2,
             levitate_s: 0.001,
             invalid_ticks_to_safe: 3,
         }
@@ -257,8 +257,8 @@ mod tests {
         assert_eq!(out.mode, Mode::Isolate);
         assert!((out.capture_weight - 0.5).abs() < 1e-9);
         assert_eq!(step(&mut s, est(4.5, 1)).mode, Mode::Capture);
-        assert_eq!(step(&mut s, est(2.6, 1)).mode, Mode::Capture, "hysteresis");
-        assert_eq!(step(&mut s, est(2.4, 1)).mode, Mode::Isolate);
+        assert_eq!(step(&mut s, est(1.1, 1)).mode, Mode::Capture, "hysteresis");
+        assert_eq!(step(&mut s, est(0.9, 1)).mode, Mode::Isolate);
         let out = step(&mut s, est(5.0, 1));
         assert_eq!(out.collision_ticks, 1);
         for _ in 0..3 {
