@@ -77,11 +77,6 @@ impl ControllerAbs {
             }),
         }
     }
-
-    /// Override the gains (replay `--set`, scenario tuning).
-    pub fn set_gains(&mut self, gains: SlidingGains) {
-        self.gains = gains;
-    }
 }
 
 impl Node for ControllerAbs {
@@ -140,25 +135,11 @@ mod tests {
     use super::*;
     use msgs::{Estimate, Mode, Supervision};
 
+    /// The paper's defaults with both crossovers at 0.01 Hz.
     fn control() -> ControlFile {
-        let g = SlidingGains {
-            c1: 2.0,
-            c2: 0.01,
-            k1: 300.0,
-            k2: 1.0,
-            alpha: 1.1,
-            beta: 0.05,
-        };
         ControlFile {
-            rate_hz: 5000.0,
-            crossover_hz: 0.01,
             rotation_crossover_hz: 0.01,
-            base_accel_feedforward: false,
-            abs: g,
-            rel: g,
-            capture: g,
-            centring: g,
-            centring_filter_hz: 0.5,
+            ..ControlFile::paper()
         }
     }
 

@@ -60,10 +60,6 @@ impl ControllerRel {
             ),
         }
     }
-
-    pub fn set_gains(&mut self, gains: SlidingGains) {
-        self.gains = gains;
-    }
 }
 
 impl Node for ControllerRel {
@@ -120,39 +116,11 @@ mod tests {
     use super::*;
     use msgs::{Estimate, Mode, Supervision};
 
+    /// The paper's defaults with both crossovers at 0.01 Hz.
     fn control() -> ControlFile {
-        let g = SlidingGains {
-            c1: 2.0,
-            c2: 0.01,
-            k1: 300.0,
-            k2: 1.0,
-            alpha: 1.1,
-            beta: 0.05,
-        };
         ControlFile {
-            rate_hz: 5000.0,
-            crossover_hz: 0.01,
             rotation_crossover_hz: 0.01,
-            base_accel_feedforward: false,
-            abs: g,
-            rel: g,
-            capture: SlidingGains {
-                c1: 12.6,
-                c2: 1.0,
-                k1: 12.6,
-                k2: 0.0,
-                alpha: 1.0,
-                beta: 0.01,
-            },
-            centring: SlidingGains {
-                c1: 1.2566,
-                c2: 1.0,
-                k1: 1.2566,
-                k2: 0.0,
-                alpha: 1.0,
-                beta: 0.001,
-            },
-            centring_filter_hz: 0.5,
+            ..ControlFile::paper()
         }
     }
 
@@ -168,7 +136,7 @@ mod tests {
 
     #[test]
     fn capture_law_by_hand() {
-        // X = 1 mm on z at rest: capture a = −(k c1/c2)·X = −158.76·1e-3 m/s²,
+        // X = 1 mm on z at rest: capture a = −(k c1/c2)·X = −157.9·1e-3 m/s²,
         // wrench = m·a + K_x X = 16·(−0.15876) + 600·1e-3 on z.
         let mut c = ControllerRel::new(Params::paper(), &control());
         let est = Estimate {
@@ -182,7 +150,8 @@ mod tests {
             },
             &isolate(est),
         );
-        let expect = 16.0 * (-12.6 * 12.6 * 1e-3) + 0.6;
+        let wc = 4.0 * std::f64::consts::PI; // the 2 Hz capture law: k₁ = c₁ = 2π·2
+        let expect = 16.0 * (-wc * wc * 1e-3) + 0.6;
         assert!(
             (w.unfiltered[2] - expect).abs() < 1e-9,
             "{} vs {expect}",

@@ -46,6 +46,17 @@ pub struct GainError {
 }
 
 impl SlidingGains {
+    /// Section 5's experiment gains (the paper's c₁ = 2, c₂ = 0.01, k = 300,
+    /// m = 1, α = 1.1, β = 0.05), the defaults of `config/paper.toml`.
+    pub const PAPER_EXPERIMENT: SlidingGains = SlidingGains {
+        c1: 2.0,
+        c2: 0.01,
+        k1: 300.0,
+        k2: 1.0,
+        alpha: 1.1,
+        beta: 0.05,
+    };
+
     pub fn validate(&self) -> Result<(), GainError> {
         let pos = |key, v: f64| {
             if v.is_finite() && v > 0.0 {
@@ -323,14 +334,7 @@ mod tests {
     #[test]
     fn sliding_law_by_hand() {
         // c1 = 2, c2 = 0.01, k1 = 300, k2 = 1, α = 1.1, β = 0.05 (section 5).
-        let g = SlidingGains {
-            c1: 2.0,
-            c2: 0.01,
-            k1: 300.0,
-            k2: 1.0,
-            alpha: 1.1,
-            beta: 0.05,
-        };
+        let g = SlidingGains::PAPER_EXPERIMENT;
         let (e, ed) = (1e-3, -2e-3);
         let s: f64 = 2.0 * 1e-3 + 0.01 * -2e-3; // 1.98e-3
         let expect = (2.0 * ed + 300.0 * s + s.powf(1.1) * (s / 0.05)) / 0.01;
@@ -436,6 +440,33 @@ pub struct ControlFile {
 }
 
 impl ControlFile {
+    /// `[control]` of `config/paper.toml`, for tests and examples (the program
+    /// loads the file).
+    pub fn paper() -> ControlFile {
+        let pd = |hz: f64| {
+            let w = 2.0 * std::f64::consts::PI * hz;
+            SlidingGains {
+                c1: w,
+                c2: 1.0,
+                k1: w,
+                k2: 0.0,
+                alpha: 1.0,
+                beta: 0.001,
+            }
+        };
+        ControlFile {
+            rate_hz: 5000.0,
+            crossover_hz: 0.01,
+            rotation_crossover_hz: 0.05,
+            base_accel_feedforward: false,
+            abs: SlidingGains::PAPER_EXPERIMENT,
+            rel: SlidingGains::PAPER_EXPERIMENT,
+            capture: pd(2.0),
+            centring: pd(0.2),
+            centring_filter_hz: 0.5,
+        }
+    }
+
     pub fn validate(&self) -> Result<(), GainError> {
         if !(self.rate_hz.is_finite() && self.rate_hz >= 100.0 && self.rate_hz <= 100_000.0) {
             return Err(GainError {
