@@ -346,16 +346,38 @@ fn deserialize<T: serde::de::DeserializeOwned>(
     table: toml::Table,
     sources: &[&Source],
     fallback: &str,
+    set_keys: &[String],
 ) -> Result<T, ConfigError> {
     serde_path_to_error::deserialize(toml::Value::Table(table)).map_err(|e| {
         let path = e.path().to_string();
         let path = if path == "." { String::new() } else { path };
-        locate(sources, fallback, &path, e.inner().to_string())
+        locate(sources, fallback, &path, e.inner().to_string(), set_keys)
     })
 }
 
-/// An error at `key`, placed in the first source whose text holds the key.
-fn locate(sources: &[&Source], fallback: &str, key: &str, message: String) -> ConfigError {
+/// An error at `key`: blamed on `--set` when a `--set` gave that key (or a
+/// table above it), else placed in the first source whose text holds the key.
+fn locate(
+    sources: &[&Source],
+    fallback: &str,
+    key: &str,
+    message: String,
+    set_keys: &[String],
+) -> ConfigError {
+    let from_set = set_keys.iter().any(|sk| {
+        key == sk
+            || key
+                .strip_prefix(sk.as_str())
+                .is_some_and(|rest| rest.starts_with('.') || rest.starts_with('['))
+    });
+    if from_set {
+        return ConfigError {
+            file: "--set".into(),
+            line: None,
+            key: key.to_string(),
+            message,
+        };
+    }
     for s in sources {
         if let Some(line) = (!key.is_empty())
             .then(|| line_of_key(&s.text, key))
@@ -406,6 +428,7 @@ impl Loaded {
             }
         }
         merge(&mut cfg, overrides);
+        let mut set_keys: Vec<String> = Vec::with_capacity(sets.len());
         for s in sets {
             let Some((key, value)) = s.split_once('=') else {
                 return Err(ConfigError {
@@ -416,6 +439,7 @@ impl Loaded {
                 });
             };
             let (key, value) = (key.trim(), parse_value(value.trim()));
+            set_keys.push(key.to_string());
             let top = key.split('.').next().unwrap_or("");
             let target = if SCENARIO_KEYS.contains(&top) {
                 // A scenario key left to its default is not in the file: add it.
@@ -434,9 +458,12 @@ impl Loaded {
             })?;
         }
         let both = [scenario, config];
-        let config_file: ConfigFile = deserialize(cfg, &both, &config.name)?;
-        let scenario_file: ScenarioFile = deserialize(scen, &[scenario], &scenario.name)?;
-        let fail = |key: &str, message: String| Err(locate(&both, &scenario.name, key, message));
+        let config_file: ConfigFile = deserialize(cfg, &both, &config.name, &set_keys)?;
+        let scenario_file: ScenarioFile =
+            deserialize(scen, &[scenario], &scenario.name, &set_keys)?;
+        let fail = |key: &str, message: String| {
+            Err(locate(&both, &scenario.name, key, message, &set_keys))
+        };
 
         let params = match config_file.clone().params_file().to_si() {
             Ok(p) => p,
@@ -457,6 +484,30 @@ impl Loaded {
         }
         if !(1..=1000).contains(&config_file.plant.substeps) {
             return fail("plant.substeps", "must be between 1 and 1000".into());
+        }
+        // Nodes that check their own configuration: build them once here so a
+        // bad value is an input error with its key, not a failure mid-run.
+        if let Err(e) = allocator::Allocator::new(params.clone(), &config_file.allocator) {
+            let message = match e {
+                allocator::AllocatorError::NoSuchCoil(c) => {
+                    format!("coil {c} does not exist (coils are 1–8)")
+                }
+                allocator::AllocatorError::Uncontrollable(v) => {
+                    format!(
+                        "without coils {v:?} the others cannot produce all six wrench components"
+                    )
+                }
+            };
+            return fail("allocator.failed_coils", message);
+        }
+        if let Err(e) = estimator::Estimator::new(
+            &config_file.estimator,
+            geometry,
+            config_file.control.rate_hz,
+            params.gravity_m_per_s2,
+            config_file.sensor_noise.psd_range_mm * 1e-3,
+        ) {
+            return fail(&format!("estimator.{}", e.key), e.reason.to_string());
         }
         let s = &scenario_file;
         if !(s.duration_s.is_finite() && s.duration_s > 0.0 && s.duration_s <= 1.0e6) {
