@@ -16,3 +16,4 @@ pub mod plots;
 pub mod report;
 pub mod sim;
 pub mod spectrum;
+pub mod stability;

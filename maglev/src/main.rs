@@ -75,6 +75,18 @@ enum Command {
         #[arg(long, value_name = "F.json")]
         json: Option<PathBuf>,
     },
+    /// Eigenvalues of the whole closed loop linearised about rest (plant,
+    /// amplifier, hold, observer, both loops' filters): is it stable, and how slow.
+    Stability {
+        #[arg(long, default_value = "table2")]
+        scenario: String,
+        #[arg(long, value_name = "FILE")]
+        config: Option<String>,
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        sets: Vec<String>,
+        #[arg(long, value_name = "F.json")]
+        json: Option<PathBuf>,
+    },
     /// Stepped-sine transmissibility: platform / base acceleration on one axis.
     Transmissibility {
         #[arg(long, value_enum)]
@@ -215,6 +227,42 @@ fn run(cli: Cli) -> Result<Result<(), anyhow::Error>, Usage> {
                 }
             }
             Ok(Ok(()))
+        }
+        Command::Stability {
+            scenario,
+            config,
+            sets,
+            json,
+        } => {
+            let cfg = load(&config, &scenario, &sets).map_err(usage)?;
+            check_writable(&json)?;
+            let r = maglev::stability::analyse(
+                &cfg.name,
+                &cfg.params,
+                &cfg.config.control,
+                cfg.config.estimator.rel_velocity_crossover_hz,
+            );
+            let mut text = format!(
+                "stability of {} ({} states, linearised about rest): {}\n  largest |λ|^N over {:.0} s: {:.3e} (|λ| per tick {:.9})\n  slowest time constants (s):",
+                r.scenario,
+                r.states,
+                if r.stable { "STABLE" } else { "UNSTABLE" },
+                r.span_s,
+                r.spectral_radius_over_span,
+                r.spectral_radius
+            );
+            for p in r.slowest.iter().take(6) {
+                text += &format!(" {:.2}", p.time_constant_s);
+            }
+            say(&(text + "\n"));
+            if json.is_some() {
+                write_json(&json, &r)?;
+            }
+            if r.stable {
+                Ok(Ok(()))
+            } else {
+                Ok(Err(anyhow::anyhow!("the closed loop is unstable")))
+            }
         }
         Command::Linearize { config, sets, json } => {
             let cfg = load(&config, "table2", &sets).map_err(usage)?;

@@ -231,6 +231,16 @@ impl CrossoverFilter {
         self.last_input = 0.0;
     }
 
+    /// The four states, for the linear analysis of the closed loop.
+    pub fn state(&self) -> [f64; 4] {
+        [self.z[0], self.z[1], self.z[2], self.z[3]]
+    }
+
+    /// Set the four states, for the linear analysis of the closed loop.
+    pub fn set_state(&mut self, z: [f64; 4]) {
+        self.z = Vec4::new(z[0], z[1], z[2], z[3]);
+    }
+
     /// Feed one sample; read out the outputs at the new state.
     #[inline]
     pub fn update(&mut self, u: f64) -> CrossoverOutput {

@@ -1,0 +1,288 @@
+//! Stability of the whole loop, not of a short run: the closed loop linearised
+//! about rest — plant (M, C, K of `model::linear`), the amplifier lag, the
+//! one-tick hold of the coil command, the estimator's relative-velocity
+//! observer, both controllers' crossover filters and model terms — as one
+//! discrete-time state transition per control tick, and its eigenvalues.
+//!
+//! The map is built from the real filters (`smc::CrossoverFilter`) and the same
+//! order of operations as `sim::ClosedLoop::step`, applied to each basis vector
+//! of the state (the loop is linear here, so the columns are exact). Left out,
+//! because they do not act about rest: the reaching law's power term (≈ 1e-3 of
+//! the linear term), current saturation, the supervisor's mode changes, sensor
+//! noise, and the base (an input, not a pole).
+
+use model::kinematics::skew;
+use model::linear::linearize;
+use model::{Mat6, Params, Vec6};
+use nalgebra::DMatrix;
+use serde::Serialize;
+use smc::{ControlFile, CrossoverFilter};
+
+/// Number of states: plant q, q̇, wrench (18), observer (12), the absolute
+/// loop's acceleration filters and the relative loop's feedback filters (48).
+///
+/// The two cable-model filters (high-pass in `controller-abs`, low-pass in
+/// `controller-rel`) are left out: they have the same input and the same
+/// dynamics, so their states are equal, and their outputs sum to the input
+/// exactly, so those states never reach the loop. Their poles are the
+/// crossover filter's own, e^(−ω_c·dt), stable by construction; kept in the
+/// matrix they would only be fourfold defective eigenvalues next to 1 that no
+/// eigen-solver resolves (≈ ε^(1/4) ≈ 1e-4 error against a 1.3e-5 margin).
+const N: usize = 18 + 12 + 2 * 24;
+
+/// One pole of the closed loop.
+#[derive(Debug, Clone, Copy, Serialize, PartialEq)]
+pub struct Pole {
+    /// |λ|^N over the analysed span: < 1 is stable.
+    pub magnitude_over_span: f64,
+    /// |λ| per tick.
+    pub magnitude: f64,
+    /// Time constant −dt / ln|λ| (s); infinite when not decaying.
+    pub time_constant_s: f64,
+}
+
+/// `maglev stability --json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct StabilityReport {
+    pub scenario: String,
+    pub rate_hz: f64,
+    pub states: usize,
+    /// The span over which the map's eigenvalues are taken (s).
+    pub span_s: f64,
+    /// Largest |λ| per tick (< 1: stable).
+    pub spectral_radius: f64,
+    /// Largest |λ|^N over the span (< 1: stable).
+    pub spectral_radius_over_span: f64,
+    pub stable: bool,
+    /// The ten slowest poles (largest |λ|).
+    pub slowest: Vec<Pole>,
+}
+
+/// Exact zero-order-hold discretisation of `ẋ = A x + B u` over `dt`.
+fn zoh(a: &DMatrix<f64>, b: &DMatrix<f64>, dt: f64) -> (DMatrix<f64>, DMatrix<f64>) {
+    let (n, m) = (a.nrows(), b.ncols());
+    let mut aug = DMatrix::<f64>::zeros(n + m, n + m);
+    aug.view_mut((0, 0), (n, n)).copy_from(a);
+    aug.view_mut((0, n), (n, m)).copy_from(b);
+    let e = (aug * dt).exp();
+    (
+        e.view((0, 0), (n, n)).into_owned(),
+        e.view((0, n), (n, m)).into_owned(),
+    )
+}
+
+/// The closed loop's tick map as a matrix, from the parameters, the control
+/// gains and the estimator's observer crossover (Hz).
+pub fn tick_map(params: &Params, control: &ControlFile, observer_hz: f64) -> DMatrix<f64> {
+    let dt = 1.0 / control.rate_hz;
+    let lin = linearize(params);
+    let minv = lin.mass.try_inverse().expect("mass matrix is invertible");
+    let (mx, cx, kx) =
+        model::dynamics::paper_matrices(params, glam::DVec3::ZERO, glam::DVec3::ZERO);
+    // Moment about the CoM → about the origin: M_o = M_cm + r_c × F.
+    let mut t = Mat6::identity();
+    let rc = skew(params.com_offset_m);
+    for i in 0..3 {
+        for j in 0..3 {
+            t[(3 + i, j)] = rc.col(j)[i];
+        }
+    }
+    // Plant: p = [q, q̇, w], q̈ = M⁻¹(w − C q̇ − K q), ẇ = (w_cmd − w)/τ.
+    let tau = params.amplifier_time_constant_s;
+    let mut a = DMatrix::<f64>::zeros(18, 18);
+    let mut b = DMatrix::<f64>::zeros(18, 6);
+    let mk = -minv * lin.stiffness;
+    let mc = -minv * lin.damping;
+    for i in 0..6 {
+        a[(i, 6 + i)] = 1.0;
+        a[(12 + i, 12 + i)] = -1.0 / tau;
+        b[(12 + i, i)] = 1.0 / tau;
+        for j in 0..6 {
+            a[(6 + i, j)] = mk[(i, j)];
+            a[(6 + i, 6 + j)] = mc[(i, j)];
+            a[(6 + i, 12 + j)] = minv[(i, j)];
+        }
+    }
+    let (phi, gamma) = zoh(&a, &b, dt);
+
+    let w_o = 2.0 * std::f64::consts::PI * observer_hz;
+    let (l1, l2) = (std::f64::consts::SQRT_2 * w_o, w_o * w_o);
+    let gains = |g: &smc::SlidingGains| (g.linear_stiffness(), g.linear_damping());
+    let (kp_a, kv_a) = gains(&control.abs);
+    let (kp_r, kv_r) = gains(&control.rel);
+    let filter = |i: usize| {
+        CrossoverFilter::new(
+            if i < 3 {
+                control.crossover_hz
+            } else {
+                control.rotation_crossover_hz
+            },
+            dt,
+        )
+    };
+
+    let step = |s: &[f64]| -> Vec<f64> {
+        let q = Vec6::from_fn(|i, _| s[i]);
+        let qd = Vec6::from_fn(|i, _| s[6 + i]);
+        let w = Vec6::from_fn(|i, _| s[12 + i]);
+        let mut out = vec![0.0; N];
+        // Sensors at t_k: the PSDs read q, the accelerometers q̈.
+        let acc = minv * (w - lin.damping * qd - lin.stiffness * q);
+        // Estimator: the complementary observer (base at rest: a_rel = q̈).
+        let mut rel_vel = Vec6::zeros();
+        for i in 0..6 {
+            let (xh, vh) = (s[18 + i], s[24 + i]);
+            let innov = q[i] - xh;
+            out[18 + i] = xh + dt * (vh + l1 * innov);
+            out[24 + i] = vh + dt * (acc[i] + l2 * innov);
+            rel_vel[i] = out[24 + i];
+        }
+        let cancel: Vec6 = cx * rel_vel + kx * q;
+        let bank = |k: usize, i: usize| 30 + 24 * k + 4 * i;
+        let mut a_abs = Vec6::zeros();
+        let mut lp_fb_in = Vec6::zeros();
+        let mut low_fb = Vec6::zeros();
+        for i in 0..6 {
+            let mut f = filter(i);
+            let o = bank(0, i);
+            f.set_state([s[o], s[o + 1], s[o + 2], s[o + 3]]);
+            let band = f.update(acc[i]);
+            out[o..o + 4].copy_from_slice(&f.state());
+            a_abs[i] = -(kp_a * band.high_over_s2 + kv_a * band.high_over_s);
+
+            lp_fb_in[i] = -(kp_r * q[i] + kv_r * rel_vel[i]);
+        }
+        let fb: Vec6 = mx * lp_fb_in;
+        for i in 0..6 {
+            let mut f = filter(i);
+            let o = bank(1, i);
+            f.set_state([s[o], s[o + 1], s[o + 2], s[o + 3]]);
+            low_fb[i] = f.update(fb[i]).low;
+            out[o..o + 4].copy_from_slice(&f.state());
+        }
+        // Allocator: the nominal blend (Isolate), as a wrench about the origin.
+        // The two model filters' outputs sum to `cancel` exactly (see N).
+        let wrench_cm: Vec6 = mx * a_abs + cancel + low_fb;
+        let w_cmd: Vec6 = t * wrench_cm;
+        // Plant over [k, k+1) with w_cmd held.
+        let p: Vec<f64> = s[..18].to_vec();
+        let pv = nalgebra::DVector::from_vec(p);
+        let uv = nalgebra::DVector::from_iterator(6, w_cmd.iter().copied());
+        let next = &phi * pv + &gamma * uv;
+        out[..18].copy_from_slice(next.as_slice());
+        out
+    };
+    let mut m = DMatrix::<f64>::zeros(N, N);
+    let mut e = vec![0.0; N];
+    for j in 0..N {
+        e[j] = 1.0;
+        let col = step(&e);
+        e[j] = 0.0;
+        for i in 0..N {
+            m[(i, j)] = col[i];
+        }
+    }
+    m
+}
+
+/// Diagonal similarity scaling (Osborne balancing, powers of two so it adds no
+/// rounding): the filter states differ in scale by up to ω_c⁻⁴ ≈ 1e5, which
+/// spoils the eigen-solver's accuracy. Eigenvalues are unchanged.
+fn balance(mut a: DMatrix<f64>) -> DMatrix<f64> {
+    let n = a.nrows();
+    for _ in 0..50 {
+        let mut changed = false;
+        for i in 0..n {
+            let c: f64 = (0..n).filter(|&k| k != i).map(|k| a[(k, i)].abs()).sum();
+            let r: f64 = (0..n).filter(|&k| k != i).map(|k| a[(i, k)].abs()).sum();
+            if c == 0.0 || r == 0.0 {
+                continue;
+            }
+            let mut f = 1.0;
+            let (mut cc, mut rr) = (c, r);
+            while cc < rr / 2.0 {
+                cc *= 2.0;
+                rr /= 2.0;
+                f *= 2.0;
+            }
+            while cc > rr * 2.0 {
+                cc /= 2.0;
+                rr *= 2.0;
+                f /= 2.0;
+            }
+            if f != 1.0 {
+                changed = true;
+                for k in 0..n {
+                    a[(k, i)] *= f;
+                    a[(i, k)] /= f;
+                }
+            }
+        }
+        if !changed {
+            break;
+        }
+    }
+    a
+}
+
+/// Ticks spanned by the matrix power whose eigenvalues are taken: 2^18 ticks
+/// (52 s at 5 kHz).
+const POWER_OF_TWO: u32 = 18;
+
+/// Eigenvalues of the tick map and the verdict.
+///
+/// The tick map has clusters of repeated eigenvalues within 1e-5 of 1 (each
+/// crossover filter is a fourfold pole at e^(−ω_c·dt)), and the eigenvalues of
+/// a fourfold cluster are only computable to ≈ ε^(1/4) ≈ 1e-4: far coarser
+/// than their distance from the unit circle. So the eigenvalues are taken of
+/// the map over 2^18 ticks (52 s, by repeated squaring), where a stable pole
+/// has shrunk to |λ|^N ≪ 1 and an unstable one grown ≫ 1, and converted back
+/// to a per-tick magnitude and a time constant.
+pub fn analyse(
+    scenario: &str,
+    params: &Params,
+    control: &ControlFile,
+    observer_hz: f64,
+) -> StabilityReport {
+    let dt = 1.0 / control.rate_hz;
+    let mut m = balance(tick_map(params, control, observer_hz));
+    for _ in 0..POWER_OF_TWO {
+        m = &m * &m;
+    }
+    let ticks = f64::from(2u32.pow(POWER_OF_TWO));
+    let eig = m.complex_eigenvalues();
+    let mut poles: Vec<Pole> = eig
+        .iter()
+        .map(|mu| {
+            let mag_n = mu.norm();
+            // |λ| = |μ|^(1/N); ln|λ| = ln|μ| / N.
+            let ln_mag = if mag_n > 0.0 {
+                mag_n.ln() / ticks
+            } else {
+                f64::NEG_INFINITY
+            };
+            Pole {
+                magnitude_over_span: mag_n,
+                magnitude: ln_mag.exp(),
+                time_constant_s: if ln_mag < 0.0 {
+                    -dt / ln_mag
+                } else {
+                    f64::INFINITY
+                },
+            }
+        })
+        .collect();
+    poles.sort_by(|a, b| b.magnitude_over_span.total_cmp(&a.magnitude_over_span));
+    let rho = poles.first().map(|p| p.magnitude).unwrap_or(0.0);
+    let rho_span = poles.first().map(|p| p.magnitude_over_span).unwrap_or(0.0);
+    StabilityReport {
+        scenario: scenario.to_string(),
+        rate_hz: control.rate_hz,
+        states: N,
+        span_s: ticks * dt,
+        spectral_radius: rho,
+        spectral_radius_over_span: rho_span,
+        stable: rho_span < 1.0,
+        slowest: poles.into_iter().take(10).collect(),
+    }
+}

@@ -1,0 +1,65 @@
+//! The whole loop is stable about rest for every built-in gain set, and the
+//! linear analysis is not vacuous: a loop made unstable on purpose is caught.
+
+use maglev::config::{Loaded, Source, BUILTIN_SCENARIOS};
+use maglev::stability::analyse;
+
+#[test]
+fn every_builtin_gain_set_is_stable() {
+    for (name, _) in BUILTIN_SCENARIOS {
+        let cfg = Loaded::load(&Source::paper(), &Source::scenario(name).unwrap(), &[]).unwrap();
+        let r = analyse(
+            name,
+            &cfg.params,
+            &cfg.config.control,
+            cfg.config.estimator.rel_velocity_crossover_hz,
+        );
+        println!(
+            "{name}: |λ|^N over {:.0} s {:.3e}, slowest time constant {:.2} s",
+            r.span_s, r.spectral_radius_over_span, r.slowest[0].time_constant_s
+        );
+        assert!(r.stable, "{name}: |λ|^N {}", r.spectral_radius_over_span);
+    }
+}
+
+#[test]
+fn an_unstable_loop_is_detected() {
+    // Negative damping in both loops: ë = −K_p e + |K_v| ė diverges.
+    let cfg = Loaded::load(
+        &Source::paper(),
+        &Source::scenario("table2").unwrap(),
+        &["control.abs.c1=-2.0".into(), "control.rel.c1=-2.0".into()],
+    );
+    // c1 < 0 is refused by the configuration, so build the gains by hand.
+    assert!(cfg.is_err());
+    let ok = Loaded::load(&Source::paper(), &Source::scenario("table2").unwrap(), &[]).unwrap();
+    let mut control = ok.config.control;
+    // Weak relative loop behind the low-pass, much weaker than the absolute
+    // loop: the slow divergence DESIGN.md warns about.
+    control.rel.k1 = 0.05;
+    control.rel.c1 = 1.0;
+    control.rel.c2 = 0.01;
+    control.abs.k1 = 300.0;
+    let weak = analyse("weak-rel", &ok.params, &control, 10.0);
+    println!(
+        "weak relative loop: |λ|^N {:.3e}",
+        weak.spectral_radius_over_span
+    );
+    // Cross-checked on the nonlinear loop (docs/control.md, "Stability"): a
+    // 1 mm offset grows instead of decaying.
+    assert!(
+        !weak.stable,
+        "the paper's weak relative loop behind the low-pass diverges slowly"
+    );
+    let mut amp = ok.config.control;
+    amp.abs.k1 = 3.0e4; // K_p = 6e6 1/s²: far beyond what the 5 kHz loop can hold
+    let stiff = analyse("stiff", &ok.params, &amp, 10.0);
+    println!(
+        "over-stiff absolute loop: |λ|^N {:.3e}",
+        stiff.spectral_radius_over_span
+    );
+    assert!(
+        !stiff.stable,
+        "an absolute loop at 400 Hz bandwidth must be unstable at 5 kHz with 0.5 ms lag"
+    );
+}
