@@ -84,6 +84,20 @@ impl Allocator {
         })
     }
 
+    /// The ground bias currents at zero attitude (A): what carries the weight.
+    /// Zero when gravity is off.
+    pub fn bias_currents_a(&self) -> [f64; N_COILS] {
+        if self.weight_wrench[2] == 0.0 {
+            return [0.0; N_COILS];
+        }
+        let mut b = effectiveness(&self.params, glam::DMat3::IDENTITY, DVec3::ZERO);
+        for (a, m) in self.mask.iter().enumerate() {
+            b.column_mut(a).scale_mut(*m);
+        }
+        let i = self.min_norm(&b, &self.weight_wrench) / self.params.force_constant_n_per_a;
+        std::array::from_fn(|a| i[a])
+    }
+
     /// The coil forces (N) of minimum norm that produce `w` with matrix `b`.
     fn min_norm(&self, b: &Mat6x8, w: &Vec6) -> Vec8 {
         if self.all_working {

@@ -85,6 +85,13 @@ impl ClosedLoop {
             ramp_s: s.ramp_s,
         };
         let r = s.initial_rel_pose_mm_mrad;
+        let allocator = Allocator::new(cfg.params.clone(), &c.allocator)?;
+        // On the ground the run starts levitated: the bias already flows.
+        let initial_current_a = if opts.control_on {
+            allocator.bias_currents_a()
+        } else {
+            [0.0; model::N_COILS]
+        };
         let mut plant = Plant::new(PlantSetup {
             params: cfg.params.clone(),
             geometry: cfg.geometry,
@@ -93,6 +100,7 @@ impl ClosedLoop {
             substeps: c.plant.substeps,
             excitation,
             initial_rel_pose: r.map(|v| v * 1e-3),
+            initial_current_a,
             seed: opts.seed,
             noise_on: s.noise,
         })?;
@@ -107,7 +115,6 @@ impl ClosedLoop {
         let controller_rel = ControllerRel::new(cfg.params.clone(), &c.control);
         let supervisor =
             Supervisor::new(cfg.params.clone(), c.supervisor.clone(), opts.control_on)?;
-        let allocator = Allocator::new(cfg.params.clone(), &c.allocator)?;
         let first = plant.initial_output();
         let mut sensors = Mailbox::new(topic::SENSORS);
         sensors.publish(first.sensors)?;

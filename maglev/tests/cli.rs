@@ -186,7 +186,13 @@ fn stability_reports_stable_and_unstable_loops() {
     let out = maglev(&["stability"]);
     assert!(out.status.success());
     assert!(String::from_utf8_lossy(&out.stdout).contains("STABLE"));
-    let out = maglev(&["stability", "--set", "control.rel.k1=0.05", "--set", "control.rel.c1=1.0"]);
+    let out = maglev(&[
+        "stability",
+        "--set",
+        "control.rel.k1=0.05",
+        "--set",
+        "control.rel.c1=1.0",
+    ]);
     assert_eq!(out.status.code(), Some(1), "an unstable loop is a failure");
     assert!(String::from_utf8_lossy(&out.stdout).contains("UNSTABLE"));
 }

@@ -65,6 +65,9 @@ pub struct PlantSetup {
     pub excitation: Excitation,
     /// Initial relative pose of the platform (m, rad), at rest.
     pub initial_rel_pose: [f64; 6],
+    /// Coil currents flowing at t = 0 (A): on the ground, the bias that
+    /// carries the weight, so the run starts levitated rather than falling.
+    pub initial_current_a: [f64; N_COILS],
     pub seed: u64,
     /// Sensor noise and bias on (quantisation and saturation always apply).
     pub noise_on: bool,
@@ -140,7 +143,7 @@ impl Plant {
             rng,
             excitation: setup.excitation,
             state: PlatformState::default(),
-            current_a: [0.0; N_COILS],
+            current_a: setup.initial_current_a,
             dt_s: 1.0 / setup.rate_hz,
             substeps: setup.substeps,
         };

@@ -52,6 +52,7 @@ fn run(substeps: u32) -> ([f64; 6], [f64; 6]) {
             ramp_s: 0.1,
         },
         initial_rel_pose: [0.0; 6],
+        initial_current_a: [0.0; 8],
         seed: 1,
         noise_on: false,
     })

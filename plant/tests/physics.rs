@@ -31,6 +31,7 @@ fn setup(params: Params, rate_hz: f64, substeps: u32, rel0: [f64; 6]) -> PlantSe
         substeps,
         excitation: Excitation::default(),
         initial_rel_pose: rel0,
+        initial_current_a: [0.0; 8],
         seed: 1,
         noise_on: false,
     }
