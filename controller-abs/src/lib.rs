@@ -133,7 +133,7 @@ impl Node for ControllerAbs {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use msgs::{Estimate, Mode, Supervision};
+    use msgs::{Estimate, Mode};
 
     /// The paper's defaults with both crossovers at 0.01 Hz.
     fn control() -> ControlFile {
@@ -144,13 +144,7 @@ mod tests {
     }
 
     fn isolate(estimate: Estimate) -> AbsInput {
-        AbsInput {
-            estimate,
-            supervision: Supervision {
-                mode: Mode::Isolate,
-                ..Default::default()
-            },
-        }
+        smc::LoopInput::isolating_with(estimate)
     }
 
     #[test]

@@ -114,7 +114,7 @@ impl Node for ControllerRel {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use msgs::{Estimate, Mode, Supervision};
+    use msgs::{Estimate, Mode};
 
     /// The paper's defaults with both crossovers at 0.01 Hz.
     fn control() -> ControlFile {
@@ -125,19 +125,13 @@ mod tests {
     }
 
     fn isolate(estimate: Estimate) -> LoopInput {
-        LoopInput {
-            estimate,
-            supervision: Supervision {
-                mode: Mode::Isolate,
-                ..Default::default()
-            },
-        }
+        smc::LoopInput::isolating_with(estimate)
     }
 
     #[test]
     fn capture_law_by_hand() {
         // X = 1 mm on z at rest: capture a = −(k c1/c2)·X = −157.9·1e-3 m/s²,
-        // wrench = m·a + K_x X = 16·(−0.15876) + 600·1e-3 on z.
+        // wrench = m·a + K_x X = 16·(−0.1579) + 600·1e-3 on z.
         let mut c = ControllerRel::new(Params::paper(), &control());
         let est = Estimate {
             rel_pose: [0.0, 0.0, 1e-3, 0.0, 0.0, 0.0],

@@ -412,6 +412,17 @@ pub struct LoopInput {
 }
 
 impl LoopInput {
+    /// An input in Isolate mode (the nominal blend has authority).
+    pub fn isolating_with(estimate: msgs::Estimate) -> Self {
+        LoopInput {
+            estimate,
+            supervision: msgs::Supervision {
+                mode: msgs::Mode::Isolate,
+                ..Default::default()
+            },
+        }
+    }
+
     /// True when the nominal blend has authority (Isolate); false while the
     /// capture law acts or the coils are off, when the loops' memories of the
     /// past must not build up.
