@@ -102,10 +102,7 @@ impl Node for ControllerAbs {
         let cancel_arr: [f64; 6] = std::array::from_fn(|i| cancel[i]);
         let cancel_hp = self.model_filter.update(&cancel_arr);
         let mut a_band = Vec6::zeros();
-        let mut a_est = Vec6::zeros();
         let mut sliding = [0.0; 6];
-        let abs_disp = finite6(&est.abs_disp);
-        let abs_vel = finite6(&est.abs_vel);
         for i in 0..6 {
             // Eq. (31): e_a = X₀ᴰ − Xᴰ with the target X₀ᴰ = 0 in the band.
             let (a, s) = sliding_accel(
@@ -116,10 +113,10 @@ impl Node for ControllerAbs {
             );
             a_band[i] = a;
             sliding[i] = s;
-            a_est[i] = sliding_accel(&self.gains, -abs_disp[i], -abs_vel[i], 0.0).0;
         }
         let filtered = mx * a_band + Vec6::from_fn(|i, _| cancel_hp[i].high);
-        let unfiltered = mx * a_est + cancel;
+        // Eq. (39) whole: the same command with the cable terms not high-passed.
+        let unfiltered = mx * a_band + cancel;
         Wrench {
             tick: tick.index,
             filtered: std::array::from_fn(|i| filtered[i]),

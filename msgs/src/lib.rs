@@ -109,8 +109,9 @@ pub struct Wrench {
     /// The wrench after this loop's blending filter (band-pass for the absolute
     /// loop, low-pass for the relative loop): what the allocator sums in Isolate.
     pub filtered: [f64; 6],
-    /// The unfiltered wrench: eq. (39) for the absolute loop; for the relative
-    /// loop, eq. (42) with the capture gains, used when the supervisor captures.
+    /// For the absolute loop, eq. (39) whole: its command with the cable terms
+    /// not high-passed (diagnosis). For the relative loop, eq. (42) with the
+    /// capture gains, used when the supervisor captures.
     pub unfiltered: [f64; 6],
     /// Relative loop only (zero from the absolute loop): eq. (42) with the
     /// centring gains on the low-passed relative motion — the gentle pull the
