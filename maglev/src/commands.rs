@@ -15,7 +15,7 @@ use crate::analysis::{Analysis, ACC_UNITS};
 use crate::config::{DofSignals, Loaded};
 use crate::plots::{self, Line, Panel};
 use crate::report::Summary;
-use crate::sim::{ClosedLoop, RunOptions, TickRecord};
+use crate::sim::{ClosedLoop, RunOptions, TickRecord, Transport};
 
 /// A finished run.
 pub struct RunResult {
@@ -43,8 +43,18 @@ pub fn run_loaded(
     opts: RunOptions,
     show_progress: bool,
 ) -> anyhow::Result<RunResult> {
-    let mut sim = ClosedLoop::new(cfg, opts)?;
-    let ticks = sim.clock.ticks;
+    run_loaded_on(cfg, opts, Transport::InProcess, show_progress)
+}
+
+/// Run a loaded scenario on the chosen transport.
+pub fn run_loaded_on(
+    cfg: &Loaded,
+    opts: RunOptions,
+    transport: Transport,
+    show_progress: bool,
+) -> anyhow::Result<RunResult> {
+    let ticks =
+        runtime::LockstepClock::new(cfg.config.control.rate_hz, cfg.scenario.duration_s).ticks;
     let window = cfg.scenario.analysis_window_s;
     let mut analysis = Analysis::new(cfg.config.control.rate_hz, ticks, window);
     let label = format!(
@@ -55,15 +65,19 @@ pub fn run_loaded(
     let bar = progress_bar(ticks, &label, show_progress);
     let every = (ticks / 200).max(1);
     let start = Instant::now();
-    sim.run(|r: &TickRecord| {
+    let observe = |r: &TickRecord| {
         analysis.observe(r);
         if r.truth.tick.is_multiple_of(every) {
             bar.set_position(r.truth.tick);
         }
-    })?;
+    };
+    match transport {
+        Transport::InProcess => ClosedLoop::new(cfg, opts)?.run(observe)?,
+        Transport::Threads => crate::threads::run_threads(cfg, opts, observe)?,
+    }
     let wall = start.elapsed().as_secs_f64();
     bar.finish_and_clear();
-    let summary = Summary::new(
+    let mut summary = Summary::new(
         &cfg.name,
         &cfg.scenario.description,
         cfg.config.control.rate_hz,
@@ -75,6 +89,7 @@ pub fn run_loaded(
         window,
         wall,
     );
+    summary.transport = transport.name().into();
     Ok(RunResult { summary, analysis })
 }
 

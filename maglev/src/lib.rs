@@ -17,3 +17,4 @@ pub mod report;
 pub mod sim;
 pub mod spectrum;
 pub mod stability;
+pub mod threads;

@@ -64,6 +64,10 @@ enum Command {
         /// with control off, for comparison).
         #[arg(long, value_name = "DIR")]
         plots: Option<PathBuf>,
+        /// How the nodes talk: direct calls in one thread, or one thread per
+        /// node on channels (same bits either way).
+        #[arg(long, value_enum, default_value_t = TransportArg::InProcess)]
+        transport: TransportArg,
     },
     /// Write the passive plant linearised about rest: M, C, K, modes.
     Linearize {
@@ -108,6 +112,12 @@ enum Command {
         #[arg(long)]
         noise: bool,
     },
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum TransportArg {
+    InProcess,
+    Threads,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -182,6 +192,7 @@ fn run(cli: Cli) -> Result<Result<(), anyhow::Error>, Usage> {
         },
         summary: None,
         plots: None,
+        transport: TransportArg::InProcess,
     });
     match command {
         Command::Run {
@@ -189,14 +200,19 @@ fn run(cli: Cli) -> Result<Result<(), anyhow::Error>, Usage> {
             common,
             summary,
             plots,
+            transport,
         } => {
+            let transport = match transport {
+                TransportArg::InProcess => maglev::sim::Transport::InProcess,
+                TransportArg::Threads => maglev::sim::Transport::Threads,
+            };
             let cfg = load(&common.config, &scenario, &common.sets).map_err(usage)?;
             check_writable(&summary)?;
             let opts = RunOptions {
                 control_on: common.control == OnOff::On,
                 seed: common.seed,
             };
-            let result = match commands::run_loaded(&cfg, opts, !common.quiet) {
+            let result = match commands::run_loaded_on(&cfg, opts, transport, !common.quiet) {
                 Ok(r) => r,
                 Err(e) => return Ok(Err(e)),
             };
@@ -210,7 +226,7 @@ fn run(cli: Cli) -> Result<Result<(), anyhow::Error>, Usage> {
                         control_on: false,
                         ..opts
                     };
-                    match commands::run_loaded(&cfg, off_opts, !common.quiet) {
+                    match commands::run_loaded_on(&cfg, off_opts, transport, !common.quiet) {
                         Ok(r) => Some(r),
                         Err(e) => return Ok(Err(e)),
                     }

@@ -40,6 +40,39 @@ pub struct RunOptions {
     pub seed: u64,
 }
 
+/// How the nodes talk: DESIGN.md's transports (processes on iceoryx2 come with
+/// the next issue). Never a change to a node.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Transport {
+    /// Direct calls in one thread, tick-bound mailboxes (`ClosedLoop`).
+    #[default]
+    InProcess,
+    /// One thread per node on crossbeam channels (`threads::run_threads`).
+    Threads,
+}
+
+impl Transport {
+    /// The name the summary JSON uses.
+    pub fn name(self) -> &'static str {
+        match self {
+            Transport::InProcess => "in-process",
+            Transport::Threads => "threads",
+        }
+    }
+}
+
+/// The six nodes of the process graph, built from one configuration; every
+/// transport runs these same nodes.
+pub struct Nodes {
+    pub clock: LockstepClock,
+    pub plant: Plant,
+    pub estimator: Estimator,
+    pub controller_abs: ControllerAbs,
+    pub controller_rel: ControllerRel,
+    pub supervisor: Supervisor,
+    pub allocator: Allocator,
+}
+
 /// The six nodes and their mailboxes.
 pub struct ClosedLoop {
     pub clock: LockstepClock,
@@ -64,9 +97,9 @@ fn signal(components: &[plant::Component]) -> Signal {
     }
 }
 
-impl ClosedLoop {
+impl Nodes {
     /// Build every node from a loaded configuration.
-    pub fn new(cfg: &Loaded, opts: RunOptions) -> anyhow::Result<ClosedLoop> {
+    pub fn new(cfg: &Loaded, opts: RunOptions) -> anyhow::Result<Nodes> {
         let c = &cfg.config;
         let s = &cfg.scenario;
         let rate = c.control.rate_hz;
@@ -92,7 +125,7 @@ impl ClosedLoop {
         } else {
             [0.0; model::N_COILS]
         };
-        let mut plant = Plant::new(PlantSetup {
+        let plant = Plant::new(PlantSetup {
             params: cfg.params.clone(),
             geometry: cfg.geometry,
             noise: c.sensor_noise.clone(),
@@ -115,11 +148,35 @@ impl ClosedLoop {
         let controller_rel = ControllerRel::new(cfg.params.clone(), &c.control);
         let supervisor =
             Supervisor::new(cfg.params.clone(), c.supervisor.clone(), opts.control_on)?;
+        Ok(Nodes {
+            clock: LockstepClock::new(rate, s.duration_s),
+            plant,
+            estimator,
+            controller_abs,
+            controller_rel,
+            supervisor,
+            allocator,
+        })
+    }
+}
+
+impl ClosedLoop {
+    /// Build every node from a loaded configuration.
+    pub fn new(cfg: &Loaded, opts: RunOptions) -> anyhow::Result<ClosedLoop> {
+        let Nodes {
+            clock,
+            mut plant,
+            estimator,
+            controller_abs,
+            controller_rel,
+            supervisor,
+            allocator,
+        } = Nodes::new(cfg, opts)?;
         let first = plant.initial_output();
         let mut sensors = Mailbox::new(topic::SENSORS);
         sensors.publish(first.sensors)?;
         Ok(ClosedLoop {
-            clock: LockstepClock::new(rate, s.duration_s),
+            clock,
             plant,
             estimator,
             controller_abs,

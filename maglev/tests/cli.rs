@@ -196,3 +196,37 @@ fn stability_reports_stable_and_unstable_loops() {
     assert_eq!(out.status.code(), Some(1), "an unstable loop is a failure");
     assert!(String::from_utf8_lossy(&out.stdout).contains("UNSTABLE"));
 }
+
+#[test]
+fn threads_transport_gives_the_same_summary() {
+    let d = tmp("transport");
+    let mut summaries = Vec::new();
+    for t in ["in-process", "threads"] {
+        let f = d.join(format!("{t}.json"));
+        let out = maglev(&[
+            "run",
+            "--transport",
+            t,
+            "--set",
+            "duration_s=2",
+            "--set",
+            "analysis_window_s=[1.0, 2.0]",
+            "--summary",
+            f.to_str().unwrap(),
+            "--quiet",
+        ]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let mut v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&f).unwrap()).unwrap();
+        assert_eq!(v["transport"], t);
+        for k in ["wall_s", "real_time_factor", "transport"] {
+            v[k] = serde_json::Value::Null;
+        }
+        summaries.push(v);
+    }
+    assert_eq!(summaries[0], summaries[1]);
+}

@@ -67,3 +67,32 @@ fn same_seed_same_bits_on_every_tick() {
         assert_ne!(a, c, "{scenario}: another seed must give other noise");
     }
 }
+
+/// DESIGN.md: the transport is a choice at launch, never a change to a node.
+/// One thread per node on crossbeam channels gives the same bits as one thread.
+#[test]
+fn threads_give_the_same_bits_as_one_thread() {
+    for scenario in ["table2", "step"] {
+        let cfg = Loaded::load(
+            &Source::paper(),
+            &Source::scenario(scenario).unwrap(),
+            &["duration_s=3".into(), "analysis_window_s=[0.0, 3.0]".into()],
+        )
+        .unwrap();
+        let opts = RunOptions {
+            control_on: true,
+            seed: 3,
+        };
+        let mut one = Vec::new();
+        ClosedLoop::new(&cfg, opts)
+            .unwrap()
+            .run(|r| one.push(bits(r)))
+            .unwrap();
+        let mut threaded = Vec::new();
+        maglev::threads::run_threads(&cfg, opts, |r| threaded.push(bits(r))).unwrap();
+        assert_eq!(one.len(), threaded.len());
+        for (k, (a, b)) in one.iter().zip(&threaded).enumerate() {
+            assert_eq!(a, b, "{scenario}: tick {k} differs between transports");
+        }
+    }
+}
