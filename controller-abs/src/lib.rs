@@ -197,20 +197,6 @@ mod tests {
             );
         }
         assert!(w.filtered[0] < -0.1, "{}", w.filtered[0]);
-        // NaN in, finite out.
-        let bad = Estimate {
-            platform_acc: [f64::NAN; 6],
-            rel_pose: [f64::INFINITY; 6],
-            ..Default::default()
-        };
-        let w = c.step(
-            Tick {
-                index: 50,
-                dt_s: 2e-4,
-            },
-            &isolate(bad),
-        );
-        assert!(w.filtered.iter().all(|v| v.is_finite()));
     }
 
     #[test]

@@ -76,12 +76,7 @@ pub struct Nodes {
 /// The six nodes and their mailboxes.
 pub struct ClosedLoop {
     pub clock: LockstepClock,
-    plant: Plant,
-    estimator: Estimator,
-    controller_abs: ControllerAbs,
-    controller_rel: ControllerRel,
-    supervisor: Supervisor,
-    allocator: Allocator,
+    nodes: Nodes,
     sensors: Mailbox<Sensors>,
     estimate: Mailbox<Estimate>,
     wrench_abs: Mailbox<Wrench>,
@@ -163,26 +158,13 @@ impl Nodes {
 impl ClosedLoop {
     /// Build every node from a loaded configuration.
     pub fn new(cfg: &Loaded, opts: RunOptions) -> anyhow::Result<ClosedLoop> {
-        let Nodes {
-            clock,
-            mut plant,
-            estimator,
-            controller_abs,
-            controller_rel,
-            supervisor,
-            allocator,
-        } = Nodes::new(cfg, opts)?;
-        let first = plant.initial_output();
+        let mut nodes = Nodes::new(cfg, opts)?;
+        let first = nodes.plant.initial_output();
         let mut sensors = Mailbox::new(topic::SENSORS);
         sensors.publish(first.sensors)?;
         Ok(ClosedLoop {
-            clock,
-            plant,
-            estimator,
-            controller_abs,
-            controller_rel,
-            supervisor,
-            allocator,
+            clock: nodes.clock,
+            nodes,
             sensors,
             estimate: Mailbox::new(topic::ESTIMATE),
             wrench_abs: Mailbox::new(topic::WRENCH_ABS),
@@ -198,28 +180,30 @@ impl ClosedLoop {
     pub fn step(&mut self, tick: Tick) -> Result<TickRecord, DeliveryError> {
         let k = tick.index;
         let sensors = self.sensors.take(k)?;
-        self.estimate.publish(self.estimator.step(tick, &sensors))?;
+        self.estimate
+            .publish(self.nodes.estimator.step(tick, &sensors))?;
         let estimate = self.estimate.peek(k)?;
         self.supervision
-            .publish(self.supervisor.step(tick, &estimate))?;
+            .publish(self.nodes.supervisor.step(tick, &estimate))?;
         let supervision = self.supervision.peek(k)?;
         let loop_input = LoopInput {
             estimate,
             supervision,
         };
         self.wrench_abs
-            .publish(self.controller_abs.step(tick, &loop_input))?;
+            .publish(self.nodes.controller_abs.step(tick, &loop_input))?;
         self.wrench_rel
-            .publish(self.controller_rel.step(tick, &loop_input))?;
+            .publish(self.nodes.controller_rel.step(tick, &loop_input))?;
         let input = AllocatorInput {
             estimate: self.estimate.take(k)?,
             abs: self.wrench_abs.take(k)?,
             rel: self.wrench_rel.take(k)?,
             supervision: self.supervision.take(k)?,
         };
-        self.coils.publish(self.allocator.step(tick, &input))?;
+        self.coils
+            .publish(self.nodes.allocator.step(tick, &input))?;
         let coils = self.coils.take(k)?;
-        let out = self.plant.step(tick, &coils);
+        let out = self.nodes.plant.step(tick, &coils);
         let record = TickRecord {
             sensors,
             truth: self.truth,
@@ -245,6 +229,6 @@ impl ClosedLoop {
     }
 
     pub fn plant(&self) -> &Plant {
-        &self.plant
+        &self.nodes.plant
     }
 }
