@@ -1,0 +1,112 @@
+//! One `Estimator::step` (PSD pose with two Gauss–Newton refinements,
+//! accelerometer solves, complementary observer, absolute integrators) on
+//! sensor messages recorded from the plant under Table 2's six-DOF base
+//! vibration with noise on. `cargo bench -p estimator --bench step`.
+
+use criterion::{black_box, criterion_group, criterion_main, Criterion};
+use estimator::{Estimator, EstimatorFile};
+use model::sensors::SensorGeometry;
+use model::Params;
+use msgs::{Coils, Sensors};
+use plant::{Component, Excitation, Plant, PlantSetup, SensorNoiseFile, Signal};
+use runtime::{LockstepClock, Node};
+
+const RATE_HZ: f64 = 5000.0;
+
+fn geometry() -> SensorGeometry {
+    SensorGeometry::new(0.2, std::f64::consts::FRAC_PI_2, 0.22)
+}
+
+fn sine(accel_pp: f64, phase_deg: f64) -> Signal {
+    Signal {
+        components: vec![Component::Sine {
+            amplitude: None,
+            accel_pp: Some(accel_pp),
+            freq_hz: 5.0,
+            phase_deg,
+        }],
+    }
+}
+
+/// One second of sensor messages from the plant, past the 0.1 s fade-in.
+fn recorded_sensors() -> Vec<Sensors> {
+    let mut plant = Plant::new(PlantSetup {
+        params: Params::paper(),
+        geometry: geometry(),
+        // `[sensor_noise]` of config/paper.toml.
+        noise: SensorNoiseFile {
+            accel_noise_density_ug_per_rthz: 7.0,
+            accel_bias_sigma_ug: 0.1,
+            accel_lsb_ug: 0.1,
+            platform_accel_range_g: 2.0,
+            base_accel_range_g: 50.0,
+            psd_noise_sigma_um: 1.5,
+            psd_bias_sigma_um: 2.0,
+            psd_lsb_um: 0.2,
+            psd_range_mm: 6.0,
+        },
+        rate_hz: RATE_HZ,
+        substeps: 1,
+        excitation: Excitation {
+            base: [
+                sine(1.06069, 0.0),
+                sine(1.56210, 60.0),
+                sine(1.11178, 120.0),
+                sine(2.684, 180.0),
+                sine(3.051, 240.0),
+                sine(2.906, 300.0),
+            ],
+            force: Default::default(),
+            ramp_s: 0.1,
+        },
+        initial_rel_pose: [0.5e-3, -0.3e-3, 0.2e-3, 1e-3, -0.5e-3, 0.8e-3],
+        initial_current_a: [0.0; model::N_COILS],
+        seed: 1,
+        noise_on: true,
+    })
+    .expect("the plant builds");
+    let clock = LockstepClock::new(RATE_HZ, 2.0);
+    let coils = Coils {
+        saturation_scale: 1.0,
+        ..Default::default()
+    };
+    clock
+        .iter()
+        .map(|tick| {
+            plant
+                .step(
+                    tick,
+                    &Coils {
+                        tick: tick.index,
+                        ..coils
+                    },
+                )
+                .sensors
+        })
+        .skip(RATE_HZ as usize)
+        .collect()
+}
+
+fn step(c: &mut Criterion) {
+    let sensors = recorded_sensors();
+    // `[estimator]` of config/paper.toml.
+    let cfg = EstimatorFile {
+        rel_velocity_crossover_hz: 10.0,
+        abs_highpass_hz: 0.005,
+        psd_iterations: 2,
+    };
+    let mut est = Estimator::new(&cfg, geometry(), RATE_HZ, 0.0, 6e-3).expect("builds");
+    let clock = LockstepClock::new(RATE_HZ, 1.0);
+    let mut k = 0u64;
+    c.bench_function("estimator/step", |b| {
+        b.iter(|| {
+            let s = &sensors[(k % sensors.len() as u64) as usize];
+            let out = est.step(black_box(clock.tick(k)), black_box(s));
+            k += 1;
+            black_box(out)
+        })
+    });
+}
+
+criterion_group!(benches, step);
+criterion_main!(benches);

@@ -1,0 +1,231 @@
+//! The estimator allocates nothing in `step` once it is built.
+//!
+//! `../shared/DESIGN.md`, "The node contract": a node's `step` is pure — no
+//! wall clock, no I/O, no threads and no heap allocation after construction —
+//! which is what lets the in-process, threaded and multi-process transports,
+//! the recorder and the replay agree bit for bit and keeps the tick inside its
+//! real-time budget. This test wraps the system allocator in one that counts
+//! allocations and reallocations made on the calling thread while a `step` is
+//! running (per-thread, so other test threads cannot pollute the count), builds
+//! the estimator through `Estimator::new` as `maglev::sim::Nodes::new` does,
+//! warms it up, then requires exactly zero allocations over a few thousand
+//! further steps. Its inputs are the sensor messages of a real `Plant` under
+//! Table 2's six-DOF base vibration with noise on, all produced before counting
+//! starts, with faults injected on some ticks so that every branch runs: one or
+//! two rejected PSD channels (the weighted re-solve), three (no pose), and
+//! non-finite accelerometer channels. A second estimator with gravity on (a
+//! ground test) covers the gravity compensation.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+
+use estimator::{Estimator, EstimatorFile};
+use model::sensors::SensorGeometry;
+use model::Params;
+use msgs::{Coils, Sensors};
+use plant::{Component, Excitation, Plant, PlantSetup, SensorNoiseFile, Signal};
+use runtime::{LockstepClock, Node};
+
+/// The system allocator, counting the allocations of a thread while it is armed.
+struct Counting;
+
+thread_local! {
+    // `const` initialisers with no destructor: no lazy registration, so
+    // touching them from inside the allocator never allocates.
+    static ARMED: Cell<bool> = const { Cell::new(false) };
+    static ALLOCS: Cell<u64> = const { Cell::new(0) };
+}
+
+fn note_alloc() {
+    // `try_with`: never panics, even while the thread's locals are torn down.
+    let _ = ARMED.try_with(|armed| {
+        if armed.get() {
+            let _ = ALLOCS.try_with(|n| n.set(n.get() + 1));
+        }
+    });
+}
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        note_alloc();
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.alloc(layout) }
+    }
+
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        note_alloc();
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.alloc_zeroed(layout) }
+    }
+
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        note_alloc();
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// Run `f` with this thread's counter armed: its result and how many times it allocated.
+fn counting<R>(f: impl FnOnce() -> R) -> (R, u64) {
+    let before = ALLOCS.with(Cell::get);
+    ARMED.with(|a| a.set(true));
+    let r = f();
+    ARMED.with(|a| a.set(false));
+    (r, ALLOCS.with(Cell::get) - before)
+}
+
+const RATE_HZ: f64 = 5000.0;
+const WARM_UP: u64 = 10;
+const MEASURED: u64 = 3000;
+
+fn geometry() -> SensorGeometry {
+    SensorGeometry::new(0.2, std::f64::consts::FRAC_PI_2, 0.22)
+}
+
+fn sine(accel_pp: f64, phase_deg: f64) -> Signal {
+    Signal {
+        components: vec![Component::Sine {
+            amplitude: None,
+            accel_pp: Some(accel_pp),
+            freq_hz: 5.0,
+            phase_deg,
+        }],
+    }
+}
+
+/// Sensor messages of ticks 0…n of a plant under Table 2's base vibration
+/// (faded in over 0.1 s), noise on, tens of mA moving in the coils.
+fn recorded_sensors(n: u64) -> Vec<Sensors> {
+    let mut plant = Plant::new(PlantSetup {
+        params: Params::paper(),
+        geometry: geometry(),
+        // `[sensor_noise]` of config/paper.toml.
+        noise: SensorNoiseFile {
+            accel_noise_density_ug_per_rthz: 7.0,
+            accel_bias_sigma_ug: 0.1,
+            accel_lsb_ug: 0.1,
+            platform_accel_range_g: 2.0,
+            base_accel_range_g: 50.0,
+            psd_noise_sigma_um: 1.5,
+            psd_bias_sigma_um: 2.0,
+            psd_lsb_um: 0.2,
+            psd_range_mm: 6.0,
+        },
+        rate_hz: RATE_HZ,
+        substeps: 1,
+        excitation: Excitation {
+            base: [
+                sine(1.06069, 0.0),
+                sine(1.56210, 60.0),
+                sine(1.11178, 120.0),
+                sine(2.684, 180.0),
+                sine(3.051, 240.0),
+                sine(2.906, 300.0),
+            ],
+            force: Default::default(),
+            ramp_s: 0.1,
+        },
+        initial_rel_pose: [0.5e-3, -0.3e-3, 0.2e-3, 1e-3, -0.5e-3, 0.8e-3],
+        initial_current_a: [0.0; model::N_COILS],
+        seed: 3,
+        noise_on: true,
+    })
+    .expect("the plant builds");
+    let clock = LockstepClock::new(RATE_HZ, 1.0);
+    let mut out = vec![plant.initial_output().sensors];
+    for k in 0..n {
+        let t = k as f64 / RATE_HZ;
+        let coils = Coils {
+            tick: k,
+            current_cmd_a: std::array::from_fn(|a| {
+                0.02 * (2.0 * std::f64::consts::PI * (3.0 + a as f64) * t).sin()
+            }),
+            saturation_scale: 1.0,
+            ..Default::default()
+        };
+        out.push(plant.step(clock.tick(k), &coils).sensors);
+    }
+    // Faults, so that every branch of the channel checks runs.
+    for (k, s) in out.iter_mut().enumerate() {
+        if k % 250 == 7 {
+            s.psd_m[1] = f64::NAN; // one PSD channel lost: weighted re-solve
+        }
+        if k % 333 == 11 {
+            s.psd_m[4] = 7e-3; // saturated, beyond the 6 mm range
+            s.psd_m[6] = f64::INFINITY; // two lost: still a pose
+        }
+        if k % 400 == 13 {
+            s.psd_m[0] = f64::NAN;
+            s.psd_m[3] = f64::NAN;
+            s.psd_m[5] = -6e-3; // three lost: no pose this tick
+        }
+        if k % 150 == 17 {
+            s.platform_accel_mps2[2] = f64::NAN;
+        }
+        if k % 170 == 19 {
+            s.base_accel_mps2[4] = f64::NEG_INFINITY;
+        }
+    }
+    out
+}
+
+fn estimator(gravity_m_per_s2: f64) -> Estimator {
+    // `[estimator]` of config/paper.toml.
+    let cfg = EstimatorFile {
+        rel_velocity_crossover_hz: 10.0,
+        abs_highpass_hz: 0.005,
+        psd_iterations: 2,
+    };
+    Estimator::new(&cfg, geometry(), RATE_HZ, gravity_m_per_s2, 6e-3).expect("the estimator builds")
+}
+
+#[test]
+fn estimator_step_does_not_allocate() {
+    let sensors = recorded_sensors(WARM_UP + MEASURED);
+    let clock = LockstepClock::new(RATE_HZ, 1.0);
+    // In orbit (the paper's configuration) and on the ground.
+    for gravity in [0.0, 9.80665] {
+        let mut est = estimator(gravity);
+        for k in 0..WARM_UP {
+            est.step(clock.tick(k), &sensors[k as usize]);
+        }
+        let mut total = 0u64;
+        let mut first_bad = None;
+        let (mut valid, mut no_pose, mut rejected) = (0u64, 0u64, 0u64);
+        for k in WARM_UP..WARM_UP + MEASURED {
+            let input = &sensors[k as usize];
+            let tick = clock.tick(k);
+            let (out, n) = counting(|| est.step(tick, input));
+            if n > 0 && first_bad.is_none() {
+                first_bad = Some(k);
+            }
+            total += n;
+            assert!(out
+                .rel_pose
+                .iter()
+                .chain(&out.rel_vel)
+                .chain(&out.platform_acc)
+                .chain(&out.abs_disp)
+                .all(|v| v.is_finite()));
+            valid += u64::from(out.valid);
+            no_pose += u64::from(out.rejected_channels.count_ones() >= 3);
+            rejected += u64::from(out.rejected_channels != 0);
+        }
+        assert_eq!(
+            total, 0,
+            "Estimator::step (gravity {gravity}) allocated {total} times over {MEASURED} steps \
+             (first at tick {first_bad:?})"
+        );
+        // The faults were seen and most ticks were clean.
+        assert!(no_pose > 0 && rejected > no_pose, "{no_pose} {rejected}");
+        assert!(valid > MEASURED * 9 / 10, "{valid}");
+    }
+}

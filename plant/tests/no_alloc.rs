@@ -1,0 +1,223 @@
+//! The plant allocates nothing in `step` once it is built.
+//!
+//! `../shared/DESIGN.md`, "The node contract": a node's `step` is pure — no
+//! wall clock, no I/O, no threads and no heap allocation after construction —
+//! which is what lets the in-process, threaded and multi-process transports,
+//! the recorder and the replay agree bit for bit and keeps the tick inside its
+//! real-time budget. This test wraps the system allocator in one that counts
+//! allocations and reallocations made on the calling thread while a `step` is
+//! running (per-thread, so other test threads cannot pollute the count), builds
+//! the plant through `Plant::new` as `maglev::sim::Nodes::new` does, warms it
+//! up, then requires exactly zero allocations over a few thousand further
+//! steps on a non-trivial excitation: a six-DOF sinusoidal base vibration
+//! (Table 2's amplitudes) fading in, a chirp and a step of direct force,
+//! sensor noise and bias on (so the seeded generator runs), two RK4 sub-steps,
+//! moving coil commands including out-of-limit and non-finite ones.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+
+use model::sensors::SensorGeometry;
+use model::Params;
+use msgs::Coils;
+use plant::{Component, Excitation, Plant, PlantSetup, SensorNoiseFile, Signal};
+use runtime::{LockstepClock, Node};
+
+/// The system allocator, counting the allocations of a thread while it is armed.
+struct Counting;
+
+thread_local! {
+    // `const` initialisers with no destructor: no lazy registration, so
+    // touching them from inside the allocator never allocates.
+    static ARMED: Cell<bool> = const { Cell::new(false) };
+    static ALLOCS: Cell<u64> = const { Cell::new(0) };
+}
+
+fn note_alloc() {
+    // `try_with`: never panics, even while the thread's locals are torn down.
+    let _ = ARMED.try_with(|armed| {
+        if armed.get() {
+            let _ = ALLOCS.try_with(|n| n.set(n.get() + 1));
+        }
+    });
+}
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        note_alloc();
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.alloc(layout) }
+    }
+
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        note_alloc();
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.alloc_zeroed(layout) }
+    }
+
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        note_alloc();
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// Run `f` with this thread's counter armed: its result and how many times it allocated.
+fn counting<R>(f: impl FnOnce() -> R) -> (R, u64) {
+    let before = ALLOCS.with(Cell::get);
+    ARMED.with(|a| a.set(true));
+    let r = f();
+    ARMED.with(|a| a.set(false));
+    (r, ALLOCS.with(Cell::get) - before)
+}
+
+const RATE_HZ: f64 = 5000.0;
+const WARM_UP: u64 = 10;
+const MEASURED: u64 = 3000;
+
+fn sine(accel_pp: f64, phase_deg: f64) -> Signal {
+    Signal {
+        components: vec![Component::Sine {
+            amplitude: None,
+            accel_pp: Some(accel_pp),
+            freq_hz: 5.0,
+            phase_deg,
+        }],
+    }
+}
+
+/// `[sensor_noise]` of `config/paper.toml`.
+fn paper_noise() -> SensorNoiseFile {
+    SensorNoiseFile {
+        accel_noise_density_ug_per_rthz: 7.0,
+        accel_bias_sigma_ug: 0.1,
+        accel_lsb_ug: 0.1,
+        platform_accel_range_g: 2.0,
+        base_accel_range_g: 50.0,
+        psd_noise_sigma_um: 1.5,
+        psd_bias_sigma_um: 2.0,
+        psd_lsb_um: 0.2,
+        psd_range_mm: 6.0,
+    }
+}
+
+fn plant() -> Plant {
+    let excitation = Excitation {
+        // Table 2 (config/scenarios/table2.toml), faded in over 0.1 s so the
+        // measured steps run both inside and past the ramp.
+        base: [
+            sine(1.06069, 0.0),
+            sine(1.56210, 60.0),
+            sine(1.11178, 120.0),
+            sine(2.684, 180.0),
+            sine(3.051, 240.0),
+            sine(2.906, 300.0),
+        ],
+        force: [
+            Signal {
+                components: vec![Component::Chirp {
+                    amplitude: 0.05,
+                    f_start_hz: 1.0,
+                    f_end_hz: 50.0,
+                    duration_s: 0.4,
+                    start_s: 0.0,
+                }],
+            },
+            Signal::default(),
+            Signal {
+                components: vec![Component::Step {
+                    amplitude: 0.1,
+                    start_s: 0.2,
+                    rise_s: 0.02,
+                }],
+            },
+        ],
+        ramp_s: 0.1,
+    };
+    Plant::new(PlantSetup {
+        params: Params::paper(),
+        geometry: SensorGeometry::new(0.2, std::f64::consts::FRAC_PI_2, 0.22),
+        noise: paper_noise(),
+        rate_hz: RATE_HZ,
+        substeps: 2,
+        excitation,
+        initial_rel_pose: [0.5e-3, -0.3e-3, 0.2e-3, 1e-3, -0.5e-3, 0.8e-3],
+        initial_current_a: [0.0; model::N_COILS],
+        seed: 7,
+        noise_on: true,
+    })
+    .expect("the plant builds")
+}
+
+/// Coil commands of tick `k`: tens of mA moving on every coil, with one
+/// command beyond the limit and one non-finite now and then.
+fn coils(k: u64) -> Coils {
+    let t = k as f64 / RATE_HZ;
+    let mut c = Coils {
+        tick: k,
+        saturation_scale: 1.0,
+        ..Default::default()
+    };
+    for (a, i) in c.current_cmd_a.iter_mut().enumerate() {
+        *i = 0.02 * (2.0 * std::f64::consts::PI * (3.0 + a as f64) * t).sin();
+    }
+    if k % 499 == 1 {
+        c.current_cmd_a[2] = 10.0;
+    }
+    if k % 131 == 2 {
+        c.current_cmd_a[5] = f64::NAN;
+    }
+    c
+}
+
+#[test]
+fn plant_step_does_not_allocate() {
+    let mut plant = plant();
+    let clock = LockstepClock::new(RATE_HZ, 1.0);
+    let first = plant.initial_output();
+    assert!(first.sensors.psd_m.iter().all(|v| v.is_finite()));
+    for k in 0..WARM_UP {
+        plant.step(clock.tick(k), &coils(k));
+    }
+    let mut total = 0u64;
+    let mut first_bad = None;
+    let mut last = first;
+    for k in WARM_UP..WARM_UP + MEASURED {
+        let input = coils(k);
+        let tick = clock.tick(k);
+        let (out, n) = counting(|| plant.step(tick, &input));
+        if n > 0 && first_bad.is_none() {
+            first_bad = Some(k);
+        }
+        total += n;
+        last = out;
+    }
+    assert_eq!(
+        total, 0,
+        "Plant::step allocated {total} times over {MEASURED} steps (first at tick {first_bad:?})"
+    );
+    // The run was real: the noise is on and the platform moved.
+    assert_eq!(last.sensors.tick, WARM_UP + MEASURED);
+    assert!(plant.sensor_errors().noise_on);
+    assert!(last
+        .sensors
+        .psd_m
+        .iter()
+        .chain(&last.sensors.platform_accel_mps2)
+        .chain(&last.sensors.base_accel_mps2)
+        .all(|v| v.is_finite()));
+    assert!(last.truth.base_acc.iter().any(|v| v.abs() > 1e-3));
+    assert!(
+        last.truth.max_gap_fraction > 0.0 && last.truth.max_gap_fraction < 1.0,
+        "{:?}",
+        last.truth
+    );
+}
