@@ -22,14 +22,28 @@ use model::kinematics::attitude_matrix;
 use model::{Mat6, Mat6x8, Params, Vec6, Vec8, N_COILS};
 use msgs::{Coils, Estimate, Mode, Supervision, Wrench};
 use runtime::{Node, Tick};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 /// `[allocator]` of `config/paper.toml`.
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct AllocatorFile {
     /// Coils (1–8) known to have failed; they are never commanded.
     pub failed_coils: Vec<u32>,
+}
+
+/// What an allocator process is built from.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+pub struct AllocatorSpec {
+    pub params: model::ParamsFile,
+    pub allocator: AllocatorFile,
+}
+
+impl AllocatorSpec {
+    pub fn build(&self) -> Result<Allocator, String> {
+        let params = self.params.to_si().map_err(|e| e.to_string())?;
+        Allocator::new(params, &self.allocator).map_err(|e| e.to_string())
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

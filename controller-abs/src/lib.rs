@@ -51,6 +51,11 @@ pub struct ControllerAbs {
 }
 
 impl ControllerAbs {
+    /// Build from a process spec.
+    pub fn from_spec(spec: &smc::ControllerSpec) -> Result<Self, String> {
+        Ok(ControllerAbs::new(spec.params_si()?, &spec.control))
+    }
+
     pub fn new(params: Params, control: &ControlFile) -> Self {
         let dt = 1.0 / control.rate_hz;
         ControllerAbs {

@@ -39,6 +39,11 @@ pub struct ControllerRel {
 }
 
 impl ControllerRel {
+    /// Build from a process spec.
+    pub fn from_spec(spec: &smc::ControllerSpec) -> Result<Self, String> {
+        Ok(ControllerRel::new(spec.params_si()?, &spec.control))
+    }
+
     pub fn new(params: Params, control: &ControlFile) -> Self {
         ControllerRel {
             params,

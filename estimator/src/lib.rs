@@ -27,10 +27,10 @@ use model::sensors::SensorGeometry;
 use msgs::{Estimate, Sensors};
 use nalgebra::{SMatrix, SVector};
 use runtime::{Node, Tick};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 /// `[estimator]` of `config/paper.toml`.
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct EstimatorFile {
     /// Crossover of the relative-velocity observer (Hz): below it the velocity
@@ -132,6 +132,33 @@ pub struct Estimator {
     abs: [AbsIntegrator; 6],
     last_good: Sensors,
     started: bool,
+}
+
+/// What an estimator process is built from (see `plant::PlantSpec` for why
+/// tables as written rather than SI values).
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+pub struct EstimatorSpec {
+    pub estimator: EstimatorFile,
+    pub sensor_geometry: model::sensors::SensorGeometryFile,
+    /// Control rate (Hz).
+    pub rate_hz: f64,
+    pub gravity_m_per_s2: f64,
+    /// PSD half range (m).
+    pub psd_range_m: f64,
+}
+
+impl EstimatorSpec {
+    pub fn build(&self) -> Result<Estimator, String> {
+        let geometry = self.sensor_geometry.to_si().map_err(|e| e.to_string())?;
+        Estimator::new(
+            &self.estimator,
+            geometry,
+            self.rate_hz,
+            self.gravity_m_per_s2,
+            self.psd_range_m,
+        )
+        .map_err(|e| format!("estimator.{}: {}", e.key, e.reason))
+    }
 }
 
 impl Estimator {

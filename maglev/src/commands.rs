@@ -74,6 +74,13 @@ pub fn run_loaded_on(
     match transport {
         Transport::InProcess => ClosedLoop::new(cfg, opts)?.run(observe)?,
         Transport::Threads => crate::threads::run_threads(cfg, opts, observe)?,
+        Transport::Processes { wait } => {
+            let popts = crate::processes::ProcessOptions {
+                wait,
+                ..Default::default()
+            };
+            crate::processes::run_processes(cfg, opts, &popts, observe)?;
+        }
     }
     let wall = start.elapsed().as_secs_f64();
     bar.finish_and_clear();

@@ -1,7 +1,8 @@
 //! # maglev — the tool control engineers run
 //!
 //! Runs the paper's scenarios on the closed loop (`sim`), prints and writes the
-//! isolation summary (`report`), linearises the passive plant and measures
+//! isolation summary (`report`) on any transport (`sim` in one thread,
+//! `threads`, `processes` on iceoryx2), linearises the passive plant and measures
 //! transmissibility by stepped sines (`commands`), and draws the plots
 //! (`plots`, `spectrum`). Configuration and scenarios are TOML (`config`).
 //!
@@ -13,6 +14,7 @@ pub mod analysis;
 pub mod commands;
 pub mod config;
 pub mod plots;
+pub mod processes;
 pub mod report;
 pub mod sim;
 pub mod spectrum;

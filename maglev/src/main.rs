@@ -64,10 +64,15 @@ enum Command {
         /// with control off, for comparison).
         #[arg(long, value_name = "DIR")]
         plots: Option<PathBuf>,
-        /// How the nodes talk: direct calls in one thread, or one thread per
-        /// node on channels (same bits either way).
+        /// How the nodes talk: direct calls in one thread, one thread per
+        /// node on channels, or one process per node on iceoryx2 (same bits
+        /// every way).
         #[arg(long, value_enum, default_value_t = TransportArg::InProcess)]
         transport: TransportArg,
+        /// How processes wait for messages (`--transport processes` only):
+        /// block on an event, spin, or spin 50 µs then block.
+        #[arg(long, value_enum)]
+        wait: Option<WaitArg>,
     },
     /// Write the passive plant linearised about rest: M, C, K, modes.
     Linearize {
@@ -118,6 +123,24 @@ enum Command {
 enum TransportArg {
     InProcess,
     Threads,
+    Processes,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum WaitArg {
+    Block,
+    Spin,
+    Hybrid,
+}
+
+impl From<WaitArg> for runtime::ipc::Wait {
+    fn from(w: WaitArg) -> Self {
+        match w {
+            WaitArg::Block => runtime::ipc::Wait::Block,
+            WaitArg::Spin => runtime::ipc::Wait::Spin,
+            WaitArg::Hybrid => runtime::ipc::Wait::Hybrid,
+        }
+    }
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -193,6 +216,7 @@ fn run(cli: Cli) -> Result<Result<(), anyhow::Error>, Usage> {
         summary: None,
         plots: None,
         transport: TransportArg::InProcess,
+        wait: None,
     });
     match command {
         Command::Run {
@@ -201,10 +225,19 @@ fn run(cli: Cli) -> Result<Result<(), anyhow::Error>, Usage> {
             summary,
             plots,
             transport,
+            wait,
         } => {
-            let transport = match transport {
-                TransportArg::InProcess => maglev::sim::Transport::InProcess,
-                TransportArg::Threads => maglev::sim::Transport::Threads,
+            let transport = match (transport, wait) {
+                (TransportArg::Processes, w) => maglev::sim::Transport::Processes {
+                    wait: w.map(Into::into).unwrap_or_default(),
+                },
+                (_, Some(_)) => {
+                    return Err(usage(
+                        "--wait applies to --transport processes only".to_string(),
+                    ))
+                }
+                (TransportArg::InProcess, None) => maglev::sim::Transport::InProcess,
+                (TransportArg::Threads, None) => maglev::sim::Transport::Threads,
             };
             let cfg = load(&common.config, &scenario, &common.sets).map_err(usage)?;
             check_writable(&summary)?;

@@ -8,15 +8,17 @@
 //! coils[k]; the plant applies coils[k] during [k, k+1) and publishes
 //! sensors[k+1]. The next issue runs the same nodes as threads and processes.
 
-use allocator::{Allocator, AllocatorInput};
+use allocator::{Allocator, AllocatorInput, AllocatorSpec};
 use controller_abs::ControllerAbs;
 use controller_rel::ControllerRel;
-use estimator::Estimator;
+use estimator::{Estimator, EstimatorSpec};
 use msgs::{topic, Coils, Estimate, Sensors, Supervision, Truth, Wrench};
-use plant::{Excitation, Plant, PlantSetup, Signal};
+use plant::{Excitation, Plant, PlantSpec, Signal};
 use runtime::{DeliveryError, LockstepClock, Mailbox, Node, Tick};
+use smc::ControllerSpec;
 use smc::LoopInput;
 use supervisor::Supervisor;
+use supervisor::SupervisorSpec;
 
 use crate::config::Loaded;
 
@@ -40,8 +42,7 @@ pub struct RunOptions {
     pub seed: u64,
 }
 
-/// How the nodes talk: DESIGN.md's transports (processes on iceoryx2 come with
-/// the next issue). Never a change to a node.
+/// How the nodes talk: DESIGN.md's transports. Never a change to a node.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Transport {
     /// Direct calls in one thread, tick-bound mailboxes (`ClosedLoop`).
@@ -49,6 +50,8 @@ pub enum Transport {
     InProcess,
     /// One thread per node on crossbeam channels (`threads::run_threads`).
     Threads,
+    /// One process per node on iceoryx2 (`processes::run_processes`).
+    Processes { wait: runtime::ipc::Wait },
 }
 
 impl Transport {
@@ -57,6 +60,7 @@ impl Transport {
         match self {
             Transport::InProcess => "in-process",
             Transport::Threads => "threads",
+            Transport::Processes { .. } => "processes",
         }
     }
 }
@@ -92,65 +96,104 @@ fn signal(components: &[plant::Component]) -> Signal {
     }
 }
 
-impl Nodes {
-    /// Build every node from a loaded configuration.
-    pub fn new(cfg: &Loaded, opts: RunOptions) -> anyhow::Result<Nodes> {
+/// What every node is built from: plain, serialisable data. The processes
+/// transport sends each node's spec to its process as JSON (exact float
+/// round-trip), so every transport builds its nodes from the same values with
+/// the same code.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NodeSpecs {
+    pub clock: LockstepClock,
+    pub plant: PlantSpec,
+    pub estimator: EstimatorSpec,
+    /// Both loops are built from the same spec.
+    pub controller: ControllerSpec,
+    pub supervisor: SupervisorSpec,
+    pub allocator: AllocatorSpec,
+}
+
+impl NodeSpecs {
+    pub fn new(cfg: &Loaded, opts: RunOptions) -> anyhow::Result<NodeSpecs> {
         let c = &cfg.config;
         let s = &cfg.scenario;
         let rate = c.control.rate_hz;
         let b = &s.base;
         let d = &s.disturbance;
-        let excitation = Excitation {
-            base: [
-                signal(&b.x),
-                signal(&b.y),
-                signal(&b.z),
-                signal(&b.rx),
-                signal(&b.ry),
-                signal(&b.rz),
-            ],
-            force: [signal(&d.x), signal(&d.y), signal(&d.z)],
-            ramp_s: s.ramp_s,
+        let params = c.clone().params_file();
+        let allocator = AllocatorSpec {
+            params: params.clone(),
+            allocator: c.allocator.clone(),
         };
-        let r = s.initial_rel_pose_mm_mrad;
-        let allocator = Allocator::new(cfg.params.clone(), &c.allocator)?;
         // On the ground the run starts levitated: the bias already flows.
         let initial_current_a = if opts.control_on {
-            allocator.bias_currents_a()
+            allocator
+                .build()
+                .map_err(anyhow::Error::msg)?
+                .bias_currents_a()
         } else {
             [0.0; model::N_COILS]
         };
-        let plant = Plant::new(PlantSetup {
-            params: cfg.params.clone(),
-            geometry: cfg.geometry,
-            noise: c.sensor_noise.clone(),
-            rate_hz: rate,
-            substeps: c.plant.substeps,
-            excitation,
-            initial_rel_pose: r.map(|v| v * 1e-3),
-            initial_current_a,
-            seed: opts.seed,
-            noise_on: s.noise,
-        })?;
-        let estimator = Estimator::new(
-            &c.estimator,
-            cfg.geometry,
-            rate,
-            cfg.params.gravity_m_per_s2,
-            c.sensor_noise.psd_range_mm * 1e-3,
-        )?;
-        let controller_abs = ControllerAbs::new(cfg.params.clone(), &c.control);
-        let controller_rel = ControllerRel::new(cfg.params.clone(), &c.control);
-        let supervisor =
-            Supervisor::new(cfg.params.clone(), c.supervisor.clone(), opts.control_on)?;
-        Ok(Nodes {
+        Ok(NodeSpecs {
             clock: LockstepClock::new(rate, s.duration_s),
-            plant,
-            estimator,
-            controller_abs,
-            controller_rel,
-            supervisor,
+            plant: PlantSpec {
+                params: params.clone(),
+                sensor_geometry: c.sensor_geometry.clone(),
+                noise: c.sensor_noise.clone(),
+                rate_hz: rate,
+                substeps: c.plant.substeps,
+                excitation: Excitation {
+                    base: [
+                        signal(&b.x),
+                        signal(&b.y),
+                        signal(&b.z),
+                        signal(&b.rx),
+                        signal(&b.ry),
+                        signal(&b.rz),
+                    ],
+                    force: [signal(&d.x), signal(&d.y), signal(&d.z)],
+                    ramp_s: s.ramp_s,
+                },
+                initial_rel_pose: s.initial_rel_pose_mm_mrad.map(|v| v * 1e-3),
+                initial_current_a,
+                seed: opts.seed,
+                noise_on: s.noise,
+            },
+            estimator: EstimatorSpec {
+                estimator: c.estimator.clone(),
+                sensor_geometry: c.sensor_geometry.clone(),
+                rate_hz: rate,
+                gravity_m_per_s2: cfg.params.gravity_m_per_s2,
+                psd_range_m: c.sensor_noise.psd_range_mm * 1e-3,
+            },
+            controller: ControllerSpec {
+                params: params.clone(),
+                control: c.control,
+            },
+            supervisor: SupervisorSpec {
+                params,
+                supervisor: c.supervisor.clone(),
+                control_on: opts.control_on,
+            },
             allocator,
+        })
+    }
+}
+
+impl Nodes {
+    /// Build every node from a loaded configuration.
+    pub fn new(cfg: &Loaded, opts: RunOptions) -> anyhow::Result<Nodes> {
+        Self::from_specs(&NodeSpecs::new(cfg, opts)?)
+    }
+
+    pub fn from_specs(specs: &NodeSpecs) -> anyhow::Result<Nodes> {
+        let e = anyhow::Error::msg;
+        Ok(Nodes {
+            clock: specs.clock,
+            plant: specs.plant.build().map_err(e)?,
+            estimator: specs.estimator.build().map_err(e)?,
+            controller_abs: ControllerAbs::from_spec(&specs.controller).map_err(e)?,
+            controller_rel: ControllerRel::from_spec(&specs.controller).map_err(e)?,
+            supervisor: specs.supervisor.build().map_err(e)?,
+            allocator: specs.allocator.build().map_err(e)?,
         })
     }
 }

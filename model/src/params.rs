@@ -4,7 +4,7 @@
 //! units (mm, kg·mm²) and converted to SI once, on load.
 
 use glam::{DMat3, DVec3};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 use crate::N_COILS;
 
@@ -12,7 +12,7 @@ const MM: f64 = 1e-3;
 const KG_MM2: f64 = 1e-6;
 
 /// The physics tables of `config/paper.toml`, in the units the file uses.
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct ParamsFile {
     pub platform: PlatformFile,
@@ -21,7 +21,7 @@ pub struct ParamsFile {
     pub environment: EnvironmentFile,
 }
 
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct PlatformFile {
     /// m (kg), Table 1.
@@ -34,7 +34,7 @@ pub struct PlatformFile {
     pub disturbance_point_mm: [f64; 3],
 }
 
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct ActuatorsFile {
     /// r_F1M (mm): actuator 1 from the centre of mass. Table 1.
@@ -51,7 +51,7 @@ pub struct ActuatorsFile {
     pub clearance_mm: [f64; 3],
 }
 
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct CablesFile {
     /// r_u1, r_u2 (mm): cable attachment points on the platform, from the
@@ -67,7 +67,7 @@ pub struct CablesFile {
     pub torsion_damping_n_m_s_per_rad: [f64; 3],
 }
 
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct EnvironmentFile {
     /// Gravity along −z of the inertial frame; off in orbit (the default).

@@ -7,12 +7,12 @@
 //! two axes of its detector plane (tangential and vertical).
 
 use glam::{DMat3, DVec3};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 use crate::Mat6;
 
 /// `[sensor_geometry]` of `config/paper.toml`.
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct SensorGeometryFile {
     /// Radius of the accelerometer circle (mm), same on base and platform.

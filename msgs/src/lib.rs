@@ -25,6 +25,26 @@ pub mod topic {
     pub const WRENCH_REL: &str = "wrench/rel";
     pub const SUPERVISION: &str = "supervision";
     pub const COILS: &str = "coils";
+    /// Liveness of every process (lossy: only the newest matters).
+    pub const HEARTBEAT: &str = "heartbeat";
+    /// The supervisor process's watchdog report on the heartbeats.
+    pub const HEALTH: &str = "health";
+}
+
+/// The processes of the process graph, in the order of [`Heartbeat::process`]
+/// and of the bits of [`Health::silent_mask`].
+pub const PROCESSES: [&str; 6] = [
+    "plant",
+    "estimator",
+    "supervisor",
+    "controller-abs",
+    "controller-rel",
+    "allocator",
+];
+
+/// Index of a process name in [`PROCESSES`].
+pub fn process_index(name: &str) -> Option<usize> {
+    PROCESSES.iter().position(|p| *p == name)
 }
 
 /// Implemented by every message: the tick it belongs to.
@@ -172,4 +192,69 @@ pub struct Coils {
     pub saturation_scale: f64,
 }
 
+/// Published by every process about every 100 ms of wall time, whether or not
+/// it is making progress, so a hung process (not only a dead one) is seen.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct Heartbeat {
+    /// Index in [`PROCESSES`].
+    pub process: u32,
+    /// 1 once the process has finished its last tick.
+    pub finished: u32,
+    /// Heartbeats sent so far by this process.
+    pub seq: u64,
+    /// Ticks completed so far.
+    pub ticks_done: u64,
+    /// Real-time clock only: ticks whose inputs were not all there by the deadline.
+    pub deadline_misses: u64,
+    /// Messages this process could not deliver because a reader's buffer was full
+    /// (real-time clock only; in lockstep a full buffer blocks, never drops).
+    pub overflows: u64,
+}
+
+/// The supervisor process's watchdog: which processes have been silent for
+/// longer than the heartbeat timeout.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct Health {
+    /// Bit i set: process [`PROCESSES`]\[i\] has not sent a heartbeat within the timeout.
+    pub silent_mask: u32,
+    /// The longest silence among them (ms).
+    pub longest_silence_ms: u32,
+    /// Health reports sent so far.
+    pub seq: u64,
+}
+
 stamped!(Sensors, Truth, Estimate, Wrench, Supervision, Coils);
+
+/// Every message goes through iceoryx2's shared memory as is.
+///
+/// SAFETY: each type is `#[repr(C)]` (or `#[repr(u32)]` for `Mode`), `Copy`,
+/// and made only of integers, `f64`s, fixed arrays of them and `Mode`; no
+/// pointer, no heap, no lifetime. The type names carry the schema version so a
+/// process built against another layout cannot open the same service.
+mod zero_copy {
+    use super::*;
+    use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
+
+    macro_rules! zero_copy_send {
+        ($($t:ident),*) => {$(
+            unsafe impl ZeroCopySend for $t {
+                unsafe fn type_name() -> &'static str {
+                    concat!("maglev::msgs::", stringify!($t), "/v1")
+                }
+            }
+        )*};
+    }
+    zero_copy_send!(
+        Sensors,
+        Truth,
+        Estimate,
+        Wrench,
+        Mode,
+        Supervision,
+        Coils,
+        Heartbeat,
+        Health
+    );
+}

@@ -31,13 +31,13 @@ use msgs::{Coils, Sensors, Truth};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use runtime::{Node, Tick};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 pub use sensors::{SensorErrors, SensorNoiseFile};
 pub use signal::{Component, Sample, Signal};
 
 /// `[plant]` of `config/paper.toml`.
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct PlantFile {
     /// Runge–Kutta 4 sub-steps per control tick.
@@ -45,7 +45,7 @@ pub struct PlantFile {
 }
 
 /// Base motion per DOF (m or rad) and the direct disturbance per platform axis (N).
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq, Deserialize, Serialize)]
 pub struct Excitation {
     pub base: [Signal; 6],
     /// f_d of eq. (26), platform frame, acting at r_d.
@@ -71,6 +71,48 @@ pub struct PlantSetup {
     pub seed: u64,
     /// Sensor noise and bias on (quantisation and saturation always apply).
     pub noise_on: bool,
+}
+
+/// What a plant process is built from: the configuration's tables as written
+/// (mm, kg·mm²), not their SI form, so that every process derives the SI values
+/// with the same code (`to_si`) and gets the same bits.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+pub struct PlantSpec {
+    pub params: model::ParamsFile,
+    pub sensor_geometry: model::sensors::SensorGeometryFile,
+    pub noise: SensorNoiseFile,
+    /// Control rate (Hz).
+    pub rate_hz: f64,
+    pub substeps: u32,
+    pub excitation: Excitation,
+    /// Initial relative pose of the platform (m, rad).
+    pub initial_rel_pose: [f64; 6],
+    /// Coil currents flowing at t = 0 (A).
+    pub initial_current_a: [f64; N_COILS],
+    pub seed: u64,
+    pub noise_on: bool,
+}
+
+impl PlantSpec {
+    /// The setup in SI units.
+    pub fn setup(&self) -> Result<PlantSetup, String> {
+        Ok(PlantSetup {
+            params: self.params.to_si().map_err(|e| e.to_string())?,
+            geometry: self.sensor_geometry.to_si().map_err(|e| e.to_string())?,
+            noise: self.noise.clone(),
+            rate_hz: self.rate_hz,
+            substeps: self.substeps,
+            excitation: self.excitation.clone(),
+            initial_rel_pose: self.initial_rel_pose,
+            initial_current_a: self.initial_current_a,
+            seed: self.seed,
+            noise_on: self.noise_on,
+        })
+    }
+
+    pub fn build(&self) -> Result<Plant, String> {
+        Plant::new(self.setup()?).map_err(|e| e.to_string())
+    }
 }
 
 /// What the plant publishes at every tick.

@@ -5,13 +5,13 @@
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 /// Standard gravity, for the µg and g units of the datasheets (m/s²).
 pub const G0: f64 = 9.80665;
 
 /// `[sensor_noise]` of `config/paper.toml`.
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct SensorNoiseFile {
     /// Accelerometer noise density (µg/√Hz).

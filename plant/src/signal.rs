@@ -2,12 +2,12 @@
 //! integrator can evaluate position, velocity and acceleration exactly at every
 //! Runge–Kutta stage.
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
 /// One component of a signal. Displacement amplitudes are m (translations) or rad
 /// (rotations); for the direct disturbance they are N.
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq)]
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum Component {
     /// `A sin(2π f t + φ)`, faded in over the scenario's ramp. Give either the
@@ -237,7 +237,7 @@ impl Component {
 }
 
 /// A sum of components.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq, Deserialize, Serialize)]
 pub struct Signal {
     pub components: Vec<Component>,
 }

@@ -5,11 +5,18 @@
 //! contract ([`Node`], [`Tick`]), the direct transport for nodes called in one
 //! thread ([`Mailbox`], which binds every delivery to its tick number so a node can
 //! never consume a message of another tick), and the lockstep clock
-//! ([`LockstepClock`]). Transports between threads and processes come with the
-//! next issue and must not require any change to a node.
+//! ([`LockstepClock`]); the iceoryx2 transport between processes ([`ipc`]:
+//! zero-copy publish-subscribe with event wake-ups, per-run names, wait
+//! strategies) and the harness every node process shares ([`process`]:
+//! command line, start-up handshake, heartbeats and their watchdog, clean
+//! stop). Threads on crossbeam channels are wired by the `maglev` launcher.
+//! No transport requires any change to a node.
 //!
-//! What this crate must never do: contain control or physics logic, or let a
-//! message of tick k be consumed as tick j.
+//! What this crate must never do: contain control or physics logic, let a
+//! message of tick k be consumed as tick j, or drop a message silently.
+
+pub mod ipc;
+pub mod process;
 
 use msgs::Stamped;
 

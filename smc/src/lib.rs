@@ -17,11 +17,11 @@ use model::dynamics::paper_matrices;
 use model::kinematics::rate_matrix_body;
 use model::{Params, Vec6};
 use nalgebra::{SMatrix, SVector};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 /// Gains of one sliding-mode loop, in the paper's names. Section 4 writes
 /// `k` and `m` for eq. (34)'s `k₁` and `k₂`.
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct SlidingGains {
     /// c₁ (or c₃) of eq. (32)/(41): weight of the error in the surface (1/s).
@@ -432,7 +432,7 @@ impl LoopInput {
 }
 
 /// `[control]` of `config/paper.toml` (a scenario file may override any key).
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct ControlFile {
     /// Control tick rate (Hz).
@@ -458,6 +458,21 @@ pub struct ControlFile {
     /// Corner of the second-order low-pass on the relative pose and velocity that
     /// the centring law acts on (Hz).
     pub centring_filter_hz: f64,
+}
+
+/// What a controller process (absolute or relative loop) is built from: the
+/// platform tables as written and the `[control]` table.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+pub struct ControllerSpec {
+    pub params: model::ParamsFile,
+    pub control: ControlFile,
+}
+
+impl ControllerSpec {
+    /// The parameters in SI units.
+    pub fn params_si(&self) -> Result<Params, String> {
+        self.params.to_si().map_err(|e| e.to_string())
+    }
 }
 
 impl ControlFile {

@@ -27,10 +27,10 @@ use model::kinematics::attitude_matrix;
 use model::{Params, N_COILS};
 use msgs::{Estimate, Mode, Supervision};
 use runtime::{Node, Tick};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 /// `[supervisor]` of `config/paper.toml`.
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct SupervisorFile {
     /// Gap use where the capture law starts to take authority.
@@ -109,6 +109,22 @@ pub fn gap_fractions(params: &Params, rel_pose: &[f64; 6]) -> [f64; N_COILS] {
             .abs()
             .max_element()
     })
+}
+
+/// What a supervisor process is built from.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+pub struct SupervisorSpec {
+    pub params: model::ParamsFile,
+    pub supervisor: SupervisorFile,
+    /// `--control on|off`: off keeps the supervisor in Idle.
+    pub control_on: bool,
+}
+
+impl SupervisorSpec {
+    pub fn build(&self) -> Result<Supervisor, String> {
+        let params = self.params.to_si().map_err(|e| e.to_string())?;
+        Supervisor::new(params, self.supervisor.clone(), self.control_on).map_err(|e| e.to_string())
+    }
 }
 
 impl Supervisor {

@@ -1,0 +1,32 @@
+//! The allocator as its own process: estimate[k], wrench/abs[k], wrench/rel[k]
+//! and supervision[k] in; coils[k] out, which closes the loop at the plant.
+
+use allocator::{AllocatorInput, AllocatorSpec};
+use msgs::{topic, Coils, Estimate, Supervision, Wrench};
+use runtime::ipc::Delivery;
+use runtime::process::{self, Process};
+use runtime::Node;
+
+fn main() -> std::process::ExitCode {
+    process::main("allocator", |p: &mut Process, spec: AllocatorSpec| {
+        let mut allocator = spec.build()?;
+        let mut estimate = p.ipc.subscriber::<Estimate>(topic::ESTIMATE)?;
+        let mut abs = p.ipc.subscriber::<Wrench>(topic::WRENCH_ABS)?;
+        let mut rel = p.ipc.subscriber::<Wrench>(topic::WRENCH_REL)?;
+        let mut supervision = p.ipc.subscriber::<Supervision>(topic::SUPERVISION)?;
+        let mut coils = p.ipc.publisher::<Coils>(topic::COILS, Delivery::Wait)?;
+        p.ready()?;
+        for tick in p.ticks() {
+            let k = tick.index;
+            let input = AllocatorInput {
+                estimate: p.recv(&mut estimate, k)?,
+                abs: p.recv(&mut abs, k)?,
+                rel: p.recv(&mut rel, k)?,
+                supervision: p.recv(&mut supervision, k)?,
+            };
+            coils.send(allocator.step(tick, &input))?;
+            p.tick_done()?;
+        }
+        Ok(())
+    })
+}

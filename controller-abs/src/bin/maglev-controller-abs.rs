@@ -1,0 +1,30 @@
+//! The absolute loop as its own process: estimate[k] and supervision[k] in,
+//! wrench/abs[k] out.
+
+use controller_abs::{AbsInput, ControllerAbs};
+use msgs::{topic, Estimate, Supervision, Wrench};
+use runtime::ipc::Delivery;
+use runtime::process::{self, Process};
+use runtime::Node;
+use smc::ControllerSpec;
+
+fn main() -> std::process::ExitCode {
+    process::main("controller-abs", |p: &mut Process, spec: ControllerSpec| {
+        let mut controller = ControllerAbs::from_spec(&spec)?;
+        let mut estimate = p.ipc.subscriber::<Estimate>(topic::ESTIMATE)?;
+        let mut supervision = p.ipc.subscriber::<Supervision>(topic::SUPERVISION)?;
+        let mut wrench = p
+            .ipc
+            .publisher::<Wrench>(topic::WRENCH_ABS, Delivery::Wait)?;
+        p.ready()?;
+        for tick in p.ticks() {
+            let input = AbsInput {
+                estimate: p.recv(&mut estimate, tick.index)?,
+                supervision: p.recv(&mut supervision, tick.index)?,
+            };
+            wrench.send(controller.step(tick, &input))?;
+            p.tick_done()?;
+        }
+        Ok(())
+    })
+}

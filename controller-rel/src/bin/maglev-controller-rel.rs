@@ -1,0 +1,30 @@
+//! The relative loop as its own process: estimate[k] and supervision[k] in,
+//! wrench/rel[k] out.
+
+use controller_rel::ControllerRel;
+use msgs::{topic, Estimate, Supervision, Wrench};
+use runtime::ipc::Delivery;
+use runtime::process::{self, Process};
+use runtime::Node;
+use smc::{ControllerSpec, LoopInput};
+
+fn main() -> std::process::ExitCode {
+    process::main("controller-rel", |p: &mut Process, spec: ControllerSpec| {
+        let mut controller = ControllerRel::from_spec(&spec)?;
+        let mut estimate = p.ipc.subscriber::<Estimate>(topic::ESTIMATE)?;
+        let mut supervision = p.ipc.subscriber::<Supervision>(topic::SUPERVISION)?;
+        let mut wrench = p
+            .ipc
+            .publisher::<Wrench>(topic::WRENCH_REL, Delivery::Wait)?;
+        p.ready()?;
+        for tick in p.ticks() {
+            let input = LoopInput {
+                estimate: p.recv(&mut estimate, tick.index)?,
+                supervision: p.recv(&mut supervision, tick.index)?,
+            };
+            wrench.send(controller.step(tick, &input))?;
+            p.tick_done()?;
+        }
+        Ok(())
+    })
+}

@@ -1,0 +1,428 @@
+//! The processes transport: every node its own OS process (the node crates'
+//! `maglev-<node>` binaries) on iceoryx2, launched, watched and torn down from
+//! here, with this process as the observer that reads every topic.
+//!
+//! A run: write each node's spec as JSON in a fresh run directory; open the
+//! observer's subscribers; start the six processes under a fresh [`RunId`];
+//! wait until each says `ready` (or name the one that did not); say `go`;
+//! read every topic of every tick, checking between waits that no child has
+//! died, that the supervisor's heartbeat watchdog reports no silent process,
+//! and that nobody pressed Ctrl-C; then wait for the children to finish. On
+//! any way out — success, error, Ctrl-C — the children still running are
+//! stopped (SIGTERM, then SIGKILL), the dead ones' iceoryx2 files removed,
+//! and the run directory deleted.
+
+use std::io::{BufRead, BufReader, Write};
+use std::path::{Path, PathBuf};
+use std::process::{Child, ChildStdin, Command, ExitStatus, Stdio};
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::{anyhow, bail, Context};
+use msgs::{topic, Coils, Estimate, Health, Sensors, Supervision, Truth, Wrench, PROCESSES};
+use runtime::ipc::{self, In, Ipc, IpcError, RunId, Wait};
+use runtime::process::ChildArgs;
+
+use crate::config::Loaded;
+use crate::sim::{NodeSpecs, RunOptions, TickRecord};
+
+/// How the processes transport runs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ProcessOptions {
+    pub wait: Wait,
+    /// How long every process has to say `ready`.
+    pub startup_timeout: Duration,
+    /// Where the `maglev-<node>` binaries are; default: beside this executable.
+    pub exe_dir: Option<PathBuf>,
+}
+
+impl Default for ProcessOptions {
+    fn default() -> Self {
+        ProcessOptions {
+            wait: Wait::Block,
+            startup_timeout: Duration::from_secs(10),
+            exe_dir: None,
+        }
+    }
+}
+
+/// What a finished run of processes reports besides its records.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ProcessRun {
+    pub run_id: String,
+    pub ticks: u64,
+}
+
+/// Where the node binaries are: `exe_dir`, else `$MAGLEV_NODE_DIR`, else the
+/// directory of this executable (or its parent, for a test binary in `deps/`).
+pub fn node_exe(name: &str, exe_dir: Option<&Path>) -> anyhow::Result<PathBuf> {
+    let file = format!("maglev-{name}");
+    let mut dirs: Vec<PathBuf> = Vec::new();
+    if let Some(d) = exe_dir {
+        dirs.push(d.to_path_buf());
+    } else if let Some(d) = std::env::var_os("MAGLEV_NODE_DIR") {
+        dirs.push(PathBuf::from(d));
+    } else if let Ok(exe) = std::env::current_exe() {
+        if let Some(d) = exe.parent() {
+            dirs.push(d.to_path_buf());
+            if let Some(up) = d.parent() {
+                dirs.push(up.to_path_buf());
+            }
+        }
+    }
+    for d in &dirs {
+        let p = d.join(&file);
+        if p.is_file() {
+            return Ok(p);
+        }
+    }
+    bail!(
+        "{file} not found in {}: build the node binaries with `cargo build --release --workspace`",
+        dirs.iter()
+            .map(|d| d.display().to_string())
+            .collect::<Vec<_>>()
+            .join(", ")
+    )
+}
+
+/// A child process and what we hold of it.
+struct Member {
+    name: &'static str,
+    child: Child,
+    stdin: Option<ChildStdin>,
+    status: Option<ExitStatus>,
+}
+
+/// Describe an exit status: the code, or the signal by name.
+pub fn describe_status(status: ExitStatus) -> String {
+    use std::os::unix::process::ExitStatusExt;
+    if let Some(code) = status.code() {
+        return format!("exit status {code}");
+    }
+    match status.signal() {
+        Some(sig) => {
+            let name = match sig {
+                libc::SIGKILL => " (SIGKILL)",
+                libc::SIGTERM => " (SIGTERM)",
+                libc::SIGINT => " (SIGINT)",
+                libc::SIGSEGV => " (SIGSEGV)",
+                libc::SIGABRT => " (SIGABRT)",
+                libc::SIGBUS => " (SIGBUS)",
+                _ => "",
+            };
+            format!("signal {sig}{name}")
+        }
+        None => format!("{status}"),
+    }
+}
+
+/// The children of one run. Dropping it stops whatever still runs and
+/// removes what the run left behind, whatever way the run ended.
+struct Crew {
+    run: RunId,
+    dir: PathBuf,
+    members: Vec<Member>,
+}
+
+impl Crew {
+    /// The first child that ended badly, or (if `any`) ended at all.
+    fn check(&mut self, any: bool) -> anyhow::Result<()> {
+        for m in &mut self.members {
+            if m.status.is_none() {
+                if let Ok(Some(st)) = m.child.try_wait() {
+                    m.status = Some(st);
+                }
+            }
+        }
+        for m in &self.members {
+            if let Some(st) = m.status {
+                if !st.success() || any {
+                    bail!("process {} ended with {}", m.name, describe_status(st));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn all_exited(&mut self) -> bool {
+        let _ = self.check(false);
+        self.members.iter().all(|m| m.status.is_some())
+    }
+
+    /// Stop every child still running: `stop` on stdin, SIGTERM, then SIGKILL.
+    fn stop_all(&mut self, grace: Duration) {
+        for m in &mut self.members {
+            if let Some(mut s) = m.stdin.take() {
+                let _ = s.write_all(b"stop\n");
+            }
+        }
+        let deadline = Instant::now() + grace / 2;
+        while Instant::now() < deadline && !self.all_exited() {
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        for m in &mut self.members {
+            if m.status.is_none() {
+                // SAFETY: kill(2) on a pid we spawned and have not reaped.
+                unsafe { libc::kill(m.child.id() as libc::pid_t, libc::SIGTERM) };
+            }
+        }
+        let deadline = Instant::now() + grace / 2;
+        while Instant::now() < deadline && !self.all_exited() {
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        for m in &mut self.members {
+            if m.status.is_none() {
+                let _ = m.child.kill();
+                m.status = m.child.wait().ok();
+            }
+        }
+    }
+}
+
+impl Drop for Crew {
+    fn drop(&mut self) {
+        self.stop_all(Duration::from_millis(600));
+        let _ = self.run.remove_stale_resources();
+        if self.members.iter().all(|m| m.status.is_some()) {
+            let _ = self.run.remove_domain();
+        }
+        let _ = std::fs::remove_dir_all(&self.dir);
+    }
+}
+
+fn write_spec<T: serde::Serialize>(dir: &Path, name: &str, spec: &T) -> anyhow::Result<PathBuf> {
+    let path = dir.join(format!("{name}.json"));
+    let text = serde_json::to_string_pretty(spec)
+        .with_context(|| format!("writing the spec of {name}"))?;
+    std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))?;
+    Ok(path)
+}
+
+/// The observer's subscribers, one per topic.
+struct Observer {
+    sensors: In<Sensors>,
+    truth: In<Truth>,
+    estimate: In<Estimate>,
+    abs: In<Wrench>,
+    rel: In<Wrench>,
+    supervision: In<Supervision>,
+    coils: In<Coils>,
+    health: ipc::LossyIn<Health>,
+}
+
+/// Run every tick with each node its own process, handing each tick's record
+/// to `observe` in tick order.
+pub fn run_processes(
+    cfg: &Loaded,
+    opts: RunOptions,
+    popts: &ProcessOptions,
+    mut observe: impl FnMut(&TickRecord),
+) -> anyhow::Result<ProcessRun> {
+    let specs = NodeSpecs::new(cfg, opts)?;
+    let exes: Vec<(&'static str, PathBuf)> = PROCESSES
+        .iter()
+        .map(|n| node_exe(n, popts.exe_dir.as_deref()).map(|p| (*n, p)))
+        .collect::<anyhow::Result<_>>()?;
+    ipc::install_signal_handlers();
+    // What earlier runs that crashed left behind (their processes are gone).
+    ipc::sweep_stale_runs(Duration::from_secs(10));
+    let run = RunId::fresh();
+    let dir = std::env::temp_dir().join(format!("maglev-run-{run}"));
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    let mut crew = Crew {
+        run: run.clone(),
+        dir: dir.clone(),
+        members: Vec::new(),
+    };
+    let spec_files = [
+        write_spec(&dir, "plant", &specs.plant)?,
+        write_spec(&dir, "estimator", &specs.estimator)?,
+        write_spec(&dir, "supervisor", &specs.supervisor)?,
+        write_spec(&dir, "controller", &specs.controller)?,
+        write_spec(&dir, "controller", &specs.controller)?,
+        write_spec(&dir, "allocator", &specs.allocator)?,
+    ];
+
+    // The observer is not in the loop: it always blocks, whatever the nodes do.
+    let stop = Arc::new(AtomicBool::new(false));
+    let observer_ipc = Ipc::new(&run, "launcher", Wait::Block, stop)?;
+    let mut obs = Observer {
+        sensors: observer_ipc.subscriber(topic::SENSORS)?,
+        truth: observer_ipc.subscriber(topic::TRUTH)?,
+        estimate: observer_ipc.subscriber(topic::ESTIMATE)?,
+        abs: observer_ipc.subscriber(topic::WRENCH_ABS)?,
+        rel: observer_ipc.subscriber(topic::WRENCH_REL)?,
+        supervision: observer_ipc.subscriber(topic::SUPERVISION)?,
+        coils: observer_ipc.subscriber(topic::COILS)?,
+        health: observer_ipc.lossy_subscriber(topic::HEALTH)?,
+    };
+
+    // Start every process; a reader thread per child turns its stdout into
+    // (index, line) messages, None at end of file.
+    let (line_tx, line_rx) = crossbeam_channel::unbounded::<(usize, Option<String>)>();
+    for (i, ((name, exe), spec)) in exes.iter().zip(&spec_files).enumerate() {
+        let args = ChildArgs {
+            run: run.clone(),
+            spec: spec.clone(),
+            wait: popts.wait,
+            rate_hz: specs.clock.rate_hz,
+            ticks: specs.clock.ticks,
+        };
+        let mut child = Command::new(exe)
+            .args(args.to_args())
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .with_context(|| format!("starting {}", exe.display()))?;
+        let stdout = child.stdout.take();
+        let stdin = child.stdin.take();
+        crew.members.push(Member {
+            name,
+            child,
+            stdin,
+            status: None,
+        });
+        if let Some(out) = stdout {
+            let tx = line_tx.clone();
+            std::thread::spawn(move || {
+                for line in BufReader::new(out).lines() {
+                    match line {
+                        Ok(l) => {
+                            let _ = tx.send((i, Some(l)));
+                        }
+                        Err(_) => break,
+                    }
+                }
+                let _ = tx.send((i, None));
+            });
+        }
+    }
+    drop(line_tx);
+
+    // The handshake.
+    let deadline = Instant::now() + popts.startup_timeout;
+    let mut ready = vec![false; crew.members.len()];
+    while !ready.iter().all(|r| *r) {
+        if ipc::signalled() {
+            bail!("interrupted during start-up");
+        }
+        let left = deadline.saturating_duration_since(Instant::now());
+        if left.is_zero() {
+            let missing: Vec<&str> = crew
+                .members
+                .iter()
+                .zip(&ready)
+                .filter(|(_, r)| !**r)
+                .map(|(m, _)| m.name)
+                .collect();
+            bail!(
+                "process {} did not come up within {:.1} s",
+                missing.join(", "),
+                popts.startup_timeout.as_secs_f64()
+            );
+        }
+        match line_rx.recv_timeout(left.min(Duration::from_millis(20))) {
+            Ok((i, Some(line))) if line.trim() == format!("ready {}", crew.members[i].name) => {
+                ready[i] = true;
+            }
+            Ok((i, Some(line))) => {
+                eprintln!("{}: {line}", crew.members[i].name);
+            }
+            Ok((i, None)) => {
+                // Its stdout closed: it is ending. Name it with its status.
+                let name = crew.members[i].name;
+                let st = crew.members[i].child.wait().ok();
+                crew.members[i].status = st;
+                bail!(
+                    "process {name} ended during start-up with {}",
+                    st.map(describe_status)
+                        .unwrap_or_else(|| "unknown status".into())
+                );
+            }
+            Err(_) => crew.check(true)?,
+        }
+    }
+    for m in &mut crew.members {
+        if let Some(s) = &mut m.stdin {
+            s.write_all(b"go\n")
+                .and_then(|_| s.flush())
+                .with_context(|| format!("telling {} to go", m.name))?;
+        }
+    }
+
+    // The run.
+    let ticks = specs.clock.ticks;
+    let mut last_health = Instant::now();
+    let mut housekeeping =
+        |crew: &mut Crew, obs_health: &mut ipc::LossyIn<Health>| -> anyhow::Result<()> {
+            if ipc::signalled() {
+                bail!("interrupted");
+            }
+            crew.check(false)?;
+            if last_health.elapsed() >= Duration::from_millis(50) {
+                last_health = Instant::now();
+                let mut silent = 0u32;
+                let mut longest = 0u32;
+                obs_health.drain(|h| {
+                    silent = h.silent_mask;
+                    longest = h.longest_silence_ms;
+                })?;
+                if silent != 0 {
+                    let names: Vec<&str> = PROCESSES
+                        .iter()
+                        .enumerate()
+                        .filter(|(i, _)| silent & (1 << i) != 0)
+                        .map(|(_, n)| *n)
+                        .collect();
+                    bail!(
+                        "the supervisor reports no heartbeat from {} for {:.1} s",
+                        names.join(", "),
+                        longest as f64 / 1000.0
+                    );
+                }
+            }
+            Ok(())
+        };
+    for k in 0..ticks {
+        let mut failure: Option<anyhow::Error> = None;
+        macro_rules! get {
+            ($input:expr) => {
+                match $input.recv_tick(k, || {
+                    housekeeping(&mut crew, &mut obs.health).map_err(|e| {
+                        failure = Some(e);
+                        IpcError::Stopped
+                    })
+                }) {
+                    Ok(m) => m,
+                    Err(e) => return Err(failure.take().unwrap_or_else(|| anyhow!(e))),
+                }
+            };
+        }
+        let rec = TickRecord {
+            sensors: get!(obs.sensors),
+            truth: get!(obs.truth),
+            estimate: get!(obs.estimate),
+            wrench_abs: get!(obs.abs),
+            wrench_rel: get!(obs.rel),
+            supervision: get!(obs.supervision),
+            coils: get!(obs.coils),
+        };
+        observe(&rec);
+    }
+
+    // Every tick observed: the children end on their own.
+    let deadline = Instant::now() + Duration::from_secs(5);
+    while !crew.all_exited() {
+        if Instant::now() > deadline {
+            bail!("the processes did not end within 5 s of the last tick");
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    crew.check(false)?;
+    Ok(ProcessRun {
+        run_id: run.to_string(),
+        ticks,
+    })
+}

@@ -1,0 +1,360 @@
+//! What every node process shares: its command line, its spec file, the
+//! start-up handshake with the launcher, heartbeats, the heartbeat watchdog
+//! (run by the supervisor process) and a clean end on a signal or when the
+//! launcher goes away.
+//!
+//! The handshake: the launcher starts each process with stdin and stdout piped.
+//! The process builds its node and its ports, then prints `ready <name>` on
+//! stdout. When every process is ready the launcher writes `go` on each stdin.
+//! When stdin closes (the launcher ended, even by SIGKILL) the process stops at
+//! its next wait and removes its iceoryx2 resources, so no process outlives
+//! its run.
+
+use std::io::{BufRead, Write};
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use msgs::{topic, Health, Heartbeat, Stamped, PROCESSES};
+
+use crate::ipc::{install_signal_handlers, In, Ipc, IpcError, LossyIn, LossyOut, RunId, Wait};
+use crate::{LockstepClock, Tick};
+
+/// Time between two heartbeats of a process.
+pub const HEARTBEAT_PERIOD: Duration = Duration::from_millis(100);
+/// A process silent for longer than this is reported by the watchdog.
+pub const HEARTBEAT_TIMEOUT: Duration = Duration::from_millis(500);
+
+/// The command line of a node process.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ChildArgs {
+    pub run: RunId,
+    /// The node's spec, JSON.
+    pub spec: PathBuf,
+    pub wait: Wait,
+    /// Control rate (Hz).
+    pub rate_hz: f64,
+    /// Ticks in the run.
+    pub ticks: u64,
+}
+
+pub const USAGE: &str =
+    "--run ID --spec FILE.json --rate-hz HZ --ticks N [--wait block|spin|hybrid]";
+
+impl ChildArgs {
+    /// Parse `--run ID --spec FILE --rate-hz HZ --ticks N [--wait W]`.
+    pub fn parse(args: &[String]) -> Result<ChildArgs, String> {
+        let mut run = None;
+        let mut spec = None;
+        let mut wait = Wait::Block;
+        let mut rate_hz = None;
+        let mut ticks = None;
+        let mut it = args.iter();
+        while let Some(flag) = it.next() {
+            let mut value = || {
+                it.next()
+                    .cloned()
+                    .ok_or_else(|| format!("{flag}: missing value"))
+            };
+            match flag.as_str() {
+                "--run" => run = Some(RunId::new(&value()?).map_err(|e| e.to_string())?),
+                "--spec" => spec = Some(PathBuf::from(value()?)),
+                "--wait" => wait = value()?.parse()?,
+                "--rate-hz" => {
+                    let v = value()?;
+                    let r: f64 = v
+                        .parse()
+                        .map_err(|_| format!("--rate-hz: `{v}` is not a number"))?;
+                    if !(r.is_finite() && r > 0.0) {
+                        return Err(format!("--rate-hz: must be > 0, got {v}"));
+                    }
+                    rate_hz = Some(r);
+                }
+                "--ticks" => {
+                    let v = value()?;
+                    ticks = Some(
+                        v.parse()
+                            .map_err(|_| format!("--ticks: `{v}` is not a whole number"))?,
+                    );
+                }
+                other => return Err(format!("unknown argument `{other}`")),
+            }
+        }
+        Ok(ChildArgs {
+            run: run.ok_or("--run is required")?,
+            spec: spec.ok_or("--spec is required")?,
+            wait,
+            rate_hz: rate_hz.ok_or("--rate-hz is required")?,
+            ticks: ticks.ok_or("--ticks is required")?,
+        })
+    }
+
+    /// The arguments that `parse` reads back.
+    pub fn to_args(&self) -> Vec<String> {
+        vec![
+            "--run".into(),
+            self.run.to_string(),
+            "--spec".into(),
+            self.spec.display().to_string(),
+            "--rate-hz".into(),
+            // `{}` of an f64 is the shortest text that parses back to the same bits.
+            format!("{}", self.rate_hz),
+            "--ticks".into(),
+            self.ticks.to_string(),
+            "--wait".into(),
+            self.wait.name().into(),
+        ]
+    }
+}
+
+/// A watchdog over every process's heartbeats (the supervisor process runs it).
+struct Watchdog {
+    heartbeats: LossyIn<Heartbeat>,
+    health: LossyOut<Health>,
+    /// When each process was last heard of, and whether it said it finished.
+    last_seen: [Instant; PROCESSES.len()],
+    finished: [bool; PROCESSES.len()],
+    reported_mask: u32,
+    seq: u64,
+}
+
+impl Watchdog {
+    fn check(&mut self, me: &str) -> Result<(), IpcError> {
+        let now = Instant::now();
+        let (last_seen, finished) = (&mut self.last_seen, &mut self.finished);
+        self.heartbeats.drain(|hb| {
+            if let Some(i) = last_seen.get_mut(hb.process as usize) {
+                *i = now;
+                finished[hb.process as usize] |= hb.finished != 0;
+            }
+        })?;
+        let mut mask = 0u32;
+        let mut longest = Duration::ZERO;
+        for (i, seen) in self.last_seen.iter().enumerate() {
+            let silence = now.duration_since(*seen);
+            if !self.finished[i] && PROCESSES[i] != me && silence > HEARTBEAT_TIMEOUT {
+                mask |= 1 << i;
+                longest = longest.max(silence);
+            }
+        }
+        if mask & !self.reported_mask != 0 {
+            for (i, name) in PROCESSES.iter().enumerate() {
+                if mask & !self.reported_mask & (1 << i) != 0 {
+                    eprintln!(
+                        "{me}: no heartbeat from {name} for {:.1} s",
+                        longest.as_secs_f64()
+                    );
+                }
+            }
+        }
+        self.reported_mask = mask;
+        self.seq += 1;
+        self.health.send(Health {
+            silent_mask: mask,
+            longest_silence_ms: longest.as_millis().min(u32::MAX as u128) as u32,
+            seq: self.seq,
+        })
+    }
+}
+
+/// One node process: its ports' factory, its clock and its housekeeping.
+pub struct Process {
+    pub name: &'static str,
+    pub ipc: Ipc,
+    pub args: ChildArgs,
+    index: u32,
+    go: Arc<AtomicBool>,
+    heartbeat: LossyOut<Heartbeat>,
+    last_beat: Instant,
+    seq: u64,
+    ticks_done: u64,
+    deadline_misses: u64,
+    overflows: u64,
+    watchdog: Option<Watchdog>,
+}
+
+impl Process {
+    fn start(name: &'static str, args: ChildArgs) -> Result<Process, Box<dyn std::error::Error>> {
+        let index = msgs::process_index(name).ok_or_else(|| format!("unknown process {name}"))?;
+        install_signal_handlers();
+        let stop = Arc::new(AtomicBool::new(false));
+        let go = Arc::new(AtomicBool::new(false));
+        {
+            let (stop, go) = (stop.clone(), go.clone());
+            std::thread::Builder::new()
+                .name("stdin".into())
+                .spawn(move || {
+                    let stdin = std::io::stdin();
+                    for line in stdin.lock().lines() {
+                        match line {
+                            Ok(l) if l.trim() == "go" => go.store(true, Ordering::SeqCst),
+                            Ok(l) if l.trim() == "stop" => break,
+                            Ok(_) => {}
+                            Err(_) => break,
+                        }
+                    }
+                    // The launcher closed our stdin or asked us to stop.
+                    stop.store(true, Ordering::SeqCst);
+                })?;
+        }
+        let ipc = Ipc::new(&args.run, name, args.wait, stop)?;
+        let heartbeat = ipc.lossy_publisher::<Heartbeat>(topic::HEARTBEAT)?;
+        Ok(Process {
+            name,
+            ipc,
+            args,
+            index: index as u32,
+            go,
+            heartbeat,
+            last_beat: Instant::now() - HEARTBEAT_PERIOD,
+            seq: 0,
+            ticks_done: 0,
+            deadline_misses: 0,
+            overflows: 0,
+            watchdog: None,
+        })
+    }
+
+    /// Watch every process's heartbeats and publish `health` (the supervisor).
+    pub fn watch_heartbeats(&mut self) -> Result<(), IpcError> {
+        let now = Instant::now();
+        self.watchdog = Some(Watchdog {
+            heartbeats: self.ipc.lossy_subscriber(topic::HEARTBEAT)?,
+            health: self.ipc.lossy_publisher(topic::HEALTH)?,
+            last_seen: [now; PROCESSES.len()],
+            finished: [false; PROCESSES.len()],
+            reported_mask: 0,
+            seq: 0,
+        });
+        Ok(())
+    }
+
+    /// The clock of the run (lockstep).
+    pub fn clock(&self) -> LockstepClock {
+        LockstepClock {
+            rate_hz: self.args.rate_hz,
+            ticks: self.args.ticks,
+        }
+    }
+
+    /// Every tick of the run.
+    pub fn ticks(&self) -> impl Iterator<Item = Tick> {
+        self.clock().iter()
+    }
+
+    /// Tell the launcher this process is ready, then wait for its `go`.
+    pub fn ready(&mut self) -> Result<(), IpcError> {
+        let mut out = std::io::stdout().lock();
+        writeln!(out, "ready {}", self.name)
+            .and_then(|_| out.flush())
+            .map_err(|_| IpcError::Stopped)?;
+        drop(out);
+        while !self.go.load(Ordering::SeqCst) {
+            self.housekeeping()?;
+            std::thread::sleep(Duration::from_micros(200));
+        }
+        Ok(())
+    }
+
+    /// The stop check, the heartbeat when one is due, the watchdog.
+    pub fn housekeeping(&mut self) -> Result<(), IpcError> {
+        if crate::ipc::signalled() || self.ipc.stop_flag().load(Ordering::Relaxed) {
+            self.ipc.stop_flag().store(true, Ordering::SeqCst);
+            return Err(IpcError::Stopped);
+        }
+        if self.last_beat.elapsed() >= HEARTBEAT_PERIOD {
+            self.beat(false)?;
+            if let Some(w) = &mut self.watchdog {
+                w.check(self.name)?;
+            }
+        }
+        Ok(())
+    }
+
+    fn beat(&mut self, finished: bool) -> Result<(), IpcError> {
+        self.last_beat = Instant::now();
+        self.seq += 1;
+        self.heartbeat.send(Heartbeat {
+            process: self.index,
+            finished: finished as u32,
+            seq: self.seq,
+            ticks_done: self.ticks_done,
+            deadline_misses: self.deadline_misses,
+            overflows: self.overflows,
+        })
+    }
+
+    /// The message of tick `k` on `input` (lockstep: wait as long as it takes).
+    #[inline]
+    pub fn recv<T>(&mut self, input: &mut In<T>, k: u64) -> Result<T, IpcError>
+    where
+        T: iceoryx2::prelude::ZeroCopySend + Copy + std::fmt::Debug + Stamped + 'static,
+    {
+        input.recv_tick(k, || self.housekeeping())
+    }
+
+    /// Count a finished tick; heartbeat if one is due.
+    #[inline]
+    pub fn tick_done(&mut self) -> Result<(), IpcError> {
+        self.ticks_done += 1;
+        self.housekeeping()
+    }
+
+    /// Add publishers' overflow counts to what the heartbeat reports.
+    pub fn set_overflows(&mut self, overflows: u64) {
+        self.overflows = overflows;
+    }
+}
+
+/// The `main` of a node process: parse the command line, read the spec, run
+/// `body`, and turn the outcome into an exit code — 0 when the run completed
+/// or the process was asked to stop, 1 on an error (printed as one line on
+/// stderr), 2 on a bad command line or spec.
+pub fn main<S, F>(name: &'static str, body: F) -> ExitCode
+where
+    S: serde::de::DeserializeOwned,
+    F: FnOnce(&mut Process, S) -> Result<(), Box<dyn std::error::Error>>,
+{
+    let argv: Vec<String> = std::env::args().skip(1).collect();
+    let program = format!("maglev-{name}");
+    let args = match ChildArgs::parse(&argv) {
+        Ok(a) => a,
+        Err(e) => {
+            eprintln!("{program}: {e}\nusage: {program} {USAGE}");
+            return ExitCode::from(2);
+        }
+    };
+    let spec: S = match std::fs::read_to_string(&args.spec)
+        .map_err(|e| e.to_string())
+        .and_then(|t| serde_json::from_str(&t).map_err(|e| e.to_string()))
+    {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("{program}: {}: {e}", args.spec.display());
+            return ExitCode::from(2);
+        }
+    };
+    let mut process = match Process::start(name, args) {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("{program}: {e}");
+            return ExitCode::from(1);
+        }
+    };
+    let outcome = body(&mut process, spec);
+    match outcome {
+        Ok(()) => {
+            let _ = process.beat(true);
+            ExitCode::SUCCESS
+        }
+        Err(e) if matches!(e.downcast_ref::<IpcError>(), Some(IpcError::Stopped)) => {
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("{program}: {e}");
+            ExitCode::from(1)
+        }
+    }
+}
