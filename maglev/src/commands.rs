@@ -53,6 +53,18 @@ pub fn run_loaded_on(
     transport: Transport,
     show_progress: bool,
 ) -> anyhow::Result<RunResult> {
+    run_loaded_with(cfg, opts, transport, show_progress, |_| {})
+}
+
+/// Run a loaded scenario on the chosen transport, also handing every tick's
+/// record to `extra` (digests, recorders).
+pub fn run_loaded_with(
+    cfg: &Loaded,
+    opts: RunOptions,
+    transport: Transport,
+    show_progress: bool,
+    mut extra: impl FnMut(&TickRecord),
+) -> anyhow::Result<RunResult> {
     let ticks =
         runtime::LockstepClock::new(cfg.config.control.rate_hz, cfg.scenario.duration_s).ticks;
     let window = cfg.scenario.analysis_window_s;
@@ -67,6 +79,7 @@ pub fn run_loaded_on(
     let start = Instant::now();
     let observe = |r: &TickRecord| {
         analysis.observe(r);
+        extra(r);
         if r.truth.tick.is_multiple_of(every) {
             bar.set_position(r.truth.tick);
         }

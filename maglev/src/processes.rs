@@ -35,6 +35,8 @@ pub struct ProcessOptions {
     pub startup_timeout: Duration,
     /// Where the `maglev-<node>` binaries are; default: beside this executable.
     pub exe_dir: Option<PathBuf>,
+    /// The run's name (service and file prefix); default: a fresh one.
+    pub run_id: Option<RunId>,
 }
 
 impl Default for ProcessOptions {
@@ -43,6 +45,7 @@ impl Default for ProcessOptions {
             wait: Wait::Block,
             startup_timeout: Duration::from_secs(10),
             exe_dir: None,
+            run_id: None,
         }
     }
 }
@@ -227,7 +230,10 @@ pub fn run_processes(
     ipc::install_signal_handlers();
     // What earlier runs that crashed left behind (their processes are gone).
     ipc::sweep_stale_runs(Duration::from_secs(10));
-    let run = RunId::fresh();
+    let run = popts.run_id.clone().unwrap_or_else(RunId::fresh);
+    if !ipc::leftover_files(&run).is_empty() {
+        bail!("run id {run} is in use: iceoryx2 files with its prefix exist");
+    }
     let dir = std::env::temp_dir().join(format!("maglev-run-{run}"));
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     let mut crew = Crew {

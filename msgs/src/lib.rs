@@ -227,6 +227,197 @@ pub struct Health {
 
 stamped!(Sensors, Truth, Estimate, Wrench, Supervision, Coils);
 
+/// One scalar of a message, as stored.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Value {
+    U64(u64),
+    U32(u32),
+    F64(f64),
+    Mode(Mode),
+}
+
+impl Value {
+    /// The stored bits: equal bits, equal value (NaN payloads and −0.0 included).
+    pub fn bits(self) -> u64 {
+        match self {
+            Value::U64(v) => v,
+            Value::U32(v) => v as u64,
+            Value::F64(v) => v.to_bits(),
+            Value::Mode(m) => m as u64,
+        }
+    }
+}
+
+impl std::fmt::Display for Value {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Value::U64(v) => write!(f, "{v}"),
+            Value::U32(v) => write!(f, "{v}"),
+            // `{:?}` is the shortest text that reads back to the same bits.
+            Value::F64(v) => write!(f, "{v:?} (0x{:016x})", v.to_bits()),
+            Value::Mode(m) => write!(f, "{m:?}"),
+        }
+    }
+}
+
+/// A field, or an element of an array field, of a message.
+pub trait Scalars {
+    fn scalars(&self, name: &'static str, f: &mut dyn FnMut(&'static str, usize, Value));
+}
+
+impl Scalars for u64 {
+    fn scalars(&self, name: &'static str, f: &mut dyn FnMut(&'static str, usize, Value)) {
+        f(name, 0, Value::U64(*self))
+    }
+}
+impl Scalars for u32 {
+    fn scalars(&self, name: &'static str, f: &mut dyn FnMut(&'static str, usize, Value)) {
+        f(name, 0, Value::U32(*self))
+    }
+}
+impl Scalars for f64 {
+    fn scalars(&self, name: &'static str, f: &mut dyn FnMut(&'static str, usize, Value)) {
+        f(name, 0, Value::F64(*self))
+    }
+}
+impl Scalars for Mode {
+    fn scalars(&self, name: &'static str, f: &mut dyn FnMut(&'static str, usize, Value)) {
+        f(name, 0, Value::Mode(*self))
+    }
+}
+impl<const N: usize> Scalars for [f64; N] {
+    fn scalars(&self, name: &'static str, f: &mut dyn FnMut(&'static str, usize, Value)) {
+        for (i, v) in self.iter().enumerate() {
+            f(name, i, Value::F64(*v))
+        }
+    }
+}
+
+/// Every scalar of a message, in field order, with its field name and index:
+/// what digests, bit-for-bit comparisons and replay diffs walk over (never the
+/// raw bytes, whose padding is undefined).
+pub trait Fields {
+    fn fields(&self, f: &mut dyn FnMut(&'static str, usize, Value));
+}
+
+macro_rules! fields {
+    ($($t:ident { $($field:ident),* $(,)? })*) => {$(
+        impl Fields for $t {
+            fn fields(&self, f: &mut dyn FnMut(&'static str, usize, Value)) {
+                $(Scalars::scalars(&self.$field, stringify!($field), f);)*
+            }
+        }
+    )*};
+}
+
+fields! {
+    Sensors { tick, base_accel_mps2, platform_accel_mps2, psd_m }
+    Truth {
+        tick, base_pose, base_acc, platform_pose, platform_vel, platform_acc, rel_pose,
+        coil_current_a, max_gap_fraction,
+    }
+    Estimate {
+        tick, rel_pose, rel_vel, platform_acc, base_acc, abs_vel, abs_disp, valid,
+        rejected_channels,
+    }
+    Wrench { tick, filtered, unfiltered, centring, sliding }
+    Supervision { tick, mode, capture_weight, gap_fraction, max_gap_fraction, collision_ticks }
+    Coils { tick, current_cmd_a, requested, achieved, saturation_scale }
+    Heartbeat { process, finished, seq, ticks_done, deadline_misses, overflows }
+    Health { silent_mask, longest_silence_ms, seq }
+}
+
+/// A running 64-bit FNV-1a digest over messages' scalars.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Digest(pub u64);
+
+impl Default for Digest {
+    fn default() -> Self {
+        Digest(0xcbf2_9ce4_8422_2325)
+    }
+}
+
+impl Digest {
+    pub fn add(&mut self, msg: &impl Fields) {
+        let mut h = self.0;
+        msg.fields(&mut |_, _, v| {
+            for b in v.bits().to_le_bytes() {
+                h ^= b as u64;
+                h = h.wrapping_mul(0x0000_0100_0000_01b3);
+            }
+        });
+        self.0 = h;
+    }
+}
+
+/// The first scalar where two messages differ: (field, index, a's, b's).
+pub fn first_difference<T: Fields>(a: &T, b: &T) -> Option<(&'static str, usize, Value, Value)> {
+    let mut left = Vec::new();
+    a.fields(&mut |n, i, v| left.push((n, i, v)));
+    let mut k = 0;
+    let mut found = None;
+    b.fields(&mut |_, _, v| {
+        if found.is_none() {
+            if let Some(&(n, i, va)) = left.get(k) {
+                if va.bits() != v.bits() {
+                    found = Some((n, i, va, v));
+                }
+            }
+        }
+        k += 1;
+    });
+    found
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scalar_bytes(m: &impl Fields) -> usize {
+        let mut n = 0;
+        m.fields(&mut |_, _, v| {
+            n += match v {
+                Value::U32(_) | Value::Mode(_) => 4,
+                _ => 8,
+            }
+        });
+        n
+    }
+
+    /// A field left out of `fields!` would escape every digest and diff.
+    #[test]
+    fn fields_cover_every_byte_but_padding() {
+        use std::mem::size_of;
+        assert_eq!(scalar_bytes(&Sensors::default()), size_of::<Sensors>());
+        assert_eq!(scalar_bytes(&Truth::default()), size_of::<Truth>());
+        assert_eq!(scalar_bytes(&Estimate::default()), size_of::<Estimate>());
+        assert_eq!(scalar_bytes(&Wrench::default()), size_of::<Wrench>());
+        // `mode` (4 bytes) is followed by 4 bytes of padding before an f64.
+        assert_eq!(
+            scalar_bytes(&Supervision::default()) + 4,
+            size_of::<Supervision>()
+        );
+        assert_eq!(scalar_bytes(&Coils::default()), size_of::<Coils>());
+        assert_eq!(scalar_bytes(&Heartbeat::default()), size_of::<Heartbeat>());
+        assert_eq!(scalar_bytes(&Health::default()), size_of::<Health>());
+    }
+
+    #[test]
+    fn digests_and_differences_see_every_bit() {
+        let a = Coils::default();
+        let mut b = a;
+        b.achieved[4] = -0.0;
+        let (mut da, mut db) = (Digest::default(), Digest::default());
+        da.add(&a);
+        db.add(&b);
+        assert_ne!(da, db);
+        let (field, index, _, vb) = first_difference(&a, &b).unwrap();
+        assert_eq!((field, index), ("achieved", 4));
+        assert_eq!(vb.bits(), (-0.0f64).to_bits());
+        assert_eq!(first_difference(&a, &a), None);
+    }
+}
+
 /// Every message goes through iceoryx2's shared memory as is.
 ///
 /// SAFETY: each type is `#[repr(C)]` (or `#[repr(u32)]` for `Mode`), `Copy`,

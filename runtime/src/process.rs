@@ -24,8 +24,9 @@ use crate::{LockstepClock, Tick};
 
 /// Time between two heartbeats of a process.
 pub const HEARTBEAT_PERIOD: Duration = Duration::from_millis(100);
-/// A process silent for longer than this is reported by the watchdog.
-pub const HEARTBEAT_TIMEOUT: Duration = Duration::from_millis(500);
+/// A process silent for longer than this is reported by the watchdog: ten
+/// missed heartbeats, so a loaded 2-core machine does not raise false alarms.
+pub const HEARTBEAT_TIMEOUT: Duration = Duration::from_secs(1);
 
 /// The command line of a node process.
 #[derive(Debug, Clone, PartialEq)]

@@ -1,0 +1,152 @@
+//! # maglev-tests — the cross-process integration tests and their tools
+//!
+//! The tests under `tests/` run the whole loop as processes and check what
+//! the runtime promises: the same bits on every transport, a crashed child
+//! ending the run cleanly, concurrent runs that never cross, start-up and
+//! watchdog failures that name the process. This library holds what they
+//! share: per-topic digests of a run, and finding a run's processes in `/proc`.
+//!
+//! What it must never do: weaken a check to make it pass, or leave a process or
+//! a shared-memory file behind when a test fails.
+//!
+//! The processes transport needs the `maglev-<node>` binaries beside the test
+//! binary's directory: `cargo test --workspace --release` builds them.
+
+use maglev::config::{Loaded, Source};
+use maglev::sim::{RunOptions, TickRecord, Transport};
+use msgs::Digest;
+use runtime::ipc::RunId;
+
+/// A built-in scenario with `--set` overrides.
+pub fn load(scenario: &str, sets: &[&str]) -> Loaded {
+    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    Loaded::load(
+        &Source::paper(),
+        &Source::scenario(scenario).expect("built-in scenario"),
+        &sets,
+    )
+    .unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// Per-topic digests of every message of a run, and how many there were.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Digests {
+    pub ticks: u64,
+    pub sensors: Digest,
+    pub truth: Digest,
+    pub estimate: Digest,
+    pub wrench_abs: Digest,
+    pub wrench_rel: Digest,
+    pub supervision: Digest,
+    pub coils: Digest,
+}
+
+impl Digests {
+    pub fn add(&mut self, r: &TickRecord) {
+        self.ticks += 1;
+        self.sensors.add(&r.sensors);
+        self.truth.add(&r.truth);
+        self.estimate.add(&r.estimate);
+        self.wrench_abs.add(&r.wrench_abs);
+        self.wrench_rel.add(&r.wrench_rel);
+        self.supervision.add(&r.supervision);
+        self.coils.add(&r.coils);
+    }
+
+    /// The topics whose digests differ.
+    pub fn differing_topics(&self, other: &Digests) -> Vec<&'static str> {
+        let pairs = [
+            ("sensors", self.sensors, other.sensors),
+            ("truth", self.truth, other.truth),
+            ("estimate", self.estimate, other.estimate),
+            ("wrench/abs", self.wrench_abs, other.wrench_abs),
+            ("wrench/rel", self.wrench_rel, other.wrench_rel),
+            ("supervision", self.supervision, other.supervision),
+            ("coils", self.coils, other.coils),
+        ];
+        pairs
+            .iter()
+            .filter(|(_, a, b)| a != b)
+            .map(|(n, _, _)| *n)
+            .collect()
+    }
+}
+
+/// Run a scenario on a transport: its digests and its summary JSON with the
+/// wall-clock fields (`wall_s`, `real_time_factor`) and the transport's name
+/// taken out, so that summaries of different transports compare.
+pub fn digests_and_summary(
+    cfg: &Loaded,
+    seed: u64,
+    transport: Transport,
+) -> anyhow::Result<(Digests, String)> {
+    let mut d = Digests::default();
+    let opts = RunOptions {
+        control_on: true,
+        seed,
+    };
+    let result = maglev::commands::run_loaded_with(cfg, opts, transport, false, |r| d.add(r))?;
+    let mut summary = result.summary;
+    summary.wall_s = 0.0;
+    summary.real_time_factor = 0.0;
+    summary.transport = String::new();
+    Ok((d, serde_json::to_string(&summary)?))
+}
+
+/// A process of a run, found in `/proc`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RunProcess {
+    pub pid: i32,
+    /// The node: `estimator`, `controller-abs`, …
+    pub node: String,
+}
+
+/// Every live process whose command line carries `--run <run>`.
+pub fn processes_of_run(run: &RunId) -> Vec<RunProcess> {
+    let mut out = Vec::new();
+    let Ok(entries) = std::fs::read_dir("/proc") else {
+        return out;
+    };
+    for e in entries.flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<i32>() else {
+            continue;
+        };
+        let Ok(cmdline) = std::fs::read(e.path().join("cmdline")) else {
+            continue;
+        };
+        let args: Vec<String> = cmdline
+            .split(|b| *b == 0)
+            .map(|a| String::from_utf8_lossy(a).into_owned())
+            .collect();
+        let ours = args
+            .windows(2)
+            .any(|w| w[0] == "--run" && w[1] == run.as_str());
+        // A zombie keeps its /proc entry but no command line, so it is not counted.
+        if ours {
+            let exe = args.first().cloned().unwrap_or_default();
+            let node = std::path::Path::new(&exe)
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            out.push(RunProcess {
+                pid,
+                node: node.strip_prefix("maglev-").unwrap_or(&node).to_string(),
+            });
+        }
+    }
+    out
+}
+
+/// A run id unique to this test process and `tag`.
+pub fn test_run_id(tag: u32) -> RunId {
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.subsec_nanos())
+        .unwrap_or(0);
+    RunId::new(&format!(
+        "t{}x{tag}x{}",
+        std::process::id() % 100_000,
+        nanos % 100_000
+    ))
+    .expect("a valid run id")
+}

@@ -1,0 +1,311 @@
+//! The nodes as processes on iceoryx2: the same bits as threads and one
+//! thread, a crash of any child ending the run cleanly, concurrent runs that
+//! never cross, and failures at start-up or of a hung process named.
+
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use maglev::processes::{run_processes, ProcessOptions};
+use maglev::sim::{RunOptions, Transport};
+use maglev_tests::{digests_and_summary, load, processes_of_run, test_run_id, Digests};
+use runtime::ipc::{leftover_files, Wait};
+
+/// One run of processes at a time (except where a test runs two on purpose):
+/// the timing bounds below are about the runtime, not about sharing two
+/// cores with another test's seven processes.
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    LOCK.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// Nothing of the run is left: no process, no iceoryx2 file.
+fn assert_nothing_left(run: &runtime::ipc::RunId) {
+    let procs = processes_of_run(run);
+    assert!(procs.is_empty(), "processes left behind: {procs:?}");
+    let files = leftover_files(run);
+    assert!(files.is_empty(), "iceoryx2 files left behind: {files:?}");
+}
+
+fn same_bits_on_every_transport(scenario: &str, sets: &[&str], waits: &[Wait]) {
+    let _serial = serial();
+    let cfg = load(scenario, sets);
+    let seed = 7;
+    let (one, one_summary) = digests_and_summary(&cfg, seed, Transport::InProcess).unwrap();
+    assert!(one.ticks > 0);
+    let (threads, threads_summary) = digests_and_summary(&cfg, seed, Transport::Threads).unwrap();
+    assert_eq!(
+        threads.differing_topics(&one),
+        Vec::<&str>::new(),
+        "threads"
+    );
+    assert_eq!(threads, one);
+    assert_eq!(threads_summary, one_summary);
+    for &wait in waits {
+        let (procs, procs_summary) =
+            digests_and_summary(&cfg, seed, Transport::Processes { wait }).unwrap();
+        assert_eq!(
+            procs.differing_topics(&one),
+            Vec::<&str>::new(),
+            "processes, {} waits",
+            wait.name()
+        );
+        assert_eq!(procs, one);
+        assert_eq!(procs_summary, one_summary);
+    }
+    // The digests can tell runs apart: another seed gives other sensor noise.
+    let (other, _) = digests_and_summary(&cfg, seed + 1, Transport::InProcess).unwrap();
+    assert_ne!(other.sensors, one.sensors);
+}
+
+#[test]
+fn table2_gives_the_same_bits_as_processes_threads_and_one_thread() {
+    same_bits_on_every_transport("table2", &[], &[Wait::Block]);
+}
+
+/// The step scenario's first 20 s (of 400): the step, the capture it causes
+/// and the start of the release, every mode the supervisor passes through.
+#[test]
+fn step_gives_the_same_bits_as_processes_threads_and_one_thread() {
+    same_bits_on_every_transport(
+        "step",
+        &["duration_s=20", "analysis_window_s=[0.0, 20.0]"],
+        &[Wait::Block, Wait::Hybrid],
+    );
+}
+
+#[test]
+fn killing_any_child_ends_the_run_within_a_second_and_leaves_nothing() {
+    let _serial = serial();
+    let cfg = load("table2", &[]);
+    for (tag, victim) in msgs::PROCESSES.iter().enumerate() {
+        let run = test_run_id(10 + tag as u32);
+        let ticks_seen = Arc::new(AtomicU64::new(0));
+        let killed_at: Arc<std::sync::Mutex<Option<Instant>>> = Arc::default();
+        let killer = {
+            let (run, ticks_seen, killed_at) = (run.clone(), ticks_seen.clone(), killed_at.clone());
+            let victim = victim.to_string();
+            std::thread::spawn(move || {
+                // Kill it mid-run, once the loop has been going for a while.
+                let start = Instant::now();
+                while ticks_seen.load(Ordering::Relaxed) < 5000 {
+                    if start.elapsed() > Duration::from_secs(30) {
+                        return false;
+                    }
+                    std::thread::sleep(Duration::from_millis(5));
+                }
+                let Some(p) = processes_of_run(&run)
+                    .into_iter()
+                    .find(|p| p.node == victim)
+                else {
+                    return false;
+                };
+                *killed_at.lock().unwrap() = Some(Instant::now());
+                // SAFETY: kill(2) on a pid read from /proc for this run.
+                unsafe { libc::kill(p.pid, libc::SIGKILL) };
+                true
+            })
+        };
+        let popts = ProcessOptions {
+            run_id: Some(run.clone()),
+            ..Default::default()
+        };
+        let opts = RunOptions {
+            control_on: true,
+            seed: 1,
+        };
+        let outcome = run_processes(&cfg, opts, &popts, |r| {
+            ticks_seen.store(r.sensors.tick, Ordering::Relaxed)
+        });
+        let ended = Instant::now();
+        assert!(killer.join().unwrap(), "{victim}: not found to kill");
+        let err = outcome.expect_err("a run with a killed child must fail");
+        let since_kill = ended - killed_at.lock().unwrap().expect("killed");
+        let msg = format!("{err:#}");
+        assert!(
+            msg.contains(&format!("process {victim} ")) && msg.contains("SIGKILL"),
+            "{victim}: {msg}"
+        );
+        assert!(
+            since_kill < Duration::from_secs(1),
+            "{victim}: the run ended {since_kill:?} after the kill"
+        );
+        assert_nothing_left(&run);
+    }
+}
+
+#[test]
+fn two_runs_at_once_do_not_see_each_other() {
+    let _serial = serial();
+    let cfg = load("step", &["duration_s=3", "analysis_window_s=[0.0, 3.0]"]);
+    let seeds = [11u64, 12];
+    let expected: Vec<Digests> = seeds
+        .iter()
+        .map(|&s| {
+            digests_and_summary(&cfg, s, Transport::InProcess)
+                .unwrap()
+                .0
+        })
+        .collect();
+    assert_ne!(expected[0], expected[1]);
+    let runs: Vec<_> = seeds
+        .iter()
+        .enumerate()
+        .map(|(i, &seed)| {
+            let cfg = cfg.clone();
+            let run = test_run_id(20 + i as u32);
+            let handle = std::thread::spawn({
+                let run = run.clone();
+                move || {
+                    let mut d = Digests::default();
+                    let popts = ProcessOptions {
+                        run_id: Some(run),
+                        ..Default::default()
+                    };
+                    let opts = RunOptions {
+                        control_on: true,
+                        seed,
+                    };
+                    run_processes(&cfg, opts, &popts, |r| d.add(r)).map(|_| d)
+                }
+            });
+            (run, handle)
+        })
+        .collect();
+    for (i, (run, handle)) in runs.into_iter().enumerate() {
+        let got = handle.join().unwrap().unwrap();
+        assert_eq!(got, expected[i], "run {i} (seed {})", seeds[i]);
+        assert_nothing_left(&run);
+    }
+}
+
+/// A directory with the real node binaries, except `fake` replaced by a script.
+fn exe_dir_with(fake: &str, script: &str, tag: &str) -> std::path::PathBuf {
+    use std::os::unix::fs::PermissionsExt;
+    let real = maglev::processes::node_exe("plant", None)
+        .unwrap()
+        .parent()
+        .unwrap()
+        .to_path_buf();
+    let dir = std::env::temp_dir().join(format!("maglev-fake-{}-{tag}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    for name in msgs::PROCESSES {
+        let path = dir.join(format!("maglev-{name}"));
+        if name == fake {
+            std::fs::write(&path, script).unwrap();
+            std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o755)).unwrap();
+        } else {
+            std::os::unix::fs::symlink(real.join(format!("maglev-{name}")), &path).unwrap();
+        }
+    }
+    dir
+}
+
+#[test]
+fn a_process_that_does_not_come_up_is_named() {
+    let _serial = serial();
+    let cfg = load("step", &["duration_s=1", "analysis_window_s=[0.0, 1.0]"]);
+    let opts = RunOptions {
+        control_on: true,
+        seed: 1,
+    };
+    // Hangs without ever saying ready.
+    let run = test_run_id(30);
+    let popts = ProcessOptions {
+        run_id: Some(run.clone()),
+        exe_dir: Some(exe_dir_with(
+            "estimator",
+            "#!/bin/sh\nexec sleep 30\n",
+            "hang",
+        )),
+        startup_timeout: Duration::from_secs(2),
+        ..Default::default()
+    };
+    let start = Instant::now();
+    let err = run_processes(&cfg, opts, &popts, |_| {}).unwrap_err();
+    let msg = format!("{err:#}");
+    assert!(
+        msg.contains("process estimator did not come up within 2.0 s"),
+        "{msg}"
+    );
+    assert!(start.elapsed() < Duration::from_secs(5));
+    assert_nothing_left(&run);
+
+    // Dies at once.
+    let run = test_run_id(31);
+    let popts = ProcessOptions {
+        run_id: Some(run.clone()),
+        exe_dir: Some(exe_dir_with("allocator", "#!/bin/sh\nexit 3\n", "die")),
+        ..Default::default()
+    };
+    let err = run_processes(&cfg, opts, &popts, |_| {}).unwrap_err();
+    let msg = format!("{err:#}");
+    assert!(
+        msg.contains("process allocator ended during start-up with exit status 3"),
+        "{msg}"
+    );
+    assert_nothing_left(&run);
+    for tag in ["hang", "die"] {
+        let _ = std::fs::remove_dir_all(
+            std::env::temp_dir().join(format!("maglev-fake-{}-{tag}", std::process::id())),
+        );
+    }
+}
+
+#[test]
+fn a_hung_process_is_reported_by_the_heartbeat_watchdog() {
+    let _serial = serial();
+    let cfg = load("table2", &[]);
+    let run = test_run_id(40);
+    let going = Arc::new(AtomicBool::new(false));
+    let stopped_at: Arc<std::sync::Mutex<Option<Instant>>> = Arc::default();
+    let freezer = {
+        let (run, going, stopped_at) = (run.clone(), going.clone(), stopped_at.clone());
+        std::thread::spawn(move || {
+            let start = Instant::now();
+            while !going.load(Ordering::Relaxed) && start.elapsed() < Duration::from_secs(30) {
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            let p = processes_of_run(&run)
+                .into_iter()
+                .find(|p| p.node == "controller-rel")?;
+            *stopped_at.lock().unwrap() = Some(Instant::now());
+            // SAFETY: kill(2) on a pid read from /proc for this run; SIGSTOP
+            // freezes it without ending it, as a hang would.
+            unsafe { libc::kill(p.pid, libc::SIGSTOP) };
+            Some(p.pid)
+        })
+    };
+    let popts = ProcessOptions {
+        run_id: Some(run.clone()),
+        ..Default::default()
+    };
+    let opts = RunOptions {
+        control_on: true,
+        seed: 1,
+    };
+    let outcome = run_processes(&cfg, opts, &popts, |r| {
+        if r.sensors.tick == 5000 {
+            going.store(true, Ordering::Relaxed)
+        }
+    });
+    let ended = Instant::now();
+    let pid = freezer.join().unwrap().expect("controller-rel found");
+    let msg = format!(
+        "{:#}",
+        outcome.expect_err("a hung process must end the run")
+    );
+    assert!(msg.contains("no heartbeat from controller-rel"), "{msg}");
+    let after = ended - stopped_at.lock().unwrap().unwrap();
+    assert!(
+        after < Duration::from_secs(3),
+        "reported {after:?} after the hang (timeout 1 s)"
+    );
+    // The frozen process was killed in the teardown.
+    assert!(
+        !std::path::Path::new(&format!("/proc/{pid}/cmdline")).exists()
+            || processes_of_run(&run).is_empty()
+    );
+    assert_nothing_left(&run);
+}
