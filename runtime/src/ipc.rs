@@ -66,7 +66,7 @@ pub enum Wait {
     /// Sleep on the topic's event until a publisher notifies it.
     #[default]
     Block,
-    /// Poll the subscriber in a busy loop (a core per spinning process).
+    /// Poll the subscriber, yielding the core between polls (never sleeps).
     Spin,
     /// Spin for [`HYBRID_SPIN`], then block.
     Hybrid,
@@ -595,7 +595,11 @@ impl<T: ZeroCopySend + Copy + std::fmt::Debug + 'static> In<T> {
                     if self.subscriber.has_samples().unwrap_or(true) {
                         return Ok(());
                     }
-                    std::hint::spin_loop();
+                    // Give the core away between polls: with more spinning
+                    // processes than cores, a pure busy loop starves the very
+                    // publisher it waits for (measured: 40 ticks/s for seven
+                    // processes on two cores).
+                    std::thread::yield_now();
                 }
                 Ok(())
             }
@@ -605,17 +609,21 @@ impl<T: ZeroCopySend + Copy + std::fmt::Debug + 'static> In<T> {
                     if self.subscriber.has_samples().unwrap_or(true) {
                         return Ok(());
                     }
-                    std::hint::spin_loop();
+                    std::thread::yield_now();
                 }
-                listener
-                    .timed_wait(|_| {}, budget)
-                    .map(|_| ())
-                    .map_err(ice(format!("wait on {}", self.topic)))
+                self.block(listener, budget)
             }
-            (Wait::Block, Some(listener)) => listener
-                .timed_wait(|_| {}, budget)
-                .map(|_| ())
-                .map_err(ice(format!("wait on {}", self.topic))),
+            (Wait::Block, Some(listener)) => self.block(listener, budget),
+        }
+    }
+
+    fn block(&self, listener: &Listener<ipc::Service>, budget: Duration) -> Result<(), IpcError> {
+        match listener.timed_wait(|_| {}, budget) {
+            Ok(_) => Ok(()),
+            // A signal cut the wait short (SIGCHLD when a child ends, or one
+            // of ours, which `signalled()` reports): the caller looks again.
+            Err(iceoryx2::port::listener::ListenerWaitError::InterruptSignal) => Ok(()),
+            Err(e) => Err(ice(format!("wait on {}", self.topic))(e)),
         }
     }
 
