@@ -11,6 +11,7 @@
 //! end in a panic instead of a one-line error.
 
 pub mod analysis;
+pub mod bench;
 pub mod commands;
 pub mod config;
 pub mod plots;

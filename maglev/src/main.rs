@@ -96,6 +96,11 @@ enum Command {
         #[arg(long, value_name = "F.json")]
         json: Option<PathBuf>,
     },
+    /// Benchmarks of the runtime, each beside its baseline in the same run.
+    Bench {
+        #[command(subcommand)]
+        what: BenchWhat,
+    },
     /// Stepped-sine transmissibility: platform / base acceleration on one axis.
     Transmissibility {
         #[arg(long, value_enum)]
@@ -116,6 +121,22 @@ enum Command {
         /// a transfer function; see docs/control.md for what noise does).
         #[arg(long)]
         noise: bool,
+    },
+}
+
+#[derive(Subcommand)]
+enum BenchWhat {
+    /// Per-hop and sensors-to-coils latency of the processes (HDR
+    /// histograms), beside a bare iceoryx2 ping-pong with the same wait
+    /// strategy; lockstep throughput of processes, threads and one thread.
+    Latency {
+        #[arg(long, value_enum, default_value_t = WaitArg::Block)]
+        wait: WaitArg,
+        /// Simulated seconds of table2 to run in lockstep.
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
+        #[arg(long, value_name = "F.json")]
+        json: Option<PathBuf>,
     },
 }
 
@@ -317,6 +338,31 @@ fn run(cli: Cli) -> Result<Result<(), anyhow::Error>, Usage> {
             let cfg = load(&config, "table2", &sets).map_err(usage)?;
             check_writable(&json)?;
             write_json(&json, &commands::linearize_json(&cfg))?;
+            Ok(Ok(()))
+        }
+        Command::Bench {
+            what:
+                BenchWhat::Latency {
+                    wait,
+                    seconds,
+                    json,
+                },
+        } => {
+            if !(seconds.is_finite() && seconds > 0.0 && seconds <= 3600.0) {
+                return Err(usage(format!(
+                    "--seconds: must be in (0, 3600], got {seconds}"
+                )));
+            }
+            check_writable(&json)?;
+            let progress = |m: &str| eprintln!("bench: {m}");
+            let b = match maglev::bench::latency(wait.into(), seconds, &progress) {
+                Ok(b) => b,
+                Err(e) => return Ok(Err(e)),
+            };
+            say(&b.table());
+            if json.is_some() {
+                write_json(&json, &b)?;
+            }
             Ok(Ok(()))
         }
         Command::Transmissibility {

@@ -37,6 +37,8 @@ pub struct ProcessOptions {
     pub exe_dir: Option<PathBuf>,
     /// The run's name (service and file prefix); default: a fresh one.
     pub run_id: Option<RunId>,
+    /// Every process logs its latencies and reports them at the end.
+    pub measure_latency: bool,
 }
 
 impl Default for ProcessOptions {
@@ -46,6 +48,7 @@ impl Default for ProcessOptions {
             startup_timeout: Duration::from_secs(10),
             exe_dir: None,
             run_id: None,
+            measure_latency: false,
         }
     }
 }
@@ -55,6 +58,10 @@ impl Default for ProcessOptions {
 pub struct ProcessRun {
     pub run_id: String,
     pub ticks: u64,
+    /// Wall time from `go` to the last tick observed (s).
+    pub wall_s: f64,
+    /// Per process, with `measure_latency`.
+    pub latency: Vec<ipc::LatencyReport>,
 }
 
 /// Where the node binaries are: `exe_dir`, else `$MAGLEV_NODE_DIR`, else the
@@ -274,6 +281,9 @@ pub fn run_processes(
             wait: popts.wait,
             rate_hz: specs.clock.rate_hz,
             ticks: specs.clock.ticks,
+            latency: popts
+                .measure_latency
+                .then(|| dir.join(format!("{name}.latency.json"))),
         };
         let mut child = Command::new(exe)
             .args(args.to_args())
@@ -359,6 +369,7 @@ pub fn run_processes(
     }
 
     // The run.
+    let go = Instant::now();
     let ticks = specs.clock.ticks;
     let mut last_health = Instant::now();
     let mut housekeeping =
@@ -406,6 +417,9 @@ pub fn run_processes(
                 }
             };
         }
+        // coils[k] is the last message of tick k: wait for it first and the
+        // others are there already (one wake-up per tick, not seven).
+        let coils = get!(obs.coils);
         let rec = TickRecord {
             sensors: get!(obs.sensors),
             truth: get!(obs.truth),
@@ -413,10 +427,11 @@ pub fn run_processes(
             wrench_abs: get!(obs.abs),
             wrench_rel: get!(obs.rel),
             supervision: get!(obs.supervision),
-            coils: get!(obs.coils),
+            coils,
         };
         observe(&rec);
     }
+    let wall_s = go.elapsed().as_secs_f64();
 
     // Every tick observed: the children end on their own.
     let deadline = Instant::now() + Duration::from_secs(5);
@@ -427,8 +442,22 @@ pub fn run_processes(
         std::thread::sleep(Duration::from_millis(2));
     }
     crew.check(false)?;
+    let mut latency = Vec::new();
+    if popts.measure_latency {
+        for name in PROCESSES {
+            let path = dir.join(format!("{name}.latency.json"));
+            let text = std::fs::read_to_string(&path)
+                .with_context(|| format!("reading the latency report of {name}"))?;
+            latency.push(
+                serde_json::from_str(&text)
+                    .with_context(|| format!("{}: not a latency report", path.display()))?,
+            );
+        }
+    }
     Ok(ProcessRun {
         run_id: run.to_string(),
         ticks,
+        wall_s,
+        latency,
     })
 }

@@ -60,6 +60,101 @@ pub fn signalled() -> bool {
     SIGNALLED.load(Ordering::Relaxed)
 }
 
+/// What the transport adds to every message, beside the payload the node
+/// wrote: when it was sent and its place in its publisher's sequence. Nodes
+/// never see it (it is not part of their deterministic output); latency
+/// figures, gap checks and recordings read it.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
+#[type_name("maglev::runtime::Stamp/v1")]
+pub struct Stamp {
+    /// CLOCK_MONOTONIC at the send (ns): one clock for every process of the machine.
+    pub sent_mono_ns: u64,
+    /// 1 for the publisher's first message, then +1 per message.
+    pub seq: u64,
+}
+
+/// CLOCK_MONOTONIC (ns), the clock every process of a run shares.
+#[inline]
+pub fn mono_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes the timespec we own; CLOCK_MONOTONIC always exists on Linux.
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+/// A latency histogram (ns) under a name, filled by a reader or by a node's
+/// wrapper, written out when the process ends.
+pub struct LatencyLog {
+    pub name: String,
+    pub histogram: hdrhistogram::Histogram<u64>,
+}
+
+/// The latency logs of one process, shared by its readers.
+pub type LatencyLogs = std::rc::Rc<std::cell::RefCell<Vec<LatencyLog>>>;
+
+/// A handle on one log of [`LatencyLogs`].
+#[derive(Clone)]
+pub struct LatencyHandle {
+    logs: LatencyLogs,
+    index: usize,
+}
+
+impl LatencyHandle {
+    /// Record one latency (ns). No allocation: the histogram's buckets exist.
+    #[inline]
+    pub fn record_ns(&self, ns: u64) {
+        if let Some(log) = self.logs.borrow_mut().get_mut(self.index) {
+            // Out of range (over 100 s) saturates rather than being lost.
+            log.histogram.saturating_record(ns.max(1));
+        }
+    }
+}
+
+/// Percentiles of one latency log (µs), as processes write them and the
+/// launcher reads them.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct LatencySummary {
+    pub name: String,
+    pub count: u64,
+    pub p50_us: f64,
+    pub p90_us: f64,
+    pub p99_us: f64,
+    pub p99_9_us: f64,
+    pub max_us: f64,
+}
+
+impl LatencySummary {
+    pub fn of(name: &str, h: &hdrhistogram::Histogram<u64>) -> LatencySummary {
+        let us = |q: f64| h.value_at_quantile(q) as f64 / 1000.0;
+        LatencySummary {
+            name: name.to_string(),
+            count: h.len(),
+            p50_us: us(0.5),
+            p90_us: us(0.9),
+            p99_us: us(0.99),
+            p99_9_us: us(0.999),
+            max_us: h.max() as f64 / 1000.0,
+        }
+    }
+}
+
+/// What one process measured.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct LatencyReport {
+    pub process: String,
+    pub logs: Vec<LatencySummary>,
+}
+
+fn new_histogram() -> hdrhistogram::Histogram<u64> {
+    // 1 ns to 100 s at 3 significant digits: fixed buckets, allocated here once.
+    hdrhistogram::Histogram::new_with_bounds(1, 100_000_000_000, 3)
+        .unwrap_or_else(|_| hdrhistogram::Histogram::new(3).expect("3 significant digits"))
+}
+
 /// How a process waits for its next message.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Wait {
@@ -326,6 +421,8 @@ pub struct Ipc {
     run: RunId,
     wait: Wait,
     stop: Arc<AtomicBool>,
+    /// Set: every reader logs each message's latency, send to receive.
+    latency: Option<LatencyLogs>,
 }
 
 impl Ipc {
@@ -352,7 +449,32 @@ impl Ipc {
             run: run.clone(),
             wait,
             stop,
+            latency: None,
         })
+    }
+
+    /// Log the latency of every message every reader created from now on receives.
+    pub fn measure_latency(&mut self) {
+        self.latency.get_or_insert_with(Default::default);
+    }
+
+    /// A log of its own (for example the plant's sensors-to-coils time), if
+    /// latency is measured.
+    pub fn latency_log(&self, name: &str) -> Option<LatencyHandle> {
+        let logs = self.latency.as_ref()?;
+        logs.borrow_mut().push(LatencyLog {
+            name: name.to_string(),
+            histogram: new_histogram(),
+        });
+        Some(LatencyHandle {
+            logs: logs.clone(),
+            index: logs.borrow().len() - 1,
+        })
+    }
+
+    /// Every latency log of this process.
+    pub fn latency_logs(&self) -> Option<&LatencyLogs> {
+        self.latency.as_ref()
     }
 
     pub fn wait_strategy(&self) -> Wait {
@@ -372,7 +494,7 @@ impl Ipc {
         topic: &'static str,
         lossy: bool,
     ) -> Result<
-        iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, Stamp>,
         IpcError,
     > {
         let name = self.run.service_name(topic)?;
@@ -381,6 +503,7 @@ impl Ipc {
         self.node
             .service_builder(&name)
             .publish_subscribe::<T>()
+            .user_header::<Stamp>()
             .enable_safe_overflow(lossy)
             .subscriber_max_buffer_size(SUBSCRIBER_BUFFER)
             .subscriber_max_borrowed_samples(2)
@@ -475,6 +598,10 @@ impl Ipc {
             listener,
             wait: self.wait,
             received: 0,
+            last_seq: 0,
+            gaps: 0,
+            last_stamp: Stamp::default(),
+            latency: self.latency_log(topic),
         })
     }
 
@@ -489,7 +616,11 @@ impl Ipc {
             .max_loaned_samples(1)
             .create()
             .map_err(ice(format!("publisher on {topic}")))?;
-        Ok(LossyOut { topic, publisher })
+        Ok(LossyOut {
+            topic,
+            publisher,
+            seq: 0,
+        })
     }
 
     /// A lossy subscriber, polled (heartbeats, health).
@@ -510,7 +641,7 @@ impl Ipc {
 /// The sending end of one topic.
 pub struct Out<T: ZeroCopySend + Copy + std::fmt::Debug + 'static> {
     topic: &'static str,
-    publisher: Publisher<ipc::Service, T, ()>,
+    publisher: Publisher<ipc::Service, T, Stamp>,
     notifier: Notifier<ipc::Service>,
     stop: Arc<AtomicBool>,
     sent: u64,
@@ -520,12 +651,18 @@ pub struct Out<T: ZeroCopySend + Copy + std::fmt::Debug + 'static> {
 impl<T: ZeroCopySend + Copy + std::fmt::Debug + 'static> Out<T> {
     /// Write `msg` into a loaned shared-memory sample, send it, then wake the
     /// readers. A reader that could not take it is an overflow (real time) or,
-    /// in lockstep, only happens when the process is stopping.
-    pub fn send(&mut self, msg: T) -> Result<(), IpcError> {
-        let sample = self
+    /// in lockstep, only happens when the process is stopping. Returns the
+    /// send time (CLOCK_MONOTONIC, ns).
+    pub fn send(&mut self, msg: T) -> Result<u64, IpcError> {
+        let mut sample = self
             .publisher
             .loan_uninit()
             .map_err(ice(format!("loan on {}", self.topic)))?;
+        let sent_mono_ns = mono_ns();
+        *sample.user_header_mut() = Stamp {
+            sent_mono_ns,
+            seq: self.sent + 1,
+        };
         let sample = sample.write_payload(msg);
         match sample.send() {
             Ok(_) => {}
@@ -541,7 +678,7 @@ impl<T: ZeroCopySend + Copy + std::fmt::Debug + 'static> Out<T> {
         self.notifier
             .notify()
             .map_err(ice(format!("notify on {}", self.topic)))?;
-        Ok(())
+        Ok(sent_mono_ns)
     }
 
     pub fn sent(&self) -> u64 {
@@ -561,10 +698,14 @@ impl<T: ZeroCopySend + Copy + std::fmt::Debug + 'static> Out<T> {
 /// The receiving end of one topic.
 pub struct In<T: ZeroCopySend + Copy + std::fmt::Debug + 'static> {
     topic: &'static str,
-    subscriber: Subscriber<ipc::Service, T, ()>,
+    subscriber: Subscriber<ipc::Service, T, Stamp>,
     listener: Option<Listener<ipc::Service>>,
     wait: Wait,
     received: u64,
+    last_seq: u64,
+    gaps: u64,
+    last_stamp: Stamp,
+    latency: Option<LatencyHandle>,
 }
 
 /// How long one wait may block before the caller's housekeeping runs
@@ -578,11 +719,31 @@ impl<T: ZeroCopySend + Copy + std::fmt::Debug + 'static> In<T> {
         match self.subscriber.receive() {
             Ok(Some(sample)) => {
                 self.received += 1;
+                let stamp = *sample.user_header();
+                if let Some(log) = &self.latency {
+                    log.record_ns(mono_ns().saturating_sub(stamp.sent_mono_ns));
+                }
+                // Messages missing between two received ones: lost.
+                if stamp.seq > self.last_seq + 1 {
+                    self.gaps += stamp.seq - self.last_seq - 1;
+                }
+                self.last_seq = stamp.seq;
+                self.last_stamp = stamp;
                 Ok(Some(*sample.payload()))
             }
             Ok(None) => Ok(None),
             Err(e) => Err(ice(format!("receive on {}", self.topic))(e)),
         }
+    }
+
+    /// Messages of this topic that never reached this reader (sequence gaps).
+    pub fn gaps(&self) -> u64 {
+        self.gaps
+    }
+
+    /// The transport's stamp of the last message received.
+    pub fn last_stamp(&self) -> Stamp {
+        self.last_stamp
     }
 
     /// Wait (by this reader's strategy) until a message may be there or
@@ -665,13 +826,24 @@ impl<T: ZeroCopySend + Copy + std::fmt::Debug + Stamped + 'static> In<T> {
 /// A lossy sending end (safe overflow: a full reader loses its oldest).
 pub struct LossyOut<T: ZeroCopySend + Copy + std::fmt::Debug + 'static> {
     topic: &'static str,
-    publisher: Publisher<ipc::Service, T, ()>,
+    publisher: Publisher<ipc::Service, T, Stamp>,
+    seq: u64,
 }
 
 impl<T: ZeroCopySend + Copy + std::fmt::Debug + 'static> LossyOut<T> {
     pub fn send(&mut self, msg: T) -> Result<(), IpcError> {
-        self.publisher
-            .send_copy(msg)
+        let mut sample = self
+            .publisher
+            .loan_uninit()
+            .map_err(ice(format!("loan on {}", self.topic)))?;
+        self.seq += 1;
+        *sample.user_header_mut() = Stamp {
+            sent_mono_ns: mono_ns(),
+            seq: self.seq,
+        };
+        sample
+            .write_payload(msg)
+            .send()
             .map(|_| ())
             .map_err(ice(format!("send on {}", self.topic)))
     }
@@ -680,7 +852,7 @@ impl<T: ZeroCopySend + Copy + std::fmt::Debug + 'static> LossyOut<T> {
 /// A lossy receiving end, polled.
 pub struct LossyIn<T: ZeroCopySend + Copy + std::fmt::Debug + 'static> {
     topic: &'static str,
-    subscriber: Subscriber<ipc::Service, T, ()>,
+    subscriber: Subscriber<ipc::Service, T, Stamp>,
 }
 
 impl<T: ZeroCopySend + Copy + std::fmt::Debug + 'static> LossyIn<T> {

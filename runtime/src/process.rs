@@ -39,10 +39,11 @@ pub struct ChildArgs {
     pub rate_hz: f64,
     /// Ticks in the run.
     pub ticks: u64,
+    /// Measure latencies and write them here (JSON) at the end.
+    pub latency: Option<PathBuf>,
 }
 
-pub const USAGE: &str =
-    "--run ID --spec FILE.json --rate-hz HZ --ticks N [--wait block|spin|hybrid]";
+pub const USAGE: &str = "--run ID --spec FILE.json --rate-hz HZ --ticks N [--wait block|spin|hybrid] [--latency FILE.json]";
 
 impl ChildArgs {
     /// Parse `--run ID --spec FILE --rate-hz HZ --ticks N [--wait W]`.
@@ -52,6 +53,7 @@ impl ChildArgs {
         let mut wait = Wait::Block;
         let mut rate_hz = None;
         let mut ticks = None;
+        let mut latency = None;
         let mut it = args.iter();
         while let Some(flag) = it.next() {
             let mut value = || {
@@ -62,6 +64,7 @@ impl ChildArgs {
             match flag.as_str() {
                 "--run" => run = Some(RunId::new(&value()?).map_err(|e| e.to_string())?),
                 "--spec" => spec = Some(PathBuf::from(value()?)),
+                "--latency" => latency = Some(PathBuf::from(value()?)),
                 "--wait" => wait = value()?.parse()?,
                 "--rate-hz" => {
                     let v = value()?;
@@ -89,12 +92,13 @@ impl ChildArgs {
             wait,
             rate_hz: rate_hz.ok_or("--rate-hz is required")?,
             ticks: ticks.ok_or("--ticks is required")?,
+            latency,
         })
     }
 
     /// The arguments that `parse` reads back.
     pub fn to_args(&self) -> Vec<String> {
-        vec![
+        let mut args = vec![
             "--run".into(),
             self.run.to_string(),
             "--spec".into(),
@@ -106,7 +110,12 @@ impl ChildArgs {
             self.ticks.to_string(),
             "--wait".into(),
             self.wait.name().into(),
-        ]
+        ];
+        if let Some(l) = &self.latency {
+            args.push("--latency".into());
+            args.push(l.display().to_string());
+        }
+        args
     }
 }
 
@@ -200,7 +209,10 @@ impl Process {
                     stop.store(true, Ordering::SeqCst);
                 })?;
         }
-        let ipc = Ipc::new(&args.run, name, args.wait, stop)?;
+        let mut ipc = Ipc::new(&args.run, name, args.wait, stop)?;
+        if args.latency.is_some() {
+            ipc.measure_latency();
+        }
         let heartbeat = ipc.lossy_publisher::<Heartbeat>(topic::HEARTBEAT)?;
         Ok(Process {
             name,
@@ -303,6 +315,23 @@ impl Process {
         self.housekeeping()
     }
 
+    /// Write the latency logs to `--latency FILE`, if given.
+    fn write_latency(&self) -> Result<(), String> {
+        let (Some(path), Some(logs)) = (&self.args.latency, self.ipc.latency_logs()) else {
+            return Ok(());
+        };
+        let report = crate::ipc::LatencyReport {
+            process: self.name.to_string(),
+            logs: logs
+                .borrow()
+                .iter()
+                .map(|l| crate::ipc::LatencySummary::of(&l.name, &l.histogram))
+                .collect(),
+        };
+        let text = serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?;
+        std::fs::write(path, text).map_err(|e| format!("{}: {e}", path.display()))
+    }
+
     /// Add publishers' overflow counts to what the heartbeat reports.
     pub fn set_overflows(&mut self, overflows: u64) {
         self.overflows = overflows;
@@ -348,6 +377,10 @@ where
     match outcome {
         Ok(()) => {
             let _ = process.beat(true);
+            if let Err(e) = process.write_latency() {
+                eprintln!("{program}: {e}");
+                return ExitCode::from(1);
+            }
             ExitCode::SUCCESS
         }
         Err(e) if matches!(e.downcast_ref::<IpcError>(), Some(IpcError::Stopped)) => {

@@ -18,10 +18,15 @@ fn main() -> std::process::ExitCode {
         p.ready()?;
         for tick in p.ticks() {
             let k = tick.index;
+            // The wrenches come last (they wait for the supervision, which
+            // waits for the estimate): wait for them first, and the others
+            // are there already — fewer wake-ups, the same inputs.
+            let abs = p.recv(&mut abs, k)?;
+            let rel = p.recv(&mut rel, k)?;
             let input = AllocatorInput {
                 estimate: p.recv(&mut estimate, k)?,
-                abs: p.recv(&mut abs, k)?,
-                rel: p.recv(&mut rel, k)?,
+                abs,
+                rel,
                 supervision: p.recv(&mut supervision, k)?,
             };
             coils.send(allocator.step(tick, &input))?;

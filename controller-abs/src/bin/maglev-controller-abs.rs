@@ -18,9 +18,11 @@ fn main() -> std::process::ExitCode {
             .publisher::<Wrench>(topic::WRENCH_ABS, Delivery::Wait)?;
         p.ready()?;
         for tick in p.ticks() {
+            // supervision[k] comes after estimate[k]: wait for it first.
+            let supervision = p.recv(&mut supervision, tick.index)?;
             let input = AbsInput {
                 estimate: p.recv(&mut estimate, tick.index)?,
-                supervision: p.recv(&mut supervision, tick.index)?,
+                supervision,
             };
             wrench.send(controller.step(tick, &input))?;
             p.tick_done()?;

@@ -14,16 +14,21 @@ fn main() -> std::process::ExitCode {
         let mut coils = p.ipc.subscriber::<Coils>(topic::COILS)?;
         let mut sensors = p.ipc.publisher::<Sensors>(topic::SENSORS, Delivery::Wait)?;
         let mut truth = p.ipc.publisher::<Truth>(topic::TRUTH, Delivery::Wait)?;
+        // Sensors out to coils back: the loop's whole latency, as the plant sees it.
+        let end_to_end = p.ipc.latency_log("sensors-to-coils");
         p.ready()?;
         let ticks = p.clock().ticks;
         let first = plant.initial_output();
-        sensors.send(first.sensors)?;
+        let mut sensors_sent_ns = sensors.send(first.sensors)?;
         truth.send(first.truth)?;
         for tick in p.ticks() {
             let c = p.recv(&mut coils, tick.index)?;
+            if let Some(log) = &end_to_end {
+                log.record_ns(runtime::ipc::mono_ns().saturating_sub(sensors_sent_ns));
+            }
             let out = plant.step(tick, &c);
             if tick.index + 1 < ticks {
-                sensors.send(out.sensors)?;
+                sensors_sent_ns = sensors.send(out.sensors)?;
                 truth.send(out.truth)?;
             }
             p.tick_done()?;

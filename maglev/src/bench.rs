@@ -1,0 +1,246 @@
+//! `maglev bench latency`: what the processes transport costs, measured side
+//! by side with its baseline in one run.
+//!
+//! - Lockstep: the table2 scenario as processes with every reader logging
+//!   each message's latency (send stamp to receive, CLOCK_MONOTONIC) and the
+//!   plant logging sensors-out to coils-back (the loop's end-to-end latency);
+//!   the sustained ticks per second.
+//! - The baseline: `maglev-pingpong`, bare iceoryx2 between two processes with
+//!   the same wait strategy. The loop's critical path is five hops (sensors,
+//!   estimate, supervision, wrench, coils), so the end-to-end figure is
+//!   compared with five baseline hops.
+//! - Throughput of the same scenario on threads and in one thread.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{bail, Context};
+use runtime::ipc::{LatencyReport, LatencySummary, Wait};
+use serde::Serialize;
+
+use crate::config::{Loaded, Source};
+use crate::processes::{node_exe, run_processes, ProcessOptions};
+use crate::sim::{ClosedLoop, RunOptions};
+
+/// Hops from the plant's sensors back to its coils.
+pub const CRITICAL_PATH_HOPS: f64 = 5.0;
+
+/// Percentiles (µs).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
+pub struct Percentiles {
+    pub p50: f64,
+    pub p90: f64,
+    pub p99: f64,
+    pub p99_9: f64,
+    pub max: f64,
+}
+
+impl From<&LatencySummary> for Percentiles {
+    fn from(s: &LatencySummary) -> Self {
+        Percentiles {
+            p50: s.p50_us,
+            p90: s.p90_us,
+            p99: s.p99_us,
+            p99_9: s.p99_9_us,
+            max: s.max_us,
+        }
+    }
+}
+
+/// One hop: a topic as one reader received it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Hop {
+    pub topic: String,
+    pub reader: String,
+    pub count: u64,
+    pub us: Percentiles,
+}
+
+/// The processes in lockstep.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LockstepFigures {
+    pub ticks: u64,
+    pub ticks_per_s: f64,
+    pub end_to_end_us: Percentiles,
+    pub hops: Vec<Hop>,
+}
+
+/// The bare-iceoryx2 baseline.
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
+pub struct Baseline {
+    pub round_trips: u64,
+    pub hop_us: Percentiles,
+}
+
+/// Everything `maglev bench latency` measured.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LatencyBench {
+    pub wait: String,
+    pub lockstep: LockstepFigures,
+    pub baseline: Baseline,
+    /// End-to-end p50 / (5 baseline hops at p50), and the same at p99.
+    pub ratio_p50: f64,
+    pub ratio_p99: f64,
+    /// Lockstep ticks per second on each transport, the same scenario.
+    pub throughput_ticks_per_s: Throughput,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Throughput {
+    pub processes: f64,
+    pub threads: f64,
+    pub in_process: f64,
+}
+
+fn end_to_end(reports: &[LatencyReport]) -> anyhow::Result<Percentiles> {
+    reports
+        .iter()
+        .filter(|r| r.process == "plant")
+        .flat_map(|r| &r.logs)
+        .find(|l| l.name == "sensors-to-coils")
+        .map(Percentiles::from)
+        .context("the plant reported no sensors-to-coils latency")
+}
+
+fn hops(reports: &[LatencyReport]) -> Vec<Hop> {
+    let mut out = Vec::new();
+    for r in reports {
+        for l in &r.logs {
+            if l.name != "sensors-to-coils" && l.count > 0 {
+                out.push(Hop {
+                    topic: l.name.clone(),
+                    reader: r.process.clone(),
+                    count: l.count,
+                    us: Percentiles::from(l),
+                });
+            }
+        }
+    }
+    out
+}
+
+/// Run `maglev-pingpong` with this wait strategy.
+pub fn baseline(wait: Wait, round_trips: u64, dir: &Path) -> anyhow::Result<Baseline> {
+    let exe = node_exe("pingpong", None)?;
+    let json = dir.join("pingpong.json");
+    let out = std::process::Command::new(&exe)
+        .args([
+            "--wait",
+            wait.name(),
+            "--round-trips",
+            &round_trips.to_string(),
+            "--json",
+        ])
+        .arg(&json)
+        .output()
+        .with_context(|| format!("running {}", exe.display()))?;
+    if !out.status.success() {
+        bail!(
+            "{} failed: {}",
+            exe.display(),
+            String::from_utf8_lossy(&out.stderr).trim()
+        );
+    }
+    let text = std::fs::read_to_string(&json).context("reading the ping-pong result")?;
+    let b: Baseline = serde_json::from_str(&text).context("the ping-pong result")?;
+    let _ = std::fs::remove_file(&json);
+    Ok(b)
+}
+
+fn ticks_per_s(ticks: u64, wall_s: f64) -> f64 {
+    ticks as f64 / wall_s.max(1e-9)
+}
+
+/// The whole benchmark, on the table2 scenario cut to `seconds` of simulated time.
+pub fn latency(wait: Wait, seconds: f64, progress: &dyn Fn(&str)) -> anyhow::Result<LatencyBench> {
+    let sets = vec![
+        format!("duration_s={seconds}"),
+        format!("analysis_window_s=[0.0, {seconds}]"),
+    ];
+    let cfg = Loaded::load(&Source::paper(), &Source::scenario("table2")?, &sets)?;
+    let opts = RunOptions {
+        control_on: true,
+        seed: 1,
+    };
+    progress(&format!(
+        "processes, lockstep, {} waits, {seconds} s of table2…",
+        wait.name()
+    ));
+    let popts = ProcessOptions {
+        wait,
+        measure_latency: true,
+        ..Default::default()
+    };
+    let run = run_processes(&cfg, opts, &popts, |_| {})?;
+    let lockstep = LockstepFigures {
+        ticks: run.ticks,
+        ticks_per_s: ticks_per_s(run.ticks, run.wall_s),
+        end_to_end_us: end_to_end(&run.latency)?,
+        hops: hops(&run.latency),
+    };
+
+    progress("raw iceoryx2 ping-pong baseline…");
+    let dir: PathBuf = std::env::temp_dir();
+    let baseline = baseline(wait, 20_000, &dir)?;
+
+    progress("threads and one thread…");
+    let start = Instant::now();
+    crate::threads::run_threads(&cfg, opts, |_| {})?;
+    let threads = ticks_per_s(run.ticks, start.elapsed().as_secs_f64());
+    let start = Instant::now();
+    ClosedLoop::new(&cfg, opts)?.run(|_| {})?;
+    let in_process = ticks_per_s(run.ticks, start.elapsed().as_secs_f64());
+
+    let e2e = lockstep.end_to_end_us;
+    Ok(LatencyBench {
+        wait: wait.name().to_string(),
+        ratio_p50: e2e.p50 / (CRITICAL_PATH_HOPS * baseline.hop_us.p50),
+        ratio_p99: e2e.p99 / (CRITICAL_PATH_HOPS * baseline.hop_us.p99),
+        lockstep,
+        baseline,
+        throughput_ticks_per_s: Throughput {
+            processes: ticks_per_s(run.ticks, run.wall_s),
+            threads,
+            in_process,
+        },
+    })
+}
+
+impl LatencyBench {
+    /// The table `maglev bench latency` prints.
+    pub fn table(&self) -> String {
+        let row = |name: &str, p: &Percentiles| {
+            format!(
+                "{name:<34} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1}\n",
+                p.p50, p.p90, p.p99, p.p99_9, p.max
+            )
+        };
+        let mut s = format!(
+            "latency, {} waits, lockstep, {} ticks (µs)\n{:<34} {:>9} {:>9} {:>9} {:>9} {:>9}\n",
+            self.wait, self.lockstep.ticks, "", "p50", "p90", "p99", "p99.9", "max"
+        );
+        for h in &self.lockstep.hops {
+            s += &row(&format!("hop {} → {}", h.topic, h.reader), &h.us);
+        }
+        s += &row("end to end: sensors → coils", &self.lockstep.end_to_end_us);
+        s += &row("baseline: one bare iceoryx2 hop", &self.baseline.hop_us);
+        let five = |v: f64| v * CRITICAL_PATH_HOPS;
+        s += &format!(
+            "{:<34} {:>9.1} {:>9} {:>9.1}\n",
+            "5 baseline hops",
+            five(self.baseline.hop_us.p50),
+            "",
+            five(self.baseline.hop_us.p99)
+        );
+        s += &format!(
+            "end to end / 5 baseline hops: p50 {:.2}×, p99 {:.2}×\n",
+            self.ratio_p50, self.ratio_p99
+        );
+        let t = &self.throughput_ticks_per_s;
+        s += &format!(
+            "lockstep throughput: processes {:.0} ticks/s, threads {:.0}, in-process {:.0}\n",
+            t.processes, t.threads, t.in_process
+        );
+        s
+    }
+}
