@@ -72,6 +72,21 @@ pub struct Baseline {
     pub hop_us: Percentiles,
 }
 
+/// The processes in real time.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RealtimeFigures {
+    pub rate_hz: f64,
+    pub seconds: f64,
+    pub ticks: u64,
+    /// Every process's misses added up, and each one's.
+    pub deadline_misses: u64,
+    pub deadline_misses_by_process: Vec<(String, u64)>,
+    pub overflows: u64,
+    /// Sensors sent by the plant to coils sent by the allocator (the plant
+    /// takes them at the next tick's start).
+    pub end_to_end_us: Percentiles,
+}
+
 /// Everything `maglev bench latency` measured.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct LatencyBench {
@@ -83,6 +98,7 @@ pub struct LatencyBench {
     pub ratio_p99: f64,
     /// Lockstep ticks per second on each transport, the same scenario.
     pub throughput_ticks_per_s: Throughput,
+    pub realtime: RealtimeFigures,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -151,13 +167,30 @@ fn ticks_per_s(ticks: u64, wall_s: f64) -> f64 {
     ticks as f64 / wall_s.max(1e-9)
 }
 
-/// The whole benchmark, on the table2 scenario cut to `seconds` of simulated time.
-pub fn latency(wait: Wait, seconds: f64, progress: &dyn Fn(&str)) -> anyhow::Result<LatencyBench> {
-    let sets = vec![
+fn table2(seconds: f64, rate_hz: Option<f64>) -> anyhow::Result<Loaded> {
+    let mut sets = vec![
         format!("duration_s={seconds}"),
         format!("analysis_window_s=[0.0, {seconds}]"),
     ];
-    let cfg = Loaded::load(&Source::paper(), &Source::scenario("table2")?, &sets)?;
+    if let Some(r) = rate_hz {
+        sets.push(format!("control.rate_hz={r}"));
+    }
+    Ok(Loaded::load(
+        &Source::paper(),
+        &Source::scenario("table2")?,
+        &sets,
+    )?)
+}
+
+/// The whole benchmark: `seconds` of table2 in lockstep at the configured
+/// rate, and `seconds` in real time at `rate_hz`.
+pub fn latency(
+    wait: Wait,
+    seconds: f64,
+    rate_hz: f64,
+    progress: &dyn Fn(&str),
+) -> anyhow::Result<LatencyBench> {
+    let cfg = table2(seconds, None)?;
     let opts = RunOptions {
         control_on: true,
         seed: 1,
@@ -191,8 +224,35 @@ pub fn latency(wait: Wait, seconds: f64, progress: &dyn Fn(&str)) -> anyhow::Res
     ClosedLoop::new(&cfg, opts)?.run(|_| {})?;
     let in_process = ticks_per_s(run.ticks, start.elapsed().as_secs_f64());
 
+    progress(&format!(
+        "processes, real time at {rate_hz} Hz, {} waits, {seconds} s…",
+        wait.name()
+    ));
+    let rt_cfg = table2(seconds, Some(rate_hz))?;
+    let rt_opts = ProcessOptions {
+        wait,
+        measure_latency: true,
+        clock: runtime::process::Clock::Realtime,
+        ..Default::default()
+    };
+    let rt = run_processes(&rt_cfg, opts, &rt_opts, |_| {})?;
+    let realtime = RealtimeFigures {
+        rate_hz,
+        seconds,
+        ticks: rt.ticks,
+        deadline_misses: rt.deadline_misses.iter().map(|(_, n)| n).sum(),
+        deadline_misses_by_process: rt
+            .deadline_misses
+            .iter()
+            .map(|(n, m)| (n.to_string(), *m))
+            .collect(),
+        overflows: rt.overflows,
+        end_to_end_us: end_to_end(&rt.latency)?,
+    };
+
     let e2e = lockstep.end_to_end_us;
     Ok(LatencyBench {
+        realtime,
         wait: wait.name().to_string(),
         ratio_p50: e2e.p50 / (CRITICAL_PATH_HOPS * baseline.hop_us.p50),
         ratio_p99: e2e.p99 / (CRITICAL_PATH_HOPS * baseline.hop_us.p99),
@@ -236,6 +296,21 @@ impl LatencyBench {
             "end to end / 5 baseline hops: p50 {:.2}×, p99 {:.2}×\n",
             self.ratio_p50, self.ratio_p99
         );
+        let r = &self.realtime;
+        s += &format!(
+            "real time at {} Hz for {} s ({} ticks): {} deadline misses ({}), {} overflows\n",
+            r.rate_hz,
+            r.seconds,
+            r.ticks,
+            r.deadline_misses,
+            r.deadline_misses_by_process
+                .iter()
+                .map(|(n, m)| format!("{n} {m}"))
+                .collect::<Vec<_>>()
+                .join(", "),
+            r.overflows
+        );
+        s += &row("real time: sensors → coils sent", &r.end_to_end_us);
         let t = &self.throughput_ticks_per_s;
         s += &format!(
             "lockstep throughput: processes {:.0} ticks/s, threads {:.0}, in-process {:.0}\n",

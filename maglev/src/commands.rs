@@ -84,15 +84,17 @@ pub fn run_loaded_with(
             bar.set_position(r.truth.tick);
         }
     };
+    let mut process_run = None;
     match transport {
         Transport::InProcess => ClosedLoop::new(cfg, opts)?.run(observe)?,
         Transport::Threads => crate::threads::run_threads(cfg, opts, observe)?,
-        Transport::Processes { wait } => {
+        Transport::Processes { wait, clock } => {
             let popts = crate::processes::ProcessOptions {
                 wait,
+                clock,
                 ..Default::default()
             };
-            crate::processes::run_processes(cfg, opts, &popts, observe)?;
+            process_run = Some(crate::processes::run_processes(cfg, opts, &popts, observe)?);
         }
     }
     let wall = start.elapsed().as_secs_f64();
@@ -110,6 +112,17 @@ pub fn run_loaded_with(
         wall,
     );
     summary.transport = transport.name().into();
+    if let (Some(run), Transport::Processes { clock, .. }) = (&process_run, transport) {
+        summary.clock = clock.name().into();
+        summary.deadline_misses = run.deadline_misses.iter().map(|(_, n)| n).sum();
+        summary.overflows = run.overflows;
+        summary.incomplete_ticks = run.incomplete_ticks;
+        summary.deadline_misses_by_process = run
+            .deadline_misses
+            .iter()
+            .map(|(n, m)| (n.to_string(), *m))
+            .collect();
+    }
     Ok(RunResult { summary, analysis })
 }
 

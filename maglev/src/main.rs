@@ -73,6 +73,11 @@ enum Command {
         /// block on an event, spin, or spin 50 µs then block.
         #[arg(long, value_enum)]
         wait: Option<WaitArg>,
+        /// How ticks are paced (`--transport processes` only): by the plant
+        /// (lockstep, the same bits every time) or by the wall clock (real
+        /// time: late answers are deadline misses, counted).
+        #[arg(long, value_enum)]
+        clock: Option<ClockArg>,
     },
     /// Write the passive plant linearised about rest: M, C, K, modes.
     Linearize {
@@ -132,9 +137,12 @@ enum BenchWhat {
     Latency {
         #[arg(long, value_enum, default_value_t = WaitArg::Block)]
         wait: WaitArg,
-        /// Simulated seconds of table2 to run in lockstep.
+        /// Seconds of table2 to run, in lockstep and in real time.
         #[arg(long, default_value_t = 10.0)]
         seconds: f64,
+        /// Control rate of the real-time run (Hz).
+        #[arg(long, default_value_t = 2000.0)]
+        rate: f64,
         #[arg(long, value_name = "F.json")]
         json: Option<PathBuf>,
     },
@@ -145,6 +153,21 @@ enum TransportArg {
     InProcess,
     Threads,
     Processes,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum ClockArg {
+    Lockstep,
+    Realtime,
+}
+
+impl From<ClockArg> for runtime::process::Clock {
+    fn from(c: ClockArg) -> Self {
+        match c {
+            ClockArg::Lockstep => runtime::process::Clock::Lockstep,
+            ClockArg::Realtime => runtime::process::Clock::Realtime,
+        }
+    }
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -238,6 +261,7 @@ fn run(cli: Cli) -> Result<Result<(), anyhow::Error>, Usage> {
         plots: None,
         transport: TransportArg::InProcess,
         wait: None,
+        clock: None,
     });
     match command {
         Command::Run {
@@ -247,18 +271,20 @@ fn run(cli: Cli) -> Result<Result<(), anyhow::Error>, Usage> {
             plots,
             transport,
             wait,
+            clock,
         } => {
-            let transport = match (transport, wait) {
-                (TransportArg::Processes, w) => maglev::sim::Transport::Processes {
+            let transport = match (transport, wait, clock) {
+                (TransportArg::Processes, w, c) => maglev::sim::Transport::Processes {
                     wait: w.map(Into::into).unwrap_or_default(),
+                    clock: c.map(Into::into).unwrap_or_default(),
                 },
-                (_, Some(_)) => {
+                (_, Some(_), _) | (_, _, Some(_)) => {
                     return Err(usage(
-                        "--wait applies to --transport processes only".to_string(),
+                        "--wait and --clock apply to --transport processes only".to_string(),
                     ))
                 }
-                (TransportArg::InProcess, None) => maglev::sim::Transport::InProcess,
-                (TransportArg::Threads, None) => maglev::sim::Transport::Threads,
+                (TransportArg::InProcess, None, None) => maglev::sim::Transport::InProcess,
+                (TransportArg::Threads, None, None) => maglev::sim::Transport::Threads,
             };
             let cfg = load(&common.config, &scenario, &common.sets).map_err(usage)?;
             check_writable(&summary)?;
@@ -345,9 +371,15 @@ fn run(cli: Cli) -> Result<Result<(), anyhow::Error>, Usage> {
                 BenchWhat::Latency {
                     wait,
                     seconds,
+                    rate,
                     json,
                 },
         } => {
+            if !(rate.is_finite() && (1.0..=100_000.0).contains(&rate)) {
+                return Err(usage(format!(
+                    "--rate: must be in [1, 100000] Hz, got {rate}"
+                )));
+            }
             if !(seconds.is_finite() && seconds > 0.0 && seconds <= 3600.0) {
                 return Err(usage(format!(
                     "--seconds: must be in (0, 3600], got {seconds}"
@@ -355,7 +387,7 @@ fn run(cli: Cli) -> Result<Result<(), anyhow::Error>, Usage> {
             }
             check_writable(&json)?;
             let progress = |m: &str| eprintln!("bench: {m}");
-            let b = match maglev::bench::latency(wait.into(), seconds, &progress) {
+            let b = match maglev::bench::latency(wait.into(), seconds, rate, &progress) {
                 Ok(b) => b,
                 Err(e) => return Ok(Err(e)),
             };

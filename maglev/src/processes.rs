@@ -20,9 +20,11 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Context};
-use msgs::{topic, Coils, Estimate, Health, Sensors, Supervision, Truth, Wrench, PROCESSES};
+use msgs::{
+    topic, Coils, Estimate, Health, Heartbeat, Sensors, Supervision, Truth, Wrench, PROCESSES,
+};
 use runtime::ipc::{self, In, Ipc, IpcError, RunId, Wait};
-use runtime::process::ChildArgs;
+use runtime::process::{ChildArgs, Clock};
 
 use crate::config::Loaded;
 use crate::sim::{NodeSpecs, RunOptions, TickRecord};
@@ -39,6 +41,7 @@ pub struct ProcessOptions {
     pub run_id: Option<RunId>,
     /// Every process logs its latencies and reports them at the end.
     pub measure_latency: bool,
+    pub clock: Clock,
 }
 
 impl Default for ProcessOptions {
@@ -49,6 +52,7 @@ impl Default for ProcessOptions {
             exe_dir: None,
             run_id: None,
             measure_latency: false,
+            clock: Clock::Lockstep,
         }
     }
 }
@@ -62,6 +66,13 @@ pub struct ProcessRun {
     pub wall_s: f64,
     /// Per process, with `measure_latency`.
     pub latency: Vec<ipc::LatencyReport>,
+    /// Ticks finished after the next had begun, per process (real time; 0 in lockstep).
+    pub deadline_misses: Vec<(&'static str, u64)>,
+    /// Messages the plant could not deliver to a full reader (real time).
+    pub overflows: u64,
+    /// Real time: ticks the observer could not assemble whole (a message of
+    /// the tick was dropped on its way); they are left out of the analysis.
+    pub incomplete_ticks: u64,
 }
 
 /// Where the node binaries are: `exe_dir`, else `$MAGLEV_NODE_DIR`, else the
@@ -209,6 +220,31 @@ fn write_spec<T: serde::Serialize>(dir: &Path, name: &str, spec: &T) -> anyhow::
     Ok(path)
 }
 
+/// The observer's marker that a real-time run is over.
+#[derive(Debug)]
+struct RunEnded;
+
+impl std::fmt::Display for RunEnded {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("the run ended")
+    }
+}
+
+impl std::error::Error for RunEnded {}
+
+/// The message of tick `k` on `input`, once coils[k] is here: in lockstep it
+/// must be there; in real time it may have been dropped (`Stopped` then
+/// marks the tick incomplete).
+fn fetch<T>(input: &mut In<T>, k: u64, clock: Clock) -> Result<T, IpcError>
+where
+    T: runtime::ipc::Message + Copy + std::fmt::Debug + msgs::Stamped + 'static,
+{
+    match clock {
+        Clock::Lockstep => input.recv_tick(k, || Ok(())),
+        Clock::Realtime => input.take_tick(k)?.ok_or(IpcError::Stopped),
+    }
+}
+
 /// The observer's subscribers, one per topic.
 struct Observer {
     sensors: In<Sensors>,
@@ -219,6 +255,7 @@ struct Observer {
     supervision: In<Supervision>,
     coils: In<Coils>,
     health: ipc::LossyIn<Health>,
+    heartbeats: ipc::LossyIn<Heartbeat>,
 }
 
 /// Run every tick with each node its own process, handing each tick's record
@@ -269,6 +306,7 @@ pub fn run_processes(
         supervision: observer_ipc.subscriber(topic::SUPERVISION)?,
         coils: observer_ipc.subscriber(topic::COILS)?,
         health: observer_ipc.lossy_subscriber(topic::HEALTH)?,
+        heartbeats: observer_ipc.lossy_subscriber(topic::HEARTBEAT)?,
     };
 
     // Start every process; a reader thread per child turns its stdout into
@@ -284,6 +322,7 @@ pub fn run_processes(
             latency: popts
                 .measure_latency
                 .then(|| dir.join(format!("{name}.latency.json"))),
+            clock: popts.clock,
         };
         let mut child = Command::new(exe)
             .args(args.to_args())
@@ -360,9 +399,14 @@ pub fn run_processes(
             Err(_) => crew.check(true)?,
         }
     }
+    // Real time: tick 0 begins a little after `go`, the same instant for all.
+    let go_line = match popts.clock {
+        Clock::Lockstep => "go\n".to_string(),
+        Clock::Realtime => format!("go {}\n", ipc::mono_ns() + 20_000_000),
+    };
     for m in &mut crew.members {
         if let Some(s) = &mut m.stdin {
-            s.write_all(b"go\n")
+            s.write_all(go_line.as_bytes())
                 .and_then(|_| s.flush())
                 .with_context(|| format!("telling {} to go", m.name))?;
         }
@@ -402,46 +446,108 @@ pub fn run_processes(
             }
             Ok(())
         };
-    for k in 0..ticks {
+    let mut newest_beat: [Option<Heartbeat>; PROCESSES.len()] = [None; PROCESSES.len()];
+    let mut incomplete_ticks = 0u64;
+    let mut k = 0u64;
+    // Real time: when the plant was seen to have finished.
+    let mut plant_done: Option<Instant> = None;
+    while k < ticks {
         let mut failure: Option<anyhow::Error> = None;
-        macro_rules! get {
-            ($input:expr) => {
-                match $input.recv_tick(k, || {
-                    housekeeping(&mut crew, &mut obs.health).map_err(|e| {
-                        failure = Some(e);
-                        IpcError::Stopped
-                    })
-                }) {
-                    Ok(m) => m,
-                    Err(e) => return Err(failure.take().unwrap_or_else(|| anyhow!(e))),
+        let mut wait_tick = |crew: &mut Crew,
+                             health: &mut ipc::LossyIn<Health>,
+                             beats: &mut ipc::LossyIn<Heartbeat>|
+         -> Result<(), IpcError> {
+            let mut step = || -> anyhow::Result<()> {
+                housekeeping(crew, health)?;
+                beats.drain(|b| {
+                    if let Some(slot) = newest_beat.get_mut(b.process as usize) {
+                        *slot = Some(b);
+                    }
+                })?;
+                if popts.clock == Clock::Realtime && crew.members[0].status.is_some() {
+                    let since = *plant_done.get_or_insert_with(Instant::now);
+                    if since.elapsed() > Duration::from_millis(300) {
+                        // The plant is done and the loop has gone quiet.
+                        bail!(RunEnded);
+                    }
                 }
+                Ok(())
             };
-        }
+            step().map_err(|e| {
+                failure = Some(e);
+                IpcError::Stopped
+            })
+        };
         // coils[k] is the last message of tick k: wait for it first and the
         // others are there already (one wake-up per tick, not seven).
-        let coils = get!(obs.coils);
-        let rec = TickRecord {
-            sensors: get!(obs.sensors),
-            truth: get!(obs.truth),
-            estimate: get!(obs.estimate),
-            wrench_abs: get!(obs.abs),
-            wrench_rel: get!(obs.rel),
-            supervision: get!(obs.supervision),
-            coils,
+        let waited = match popts.clock {
+            Clock::Lockstep => obs.coils.recv_tick(k, || {
+                wait_tick(&mut crew, &mut obs.health, &mut obs.heartbeats)
+            }),
+            Clock::Realtime => obs.coils.recv_at_least(k, || {
+                wait_tick(&mut crew, &mut obs.health, &mut obs.heartbeats)
+            }),
         };
-        observe(&rec);
+        let coils = match waited {
+            Ok(c) => c,
+            Err(e) => match failure.take() {
+                Some(f) if f.is::<RunEnded>() => break,
+                Some(f) => return Err(f),
+                None => return Err(anyhow!(e)),
+            },
+        };
+        // Real time: ticks whose coils never came (the loop skipped them).
+        incomplete_ticks += coils.tick - k;
+        k = coils.tick;
+        let rec = (|| -> Result<Option<TickRecord>, IpcError> {
+            Ok(Some(TickRecord {
+                sensors: fetch(&mut obs.sensors, k, popts.clock)?,
+                truth: fetch(&mut obs.truth, k, popts.clock)?,
+                estimate: fetch(&mut obs.estimate, k, popts.clock)?,
+                wrench_abs: fetch(&mut obs.abs, k, popts.clock)?,
+                wrench_rel: fetch(&mut obs.rel, k, popts.clock)?,
+                supervision: fetch(&mut obs.supervision, k, popts.clock)?,
+                coils,
+            }))
+        })();
+        match rec {
+            Ok(Some(r)) => observe(&r),
+            Ok(None) => incomplete_ticks += 1,
+            Err(IpcError::Stopped) => incomplete_ticks += 1,
+            Err(e) => return Err(anyhow!(e)),
+        }
+        k += 1;
     }
     let wall_s = go.elapsed().as_secs_f64();
 
-    // Every tick observed: the children end on their own.
-    let deadline = Instant::now() + Duration::from_secs(5);
+    // Every tick observed: the children end on their own (in real time, a
+    // node still waiting for a tick the plant dropped is told to stop).
+    let grace = match popts.clock {
+        Clock::Lockstep => Duration::from_secs(5),
+        Clock::Realtime => Duration::from_secs(1),
+    };
+    let deadline = Instant::now() + grace;
     while !crew.all_exited() {
         if Instant::now() > deadline {
-            bail!("the processes did not end within 5 s of the last tick");
+            if popts.clock == Clock::Lockstep {
+                bail!("the processes did not end within 5 s of the last tick");
+            }
+            crew.stop_all(Duration::from_millis(600));
         }
         std::thread::sleep(Duration::from_millis(2));
     }
     crew.check(false)?;
+    obs.heartbeats.drain(|b| {
+        if let Some(slot) = newest_beat.get_mut(b.process as usize) {
+            *slot = Some(b);
+        }
+    })?;
+    let deadline_misses: Vec<(&'static str, u64)> = PROCESSES
+        .iter()
+        .zip(&newest_beat)
+        .map(|(n, b)| (*n, b.map(|b| b.deadline_misses).unwrap_or(0)))
+        .collect();
+    let overflows = newest_beat.iter().flatten().map(|b| b.overflows).sum();
     let mut latency = Vec::new();
     if popts.measure_latency {
         for name in PROCESSES {
@@ -459,5 +565,8 @@ pub fn run_processes(
         ticks,
         wall_s,
         latency,
+        deadline_misses,
+        overflows,
+        incomplete_ticks,
     })
 }

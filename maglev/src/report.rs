@@ -68,6 +68,14 @@ pub struct Summary {
     pub max_gap_fraction: f64,
     pub collisions: u64,
     pub deadline_misses: u64,
+    /// `lockstep` or `realtime` (processes only; the other transports are lockstep).
+    pub clock: String,
+    /// Real time: messages dropped for a reader whose buffer was full, and
+    /// ticks the analysis could not use because a message of theirs was dropped.
+    pub overflows: u64,
+    pub incomplete_ticks: u64,
+    /// Deadline misses of each process (processes only).
+    pub deadline_misses_by_process: std::collections::BTreeMap<String, u64>,
     pub wall_s: f64,
     pub real_time_factor: f64,
     pub metrics: Metrics,
@@ -104,6 +112,10 @@ impl Summary {
             max_gap_fraction: a.max_gap_fraction,
             collisions: a.collisions,
             deadline_misses: 0,
+            clock: "lockstep".into(),
+            overflows: 0,
+            incomplete_ticks: 0,
+            deadline_misses_by_process: Default::default(),
             wall_s,
             real_time_factor: if wall_s > 0.0 {
                 duration_s / wall_s

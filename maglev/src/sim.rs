@@ -51,7 +51,10 @@ pub enum Transport {
     /// One thread per node on crossbeam channels (`threads::run_threads`).
     Threads,
     /// One process per node on iceoryx2 (`processes::run_processes`).
-    Processes { wait: runtime::ipc::Wait },
+    Processes {
+        wait: runtime::ipc::Wait,
+        clock: runtime::process::Clock,
+    },
 }
 
 impl Transport {

@@ -25,6 +25,9 @@ use iceoryx2::port::BackpressureAction;
 use iceoryx2::prelude::*;
 use msgs::Stamped;
 
+/// The bound every message type of a topic meets.
+pub use iceoryx2::prelude::ZeroCopySend as Message;
+
 /// Messages each reader may hold unread. Lockstep needs one per node reader;
 /// the observer may lag behind the loop by more, and a full buffer makes the
 /// publisher wait rather than drop.
@@ -423,6 +426,10 @@ pub struct Ipc {
     stop: Arc<AtomicBool>,
     /// Set: every reader logs each message's latency, send to receive.
     latency: Option<LatencyLogs>,
+    /// What a publisher does when a reader's buffer is full.
+    delivery: Delivery,
+    /// Messages dropped for full readers, over all this process's publishers.
+    overflows: Arc<std::sync::atomic::AtomicU64>,
 }
 
 impl Ipc {
@@ -450,7 +457,19 @@ impl Ipc {
             wait,
             stop,
             latency: None,
+            delivery: Delivery::Wait,
+            overflows: Arc::default(),
         })
+    }
+
+    /// Lockstep waits for a full reader; real time drops and counts.
+    pub fn set_delivery(&mut self, delivery: Delivery) {
+        self.delivery = delivery;
+    }
+
+    /// Messages this process's publishers dropped for full readers.
+    pub fn overflows(&self) -> u64 {
+        self.overflows.load(Ordering::Relaxed)
     }
 
     /// Log the latency of every message every reader created from now on receives.
@@ -534,8 +553,8 @@ impl Ipc {
     pub fn publisher<T: ZeroCopySend + Copy + std::fmt::Debug + 'static>(
         &self,
         topic: &'static str,
-        delivery: Delivery,
     ) -> Result<Out<T>, IpcError> {
+        let delivery = self.delivery;
         let service = self.pubsub::<T>(topic, false)?;
         let stop = self.stop.clone();
         let publisher = service
@@ -569,6 +588,7 @@ impl Ipc {
             stop: self.stop.clone(),
             sent: 0,
             overflows: 0,
+            process_overflows: self.overflows.clone(),
         })
     }
 
@@ -602,6 +622,8 @@ impl Ipc {
             gaps: 0,
             last_stamp: Stamp::default(),
             latency: self.latency_log(topic),
+            pending: None,
+            last: None,
         })
     }
 
@@ -646,6 +668,7 @@ pub struct Out<T: ZeroCopySend + Copy + std::fmt::Debug + 'static> {
     stop: Arc<AtomicBool>,
     sent: u64,
     overflows: u64,
+    process_overflows: Arc<std::sync::atomic::AtomicU64>,
 }
 
 impl<T: ZeroCopySend + Copy + std::fmt::Debug + 'static> Out<T> {
@@ -671,6 +694,7 @@ impl<T: ZeroCopySend + Copy + std::fmt::Debug + 'static> Out<T> {
                     return Err(IpcError::Stopped);
                 }
                 self.overflows += 1;
+                self.process_overflows.fetch_add(1, Ordering::Relaxed);
             }
             Err(e) => return Err(ice(format!("send on {}", self.topic))(e)),
         }
@@ -706,6 +730,10 @@ pub struct In<T: ZeroCopySend + Copy + std::fmt::Debug + 'static> {
     gaps: u64,
     last_stamp: Stamp,
     latency: Option<LatencyHandle>,
+    /// A message read ahead and put back (`take_tick`).
+    pending: Option<T>,
+    /// The last message handed out (real time: what a late input falls back on).
+    last: Option<T>,
 }
 
 /// How long one wait may block before the caller's housekeeping runs
@@ -716,6 +744,9 @@ impl<T: ZeroCopySend + Copy + std::fmt::Debug + 'static> In<T> {
     /// The oldest unread message, if any.
     #[inline]
     pub fn try_recv(&mut self) -> Result<Option<T>, IpcError> {
+        if let Some(m) = self.pending.take() {
+            return Ok(Some(m));
+        }
         match self.subscriber.receive() {
             Ok(Some(sample)) => {
                 self.received += 1;
@@ -798,6 +829,76 @@ impl<T: ZeroCopySend + Copy + std::fmt::Debug + 'static> In<T> {
 }
 
 impl<T: ZeroCopySend + Copy + std::fmt::Debug + Stamped + 'static> In<T> {
+    /// The first message of tick `k` or later, dropping older ones.
+    pub fn recv_at_least(
+        &mut self,
+        k: u64,
+        mut housekeeping: impl FnMut() -> Result<(), IpcError>,
+    ) -> Result<T, IpcError> {
+        loop {
+            while let Some(m) = self.try_recv()? {
+                if m.tick() >= k {
+                    self.last = Some(m);
+                    return Ok(m);
+                }
+            }
+            self.wait(HOUSEKEEPING_PERIOD)?;
+            housekeeping()?;
+        }
+    }
+
+    /// The message of tick `k` if it is here, without waiting; older ones are
+    /// dropped and a newer one is kept for later.
+    pub fn take_tick(&mut self, k: u64) -> Result<Option<T>, IpcError> {
+        while let Some(m) = self.try_recv()? {
+            if m.tick() == k {
+                return Ok(Some(m));
+            }
+            if m.tick() > k {
+                self.pending = Some(m);
+                return Ok(None);
+            }
+        }
+        Ok(None)
+    }
+
+    /// Real time: the message of tick `k` if it comes before `deadline_ns`
+    /// (CLOCK_MONOTONIC), else the last one this reader had (or the default
+    /// before any), which is a deadline miss: `(message, on_time)`.
+    pub fn recv_by(
+        &mut self,
+        k: u64,
+        deadline_ns: u64,
+        mut housekeeping: impl FnMut() -> Result<(), IpcError>,
+    ) -> Result<(T, bool), IpcError>
+    where
+        T: Default,
+    {
+        loop {
+            if let Some(m) = self.take_tick(k)? {
+                self.last = Some(m);
+                return Ok((m, true));
+            }
+            let now = mono_ns();
+            // A newer tick is here (k was lost on the way) or time is up.
+            if self.pending.is_some() || now >= deadline_ns {
+                return Ok((self.last.unwrap_or_default(), false));
+            }
+            let left = Duration::from_nanos(deadline_ns - now);
+            self.wait(left.min(HOUSEKEEPING_PERIOD))?;
+            housekeeping()?;
+        }
+    }
+
+    /// The newest message waiting, if any (older ones dropped).
+    pub fn newest(&mut self) -> Result<Option<T>, IpcError> {
+        let mut newest = None;
+        while let Some(m) = self.try_recv()? {
+            newest = Some(m);
+        }
+        Ok(newest)
+    }
+
     /// The message of tick `k`, waiting for it as long as it takes; between
     /// waits `housekeeping` runs (it may end the wait with an error). A message
     /// of another tick breaks lockstep and is an error.

@@ -28,6 +28,39 @@ pub const HEARTBEAT_PERIOD: Duration = Duration::from_millis(100);
 /// missed heartbeats, so a loaded 2-core machine does not raise false alarms.
 pub const HEARTBEAT_TIMEOUT: Duration = Duration::from_secs(1);
 
+/// How the ticks of a run are paced.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Clock {
+    /// The plant is the clock: tick k+1 starts when coils[k] is back. Every
+    /// transport gives the same bits.
+    #[default]
+    Lockstep,
+    /// The wall clock: the plant ticks at the rate whether or not the loop
+    /// has answered; every node uses the newest inputs; a tick finished after
+    /// the next one began is a deadline miss, counted.
+    Realtime,
+}
+
+impl Clock {
+    pub fn name(self) -> &'static str {
+        match self {
+            Clock::Lockstep => "lockstep",
+            Clock::Realtime => "realtime",
+        }
+    }
+}
+
+impl std::str::FromStr for Clock {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "lockstep" => Ok(Clock::Lockstep),
+            "realtime" => Ok(Clock::Realtime),
+            other => Err(format!("unknown clock `{other}` (lockstep or realtime)")),
+        }
+    }
+}
+
 /// The command line of a node process.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ChildArgs {
@@ -41,9 +74,10 @@ pub struct ChildArgs {
     pub ticks: u64,
     /// Measure latencies and write them here (JSON) at the end.
     pub latency: Option<PathBuf>,
+    pub clock: Clock,
 }
 
-pub const USAGE: &str = "--run ID --spec FILE.json --rate-hz HZ --ticks N [--wait block|spin|hybrid] [--latency FILE.json]";
+pub const USAGE: &str = "--run ID --spec FILE.json --rate-hz HZ --ticks N [--wait block|spin|hybrid] [--clock lockstep|realtime] [--latency FILE.json]";
 
 impl ChildArgs {
     /// Parse `--run ID --spec FILE --rate-hz HZ --ticks N [--wait W]`.
@@ -54,6 +88,7 @@ impl ChildArgs {
         let mut rate_hz = None;
         let mut ticks = None;
         let mut latency = None;
+        let mut clock = Clock::Lockstep;
         let mut it = args.iter();
         while let Some(flag) = it.next() {
             let mut value = || {
@@ -66,6 +101,7 @@ impl ChildArgs {
                 "--spec" => spec = Some(PathBuf::from(value()?)),
                 "--latency" => latency = Some(PathBuf::from(value()?)),
                 "--wait" => wait = value()?.parse()?,
+                "--clock" => clock = value()?.parse()?,
                 "--rate-hz" => {
                     let v = value()?;
                     let r: f64 = v
@@ -93,6 +129,7 @@ impl ChildArgs {
             rate_hz: rate_hz.ok_or("--rate-hz is required")?,
             ticks: ticks.ok_or("--ticks is required")?,
             latency,
+            clock,
         })
     }
 
@@ -110,6 +147,8 @@ impl ChildArgs {
             self.ticks.to_string(),
             "--wait".into(),
             self.wait.name().into(),
+            "--clock".into(),
+            self.clock.name().into(),
         ];
         if let Some(l) = &self.latency {
             args.push("--latency".into());
@@ -176,12 +215,14 @@ pub struct Process {
     pub args: ChildArgs,
     index: u32,
     go: Arc<AtomicBool>,
+    /// Real time: the launcher's epoch (CLOCK_MONOTONIC ns), the start of tick 0.
+    epoch_ns: Arc<std::sync::atomic::AtomicU64>,
     heartbeat: LossyOut<Heartbeat>,
     last_beat: Instant,
     seq: u64,
     ticks_done: u64,
     deadline_misses: u64,
-    overflows: u64,
+    last_missed: Option<u64>,
     watchdog: Option<Watchdog>,
 }
 
@@ -191,15 +232,21 @@ impl Process {
         install_signal_handlers();
         let stop = Arc::new(AtomicBool::new(false));
         let go = Arc::new(AtomicBool::new(false));
+        let epoch_ns = Arc::new(std::sync::atomic::AtomicU64::new(0));
         {
-            let (stop, go) = (stop.clone(), go.clone());
+            let (stop, go, epoch) = (stop.clone(), go.clone(), epoch_ns.clone());
             std::thread::Builder::new()
                 .name("stdin".into())
                 .spawn(move || {
                     let stdin = std::io::stdin();
                     for line in stdin.lock().lines() {
                         match line {
-                            Ok(l) if l.trim() == "go" => go.store(true, Ordering::SeqCst),
+                            // `go` or `go EPOCH_NS` (real time).
+                            Ok(l) if l.split_whitespace().next() == Some("go") => {
+                                let e = l.split_whitespace().nth(1).and_then(|e| e.parse().ok());
+                                epoch.store(e.unwrap_or(0), Ordering::SeqCst);
+                                go.store(true, Ordering::SeqCst);
+                            }
                             Ok(l) if l.trim() == "stop" => break,
                             Ok(_) => {}
                             Err(_) => break,
@@ -213,6 +260,10 @@ impl Process {
         if args.latency.is_some() {
             ipc.measure_latency();
         }
+        if args.clock == Clock::Realtime {
+            // Real time never waits for a slow reader: it drops and counts.
+            ipc.set_delivery(crate::ipc::Delivery::DropAndCount);
+        }
         let heartbeat = ipc.lossy_publisher::<Heartbeat>(topic::HEARTBEAT)?;
         Ok(Process {
             name,
@@ -220,12 +271,13 @@ impl Process {
             args,
             index: index as u32,
             go,
+            epoch_ns,
             heartbeat,
             last_beat: Instant::now() - HEARTBEAT_PERIOD,
             seq: 0,
             ticks_done: 0,
             deadline_misses: 0,
-            overflows: 0,
+            last_missed: None,
             watchdog: None,
         })
     }
@@ -295,7 +347,7 @@ impl Process {
             seq: self.seq,
             ticks_done: self.ticks_done,
             deadline_misses: self.deadline_misses,
-            overflows: self.overflows,
+            overflows: self.ipc.overflows(),
         })
     }
 
@@ -308,11 +360,112 @@ impl Process {
         input.recv_tick(k, || self.housekeeping())
     }
 
-    /// Count a finished tick; heartbeat if one is due.
+    /// A second input of tick `k` (after `recv_next` gave the first): in
+    /// lockstep exactly tick k; in real time tick k if it comes before tick
+    /// k+1 begins, else the last one (a deadline miss, counted).
+    pub fn recv_also<T>(&mut self, input: &mut In<T>, k: u64) -> Result<T, IpcError>
+    where
+        T: iceoryx2::prelude::ZeroCopySend + Copy + std::fmt::Debug + Stamped + Default + 'static,
+    {
+        if !self.realtime() {
+            return input.recv_tick(k, || self.housekeeping());
+        }
+        let deadline = self.tick_start_ns(k + 1);
+        let (m, on_time) = input.recv_by(k, deadline, || self.housekeeping())?;
+        if !on_time {
+            self.miss(k);
+        }
+        Ok(m)
+    }
+
+    /// Count finished tick `k`; in real time, a deadline miss if tick k+1
+    /// has already begun. Heartbeat if one is due.
     #[inline]
-    pub fn tick_done(&mut self) -> Result<(), IpcError> {
+    pub fn tick_done(&mut self, k: u64) -> Result<(), IpcError> {
         self.ticks_done += 1;
+        if self.args.clock == Clock::Realtime && crate::ipc::mono_ns() > self.tick_start_ns(k + 1) {
+            self.miss(k);
+        }
         self.housekeeping()
+    }
+
+    pub fn realtime(&self) -> bool {
+        self.args.clock == Clock::Realtime
+    }
+
+    /// Real time: when tick `k` begins (CLOCK_MONOTONIC ns).
+    pub fn tick_start_ns(&self, k: u64) -> u64 {
+        let epoch = self.epoch_ns.load(Ordering::Relaxed);
+        epoch + (k as f64 * 1e9 / self.args.rate_hz).round() as u64
+    }
+
+    /// Count a deadline miss of tick `k` noticed by the node's own loop (the
+    /// plant: coils not back in time). A tick counts once, however many of
+    /// its inputs were late.
+    pub fn miss(&mut self, k: u64) {
+        if self.last_missed != Some(k) {
+            self.last_missed = Some(k);
+            self.deadline_misses += 1;
+        }
+    }
+
+    pub fn deadline_misses(&self) -> u64 {
+        self.deadline_misses
+    }
+
+    /// Real time: sleep until tick `k` begins, with housekeeping. Blocking
+    /// waits sleep on the clock (absolute, so no drift); spin and hybrid
+    /// sleep to 50 µs before it and poll the rest, for a sharper edge.
+    pub fn sleep_until_tick(&mut self, k: u64) -> Result<(), IpcError> {
+        let target = self.tick_start_ns(k);
+        let sharp = self.args.wait != Wait::Block;
+        loop {
+            self.housekeeping()?;
+            let now = crate::ipc::mono_ns();
+            if now >= target {
+                return Ok(());
+            }
+            let left = target - now;
+            let until = if sharp && left > 50_000 {
+                target - 50_000
+            } else if sharp {
+                std::thread::yield_now();
+                continue;
+            } else {
+                target
+            };
+            // At most one housekeeping period at a time.
+            let until = until.min(now + crate::ipc::HOUSEKEEPING_PERIOD.as_nanos() as u64);
+            let ts = libc::timespec {
+                tv_sec: (until / 1_000_000_000) as libc::time_t,
+                tv_nsec: (until % 1_000_000_000) as libc::c_long,
+            };
+            // SAFETY: an absolute sleep on CLOCK_MONOTONIC with a timespec we own;
+            // an interruption only ends the sleep early, and the loop looks again.
+            unsafe {
+                libc::clock_nanosleep(
+                    libc::CLOCK_MONOTONIC,
+                    libc::TIMER_ABSTIME,
+                    &ts,
+                    std::ptr::null_mut(),
+                )
+            };
+        }
+    }
+
+    /// The first message of tick `k` or later on `input`, older ones dropped
+    /// (real time, for the input that starts a node's tick: a tick the plant
+    /// lost to a full buffer is skipped, not waited for). In lockstep, exactly
+    /// tick `k`.
+    pub fn recv_next<T>(&mut self, input: &mut In<T>, k: u64) -> Result<T, IpcError>
+    where
+        T: iceoryx2::prelude::ZeroCopySend + Copy + std::fmt::Debug + Stamped + 'static,
+    {
+        if self.realtime() {
+            input.recv_at_least(k, || self.housekeeping())
+        } else {
+            input.recv_tick(k, || self.housekeeping())
+        }
     }
 
     /// Write the latency logs to `--latency FILE`, if given.
@@ -332,9 +485,9 @@ impl Process {
         std::fs::write(path, text).map_err(|e| format!("{}: {e}", path.display()))
     }
 
-    /// Add publishers' overflow counts to what the heartbeat reports.
-    pub fn set_overflows(&mut self, overflows: u64) {
-        self.overflows = overflows;
+    /// The last heartbeat, with the final counts, once the loop is over.
+    pub fn finish(&mut self) -> Result<(), IpcError> {
+        self.beat(true)
     }
 }
 
@@ -376,7 +529,7 @@ where
     let outcome = body(&mut process, spec);
     match outcome {
         Ok(()) => {
-            let _ = process.beat(true);
+            let _ = process.finish();
             if let Err(e) = process.write_latency() {
                 eprintln!("{program}: {e}");
                 return ExitCode::from(1);
@@ -384,6 +537,8 @@ where
             ExitCode::SUCCESS
         }
         Err(e) if matches!(e.downcast_ref::<IpcError>(), Some(IpcError::Stopped)) => {
+            // Told to stop (real time ends that way): still report the counts.
+            let _ = process.finish();
             ExitCode::SUCCESS
         }
         Err(e) => {

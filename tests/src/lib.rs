@@ -73,8 +73,9 @@ impl Digests {
 }
 
 /// Run a scenario on a transport: its digests and its summary JSON with the
-/// wall-clock fields (`wall_s`, `real_time_factor`) and the transport's name
-/// taken out, so that summaries of different transports compare.
+/// wall-clock fields (`wall_s`, `real_time_factor`), the transport's name and
+/// its per-process breakdown of deadline misses (only processes have one; the
+/// total stays) taken out, so that summaries of different transports compare.
 pub fn digests_and_summary(
     cfg: &Loaded,
     seed: u64,
@@ -90,6 +91,7 @@ pub fn digests_and_summary(
     summary.wall_s = 0.0;
     summary.real_time_factor = 0.0;
     summary.transport = String::new();
+    summary.deadline_misses_by_process.clear();
     Ok((d, serde_json::to_string(&summary)?))
 }
 

@@ -42,8 +42,15 @@ fn same_bits_on_every_transport(scenario: &str, sets: &[&str], waits: &[Wait]) {
     assert_eq!(threads, one);
     assert_eq!(threads_summary, one_summary);
     for &wait in waits {
-        let (procs, procs_summary) =
-            digests_and_summary(&cfg, seed, Transport::Processes { wait }).unwrap();
+        let (procs, procs_summary) = digests_and_summary(
+            &cfg,
+            seed,
+            Transport::Processes {
+                wait,
+                clock: runtime::process::Clock::Lockstep,
+            },
+        )
+        .unwrap();
         assert_eq!(
             procs.differing_topics(&one),
             Vec::<&str>::new(),
@@ -306,6 +313,70 @@ fn a_hung_process_is_reported_by_the_heartbeat_watchdog() {
     assert!(
         !std::path::Path::new(&format!("/proc/{pid}/cmdline")).exists()
             || processes_of_run(&run).is_empty()
+    );
+    assert_nothing_left(&run);
+}
+
+/// Real time: the plant keeps its period whatever the loop does, and a loop
+/// that falls behind is counted, never silent. Freezing the allocator for
+/// 200 ms at 1 kHz leaves the plant without fresh coils for about 200 ticks.
+#[test]
+fn real_time_counts_the_deadlines_a_frozen_process_misses() {
+    let _serial = serial();
+    let cfg = load(
+        "table2",
+        &[
+            "duration_s=3",
+            "analysis_window_s=[0.0, 3.0]",
+            "control.rate_hz=1000",
+        ],
+    );
+    let run = test_run_id(50);
+    let freezer = {
+        let run = run.clone();
+        std::thread::spawn(move || {
+            std::thread::sleep(Duration::from_millis(1200));
+            let p = processes_of_run(&run)
+                .into_iter()
+                .find(|p| p.node == "allocator")?;
+            // SAFETY: kill(2) on a pid read from /proc for this run.
+            unsafe { libc::kill(p.pid, libc::SIGSTOP) };
+            std::thread::sleep(Duration::from_millis(200));
+            // SAFETY: as above.
+            unsafe { libc::kill(p.pid, libc::SIGCONT) };
+            Some(())
+        })
+    };
+    let popts = ProcessOptions {
+        run_id: Some(run.clone()),
+        clock: runtime::process::Clock::Realtime,
+        ..Default::default()
+    };
+    let opts = RunOptions {
+        control_on: true,
+        seed: 1,
+    };
+    let start = Instant::now();
+    let mut observed = 0u64;
+    let result = run_processes(&cfg, opts, &popts, |_| observed += 1).unwrap();
+    let wall = start.elapsed();
+    assert!(freezer.join().unwrap().is_some(), "allocator not found");
+    // Paced by the wall clock: 3 s of ticks take about 3 s, not the 0.1 s of lockstep.
+    assert!(wall >= Duration::from_millis(2900), "{wall:?}");
+    let plant_misses = result
+        .deadline_misses
+        .iter()
+        .find(|(n, _)| *n == "plant")
+        .map(|(_, m)| *m)
+        .unwrap();
+    assert!(
+        plant_misses >= 150,
+        "the plant counted {plant_misses} late coils over a 200 ms freeze at 1 kHz"
+    );
+    assert!(
+        observed + result.incomplete_ticks >= 2900 && observed <= 3000,
+        "{observed} ticks observed, {} incomplete",
+        result.incomplete_ticks
     );
     assert_nothing_left(&run);
 }

@@ -3,7 +3,6 @@
 
 use allocator::{AllocatorInput, AllocatorSpec};
 use msgs::{topic, Coils, Estimate, Supervision, Wrench};
-use runtime::ipc::Delivery;
 use runtime::process::{self, Process};
 use runtime::Node;
 
@@ -14,23 +13,25 @@ fn main() -> std::process::ExitCode {
         let mut abs = p.ipc.subscriber::<Wrench>(topic::WRENCH_ABS)?;
         let mut rel = p.ipc.subscriber::<Wrench>(topic::WRENCH_REL)?;
         let mut supervision = p.ipc.subscriber::<Supervision>(topic::SUPERVISION)?;
-        let mut coils = p.ipc.publisher::<Coils>(topic::COILS, Delivery::Wait)?;
+        let mut coils = p.ipc.publisher::<Coils>(topic::COILS)?;
         p.ready()?;
-        for tick in p.ticks() {
-            let k = tick.index;
+        let (clock, mut k) = (p.clock(), 0);
+        while k < clock.ticks {
             // The wrenches come last (they wait for the supervision, which
             // waits for the estimate): wait for them first, and the others
             // are there already — fewer wake-ups, the same inputs.
-            let abs = p.recv(&mut abs, k)?;
-            let rel = p.recv(&mut rel, k)?;
+            let abs = p.recv_next(&mut abs, k)?;
+            k = abs.tick;
+            let rel = p.recv_also(&mut rel, k)?;
             let input = AllocatorInput {
-                estimate: p.recv(&mut estimate, k)?,
+                estimate: p.recv_also(&mut estimate, k)?,
                 abs,
                 rel,
-                supervision: p.recv(&mut supervision, k)?,
+                supervision: p.recv_also(&mut supervision, k)?,
             };
-            coils.send(allocator.step(tick, &input))?;
-            p.tick_done()?;
+            coils.send(allocator.step(clock.tick(k), &input))?;
+            p.tick_done(k)?;
+            k += 1;
         }
         Ok(())
     })

@@ -3,7 +3,6 @@
 
 use controller_abs::{AbsInput, ControllerAbs};
 use msgs::{topic, Estimate, Supervision, Wrench};
-use runtime::ipc::Delivery;
 use runtime::process::{self, Process};
 use runtime::Node;
 use smc::ControllerSpec;
@@ -13,19 +12,20 @@ fn main() -> std::process::ExitCode {
         let mut controller = ControllerAbs::from_spec(&spec)?;
         let mut estimate = p.ipc.subscriber::<Estimate>(topic::ESTIMATE)?;
         let mut supervision = p.ipc.subscriber::<Supervision>(topic::SUPERVISION)?;
-        let mut wrench = p
-            .ipc
-            .publisher::<Wrench>(topic::WRENCH_ABS, Delivery::Wait)?;
+        let mut wrench = p.ipc.publisher::<Wrench>(topic::WRENCH_ABS)?;
         p.ready()?;
-        for tick in p.ticks() {
+        let (clock, mut k) = (p.clock(), 0);
+        while k < clock.ticks {
             // supervision[k] comes after estimate[k]: wait for it first.
-            let supervision = p.recv(&mut supervision, tick.index)?;
+            let supervision = p.recv_next(&mut supervision, k)?;
+            k = supervision.tick;
             let input = AbsInput {
-                estimate: p.recv(&mut estimate, tick.index)?,
+                estimate: p.recv_also(&mut estimate, k)?,
                 supervision,
             };
-            wrench.send(controller.step(tick, &input))?;
-            p.tick_done()?;
+            wrench.send(controller.step(clock.tick(k), &input))?;
+            p.tick_done(k)?;
+            k += 1;
         }
         Ok(())
     })

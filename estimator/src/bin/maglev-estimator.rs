@@ -2,7 +2,6 @@
 
 use estimator::EstimatorSpec;
 use msgs::{topic, Estimate, Sensors};
-use runtime::ipc::Delivery;
 use runtime::process::{self, Process};
 use runtime::Node;
 
@@ -10,14 +9,15 @@ fn main() -> std::process::ExitCode {
     process::main("estimator", |p: &mut Process, spec: EstimatorSpec| {
         let mut estimator = spec.build()?;
         let mut sensors = p.ipc.subscriber::<Sensors>(topic::SENSORS)?;
-        let mut estimate = p
-            .ipc
-            .publisher::<Estimate>(topic::ESTIMATE, Delivery::Wait)?;
+        let mut estimate = p.ipc.publisher::<Estimate>(topic::ESTIMATE)?;
         p.ready()?;
-        for tick in p.ticks() {
-            let s = p.recv(&mut sensors, tick.index)?;
-            estimate.send(estimator.step(tick, &s))?;
-            p.tick_done()?;
+        let (clock, mut k) = (p.clock(), 0);
+        while k < clock.ticks {
+            let s = p.recv_next(&mut sensors, k)?;
+            k = s.tick;
+            estimate.send(estimator.step(clock.tick(k), &s))?;
+            p.tick_done(k)?;
+            k += 1;
         }
         Ok(())
     })

@@ -2,7 +2,6 @@
 //! also runs the heartbeat watchdog over every process and publishes `health`.
 
 use msgs::{topic, Estimate, Supervision};
-use runtime::ipc::Delivery;
 use runtime::process::{self, Process};
 use runtime::Node;
 use supervisor::SupervisorSpec;
@@ -11,15 +10,16 @@ fn main() -> std::process::ExitCode {
     process::main("supervisor", |p: &mut Process, spec: SupervisorSpec| {
         let mut supervisor = spec.build()?;
         let mut estimate = p.ipc.subscriber::<Estimate>(topic::ESTIMATE)?;
-        let mut supervision = p
-            .ipc
-            .publisher::<Supervision>(topic::SUPERVISION, Delivery::Wait)?;
+        let mut supervision = p.ipc.publisher::<Supervision>(topic::SUPERVISION)?;
         p.watch_heartbeats()?;
         p.ready()?;
-        for tick in p.ticks() {
-            let e = p.recv(&mut estimate, tick.index)?;
-            supervision.send(supervisor.step(tick, &e))?;
-            p.tick_done()?;
+        let (clock, mut k) = (p.clock(), 0);
+        while k < clock.ticks {
+            let e = p.recv_next(&mut estimate, k)?;
+            k = e.tick;
+            supervision.send(supervisor.step(clock.tick(k), &e))?;
+            p.tick_done(k)?;
+            k += 1;
         }
         Ok(())
     })
