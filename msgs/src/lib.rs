@@ -223,6 +223,9 @@ pub struct Health {
     pub longest_silence_ms: u32,
     /// Health reports sent so far.
     pub seq: u64,
+    /// Deadline misses of every process, added up from their latest
+    /// heartbeats (real time; 0 in lockstep).
+    pub deadline_misses: u64,
 }
 
 stamped!(Sensors, Truth, Estimate, Wrench, Supervision, Coils);
@@ -324,7 +327,7 @@ fields! {
     Supervision { tick, mode, capture_weight, gap_fraction, max_gap_fraction, collision_ticks }
     Coils { tick, current_cmd_a, requested, achieved, saturation_scale }
     Heartbeat { process, finished, seq, ticks_done, deadline_misses, overflows }
-    Health { silent_mask, longest_silence_ms, seq }
+    Health { silent_mask, longest_silence_ms, seq, deadline_misses }
 }
 
 /// A running 64-bit FNV-1a digest over messages' scalars.

@@ -165,6 +165,8 @@ struct Watchdog {
     /// When each process was last heard of, and whether it said it finished.
     last_seen: [Instant; PROCESSES.len()],
     finished: [bool; PROCESSES.len()],
+    /// Each process's deadline misses, from its latest heartbeat.
+    misses: [u64; PROCESSES.len()],
     reported_mask: u32,
     seq: u64,
 }
@@ -172,11 +174,13 @@ struct Watchdog {
 impl Watchdog {
     fn check(&mut self, me: &str) -> Result<(), IpcError> {
         let now = Instant::now();
-        let (last_seen, finished) = (&mut self.last_seen, &mut self.finished);
+        let (last_seen, finished, misses) =
+            (&mut self.last_seen, &mut self.finished, &mut self.misses);
         self.heartbeats.drain(|hb| {
             if let Some(i) = last_seen.get_mut(hb.process as usize) {
                 *i = now;
                 finished[hb.process as usize] |= hb.finished != 0;
+                misses[hb.process as usize] = hb.deadline_misses;
             }
         })?;
         let mut mask = 0u32;
@@ -204,6 +208,7 @@ impl Watchdog {
             silent_mask: mask,
             longest_silence_ms: longest.as_millis().min(u32::MAX as u128) as u32,
             seq: self.seq,
+            deadline_misses: self.misses.iter().sum(),
         })
     }
 }
@@ -290,6 +295,7 @@ impl Process {
             health: self.ipc.lossy_publisher(topic::HEALTH)?,
             last_seen: [now; PROCESSES.len()],
             finished: [false; PROCESSES.len()],
+            misses: [0; PROCESSES.len()],
             reported_mask: 0,
             seq: 0,
         });

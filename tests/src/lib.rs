@@ -152,3 +152,28 @@ pub fn test_run_id(tag: u32) -> RunId {
     ))
     .expect("a valid run id")
 }
+
+/// The `maglev` executable beside the node binaries.
+pub fn maglev_exe() -> std::path::PathBuf {
+    let plant = maglev::processes::node_exe("plant", None).expect("the node binaries are built");
+    plant.with_file_name("maglev")
+}
+
+/// Processes whose command line mentions `needle`.
+pub fn processes_mentioning(needle: &str) -> Vec<i32> {
+    let mut out = Vec::new();
+    let Ok(entries) = std::fs::read_dir("/proc") else {
+        return out;
+    };
+    for e in entries.flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<i32>() else {
+            continue;
+        };
+        if let Ok(cmdline) = std::fs::read(e.path().join("cmdline")) {
+            if String::from_utf8_lossy(&cmdline).contains(needle) {
+                out.push(pid);
+            }
+        }
+    }
+    out
+}

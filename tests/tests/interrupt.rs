@@ -1,0 +1,89 @@
+//! Ctrl-C on `maglev run --transport processes`: the run ends with a message
+//! and exit code 1, and no process or iceoryx2 file of it is left — whether
+//! the signal reaches the launcher alone or, as a terminal's Ctrl-C does, the
+//! whole process group.
+
+use std::os::unix::process::CommandExt;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use maglev_tests::{maglev_exe, processes_mentioning};
+use runtime::ipc::{leftover_files, RunId};
+
+/// The run directory the launcher made under `tmp`, once all six are up.
+fn wait_for_run(tmp: &std::path::Path) -> RunId {
+    let start = Instant::now();
+    loop {
+        assert!(
+            start.elapsed() < Duration::from_secs(30),
+            "the run did not start"
+        );
+        if let Ok(entries) = std::fs::read_dir(tmp) {
+            for e in entries.flatten() {
+                let name = e.file_name().to_string_lossy().into_owned();
+                if let Some(id) = name.strip_prefix("maglev-run-") {
+                    let tag = tmp.display().to_string();
+                    if processes_mentioning(&tag).len() >= 6 {
+                        return RunId::new(id).unwrap();
+                    }
+                }
+            }
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+fn interrupt(whole_group: bool, tag: &str) {
+    let tmp = std::env::temp_dir().join(format!("maglev-int-{}-{tag}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&tmp);
+    std::fs::create_dir_all(&tmp).unwrap();
+    let mut child = Command::new(maglev_exe())
+        .args([
+            "run",
+            "--scenario",
+            "table2",
+            "--transport",
+            "processes",
+            "--quiet",
+        ])
+        .env("TMPDIR", &tmp)
+        .process_group(0)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let run = wait_for_run(&tmp);
+    std::thread::sleep(Duration::from_millis(300));
+    let target = if whole_group {
+        -(child.id() as i32)
+    } else {
+        child.id() as i32
+    };
+    // SAFETY: kill(2) on the child we spawned (or its process group).
+    unsafe { libc::kill(target, libc::SIGINT) };
+    let sent = Instant::now();
+    let out = loop {
+        if let Some(_status) = child.try_wait().unwrap() {
+            break child.wait_with_output().unwrap();
+        }
+        assert!(
+            sent.elapsed() < Duration::from_secs(5),
+            "still running 5 s after SIGINT"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("interrupted"), "{stderr}");
+    let left = processes_mentioning(&tmp.display().to_string());
+    assert!(left.is_empty(), "processes left: {left:?}");
+    let files = leftover_files(&run);
+    assert!(files.is_empty(), "files left: {files:?}");
+    let _ = std::fs::remove_dir_all(&tmp);
+}
+
+#[test]
+fn ctrl_c_ends_the_run_and_leaves_nothing() {
+    interrupt(false, "launcher");
+    interrupt(true, "group");
+}
