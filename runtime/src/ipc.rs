@@ -847,6 +847,30 @@ impl<T: ZeroCopySend + Copy + std::fmt::Debug + Stamped + 'static> In<T> {
         }
     }
 
+    /// Real time: wait for a message of tick `k` or later, then drain the
+    /// buffer and return the newest (after a stall, act on the present, not
+    /// on the backlog).
+    pub fn recv_newest_at_least(
+        &mut self,
+        k: u64,
+        mut housekeeping: impl FnMut() -> Result<(), IpcError>,
+    ) -> Result<T, IpcError> {
+        loop {
+            let mut newest = None;
+            while let Some(m) = self.try_recv()? {
+                if m.tick() >= k {
+                    newest = Some(m);
+                }
+            }
+            if let Some(m) = newest {
+                self.last = Some(m);
+                return Ok(m);
+            }
+            self.wait(HOUSEKEEPING_PERIOD)?;
+            housekeeping()?;
+        }
+    }
+
     /// The message of tick `k` if it is here, without waiting; older ones are
     /// dropped and a newer one is kept for later.
     pub fn take_tick(&mut self, k: u64) -> Result<Option<T>, IpcError> {

@@ -459,18 +459,38 @@ impl Process {
         }
     }
 
-    /// The first message of tick `k` or later on `input`, older ones dropped
-    /// (real time, for the input that starts a node's tick: a tick the plant
-    /// lost to a full buffer is skipped, not waited for). In lockstep, exactly
-    /// tick `k`.
+    /// The input that starts a node's tick. Lockstep: exactly tick `k`.
+    /// Real time: the newest message of tick `k` or later, the older ones
+    /// dropped — after a stall the node acts on the present, not on a
+    /// backlog; the ticks it skipped are stepped by [`Process::catch_up`].
     pub fn recv_next<T>(&mut self, input: &mut In<T>, k: u64) -> Result<T, IpcError>
     where
         T: iceoryx2::prelude::ZeroCopySend + Copy + std::fmt::Debug + Stamped + 'static,
     {
         if self.realtime() {
-            input.recv_at_least(k, || self.housekeeping())
+            input.recv_newest_at_least(k, || self.housekeeping())
         } else {
             input.recv_tick(k, || self.housekeeping())
+        }
+    }
+
+    /// Real time: step `node` on its last inputs `held` for every tick from
+    /// `from` up to (not including) `to` that it never saw, its outputs
+    /// unused, so that its filters and integrators keep time with the wall
+    /// clock. Each skipped tick is a deadline miss. Nothing to do in lockstep,
+    /// where no tick is ever skipped.
+    pub fn catch_up<N: crate::Node>(
+        &mut self,
+        node: &mut N,
+        held: &Option<N::Input>,
+        from: u64,
+        to: u64,
+    ) {
+        let Some(input) = held else { return };
+        let clock = self.clock();
+        for j in from..to {
+            node.step(clock.tick(j), input);
+            self.miss(j);
         }
     }
 

@@ -319,15 +319,17 @@ fn a_hung_process_is_reported_by_the_heartbeat_watchdog() {
 
 /// Real time: the plant keeps its period whatever the loop does, and a loop
 /// that falls behind is counted, never silent. Freezing the allocator for
-/// 200 ms at 1 kHz leaves the plant without fresh coils for about 200 ticks.
+/// 200 ms at 1 kHz leaves the plant without fresh coils for about 200 ticks;
+/// then the allocator acts on the newest inputs, not on the backlog, and the
+/// loop isolates again.
 #[test]
-fn real_time_counts_the_deadlines_a_frozen_process_misses() {
+fn real_time_counts_the_deadlines_a_frozen_process_misses_and_recovers() {
     let _serial = serial();
     let cfg = load(
         "table2",
         &[
-            "duration_s=3",
-            "analysis_window_s=[0.0, 3.0]",
+            "duration_s=8",
+            "analysis_window_s=[4.0, 8.0]",
             "control.rate_hz=1000",
         ],
     );
@@ -358,11 +360,16 @@ fn real_time_counts_the_deadlines_a_frozen_process_misses() {
     };
     let start = Instant::now();
     let mut observed = 0u64;
-    let result = run_processes(&cfg, opts, &popts, |_| observed += 1).unwrap();
+    let mut analysis = maglev::analysis::Analysis::new(1000.0, 8000, [4.0, 8.0]);
+    let result = run_processes(&cfg, opts, &popts, |r| {
+        observed += 1;
+        analysis.observe(r);
+    })
+    .unwrap();
     let wall = start.elapsed();
     assert!(freezer.join().unwrap().is_some(), "allocator not found");
-    // Paced by the wall clock: 3 s of ticks take about 3 s, not the 0.1 s of lockstep.
-    assert!(wall >= Duration::from_millis(2900), "{wall:?}");
+    // Paced by the wall clock: 8 s of ticks take about 8 s, not the 0.3 s of lockstep.
+    assert!(wall >= Duration::from_millis(7900), "{wall:?}");
     let plant_misses = result
         .deadline_misses
         .iter()
@@ -374,9 +381,82 @@ fn real_time_counts_the_deadlines_a_frozen_process_misses() {
         "the plant counted {plant_misses} late coils over a 200 ms freeze at 1 kHz"
     );
     assert!(
-        observed + result.incomplete_ticks >= 2900 && observed <= 3000,
+        observed + result.incomplete_ticks >= 7900 && observed <= 8000,
         "{observed} ticks observed, {} incomplete",
         result.incomplete_ticks
+    );
+    // Isolating again 2.6 s after the freeze (lockstep at 1 kHz: 0.988–0.996).
+    let table = analysis.isolation();
+    for (dof, row) in ["x", "y", "z", "rx", "ry", "rz"].iter().zip(table.iter()) {
+        let ratio = row.ratio.expect("table2 moves the base in every DOF");
+        assert!(
+            ratio > 0.9,
+            "{dof}: isolation ratio {ratio} after the freeze"
+        );
+    }
+    assert_nothing_left(&run);
+}
+
+/// Real time, a 150 ms freeze of the estimator at 1 kHz: when it wakes, it
+/// acts on the newest sensors and steps its filters through the ticks it
+/// missed. Acting on its backlog instead (64 ticks of stale sensors, then a
+/// jump) drove the platform to 69 times its clearance; now it stays clear.
+/// (The loop does not isolate again within seconds: the supervisor cycles
+/// through capture; docs/runtime.md.)
+#[test]
+fn real_time_survives_a_frozen_estimator_without_reaching_the_gap() {
+    let _serial = serial();
+    let cfg = load(
+        "table2",
+        &[
+            "duration_s=6",
+            "analysis_window_s=[3.0, 6.0]",
+            "control.rate_hz=1000",
+        ],
+    );
+    let run = test_run_id(60);
+    let freezer = {
+        let run = run.clone();
+        std::thread::spawn(move || {
+            std::thread::sleep(Duration::from_millis(2500));
+            let p = processes_of_run(&run)
+                .into_iter()
+                .find(|p| p.node == "estimator")?;
+            // SAFETY: kill(2) on a pid read from /proc for this run.
+            unsafe { libc::kill(p.pid, libc::SIGSTOP) };
+            std::thread::sleep(Duration::from_millis(150));
+            // SAFETY: as above.
+            unsafe { libc::kill(p.pid, libc::SIGCONT) };
+            Some(())
+        })
+    };
+    let popts = ProcessOptions {
+        run_id: Some(run.clone()),
+        clock: runtime::process::Clock::Realtime,
+        ..Default::default()
+    };
+    let opts = RunOptions {
+        control_on: true,
+        seed: 1,
+    };
+    let mut analysis = maglev::analysis::Analysis::new(1000.0, 6000, [3.0, 6.0]);
+    let result = run_processes(&cfg, opts, &popts, |r| analysis.observe(r)).unwrap();
+    assert!(freezer.join().unwrap().is_some(), "estimator not found");
+    let estimator_misses = result
+        .deadline_misses
+        .iter()
+        .find(|(n, _)| *n == "estimator")
+        .map(|(_, m)| *m)
+        .unwrap();
+    assert!(
+        estimator_misses >= 100,
+        "estimator misses {estimator_misses}"
+    );
+    assert!(
+        analysis.max_gap_fraction < 1.0 && analysis.collisions == 0,
+        "gap use {} , {} collisions",
+        analysis.max_gap_fraction,
+        analysis.collisions
     );
     assert_nothing_left(&run);
 }

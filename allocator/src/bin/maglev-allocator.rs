@@ -15,12 +15,13 @@ fn main() -> std::process::ExitCode {
         let mut supervision = p.ipc.subscriber::<Supervision>(topic::SUPERVISION)?;
         let mut coils = p.ipc.publisher::<Coils>(topic::COILS)?;
         p.ready()?;
-        let (clock, mut k) = (p.clock(), 0);
+        let (clock, mut k, mut held) = (p.clock(), 0, None);
         while k < clock.ticks {
             // The wrenches come last (they wait for the supervision, which
             // waits for the estimate): wait for them first, and the others
             // are there already — fewer wake-ups, the same inputs.
             let abs = p.recv_next(&mut abs, k)?;
+            p.catch_up(&mut allocator, &held, k, abs.tick);
             k = abs.tick;
             let rel = p.recv_also(&mut rel, k)?;
             let input = AllocatorInput {
@@ -30,6 +31,7 @@ fn main() -> std::process::ExitCode {
                 supervision: p.recv_also(&mut supervision, k)?,
             };
             coils.send(allocator.step(clock.tick(k), &input))?;
+            held = Some(input);
             p.tick_done(k)?;
             k += 1;
         }

@@ -14,16 +14,18 @@ fn main() -> std::process::ExitCode {
         let mut supervision = p.ipc.subscriber::<Supervision>(topic::SUPERVISION)?;
         let mut wrench = p.ipc.publisher::<Wrench>(topic::WRENCH_ABS)?;
         p.ready()?;
-        let (clock, mut k) = (p.clock(), 0);
+        let (clock, mut k, mut held) = (p.clock(), 0, None);
         while k < clock.ticks {
             // supervision[k] comes after estimate[k]: wait for it first.
             let supervision = p.recv_next(&mut supervision, k)?;
+            p.catch_up(&mut controller, &held, k, supervision.tick);
             k = supervision.tick;
             let input = AbsInput {
                 estimate: p.recv_also(&mut estimate, k)?,
                 supervision,
             };
             wrench.send(controller.step(clock.tick(k), &input))?;
+            held = Some(input);
             p.tick_done(k)?;
             k += 1;
         }

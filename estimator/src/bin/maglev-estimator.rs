@@ -11,11 +11,13 @@ fn main() -> std::process::ExitCode {
         let mut sensors = p.ipc.subscriber::<Sensors>(topic::SENSORS)?;
         let mut estimate = p.ipc.publisher::<Estimate>(topic::ESTIMATE)?;
         p.ready()?;
-        let (clock, mut k) = (p.clock(), 0);
+        let (clock, mut k, mut held) = (p.clock(), 0, None);
         while k < clock.ticks {
             let s = p.recv_next(&mut sensors, k)?;
+            p.catch_up(&mut estimator, &held, k, s.tick);
             k = s.tick;
             estimate.send(estimator.step(clock.tick(k), &s))?;
+            held = Some(s);
             p.tick_done(k)?;
             k += 1;
         }

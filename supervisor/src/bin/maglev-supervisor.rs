@@ -13,11 +13,13 @@ fn main() -> std::process::ExitCode {
         let mut supervision = p.ipc.publisher::<Supervision>(topic::SUPERVISION)?;
         p.watch_heartbeats()?;
         p.ready()?;
-        let (clock, mut k) = (p.clock(), 0);
+        let (clock, mut k, mut held) = (p.clock(), 0, None);
         while k < clock.ticks {
             let e = p.recv_next(&mut estimate, k)?;
+            p.catch_up(&mut supervisor, &held, k, e.tick);
             k = e.tick;
             supervision.send(supervisor.step(clock.tick(k), &e))?;
+            held = Some(e);
             p.tick_done(k)?;
             k += 1;
         }
