@@ -858,6 +858,8 @@ mod tests {
             path.display(),
             meta.len()
         );
+        // Checked: the scratch file is not needed any more.
+        let _ = std::fs::remove_file(path);
     }
 
     #[test]
