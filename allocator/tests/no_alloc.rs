@@ -15,69 +15,14 @@
 //! through Levitate, Isolate (with and without centring authority), Capture and
 //! Safe, with saturating requests and non-finite channels now and then.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-
 use allocator::{Allocator, AllocatorFile, AllocatorInput};
 use model::Params;
 use msgs::{Estimate, Mode, Supervision, Wrench};
+use runtime::alloc_check::{counting, CountingAllocator};
 use runtime::{LockstepClock, Node};
 
-/// The system allocator, counting the allocations of a thread while it is armed.
-struct Counting;
-
-thread_local! {
-    // `const` initialisers with no destructor: no lazy registration, so
-    // touching them from inside the allocator never allocates.
-    static ARMED: Cell<bool> = const { Cell::new(false) };
-    static ALLOCS: Cell<u64> = const { Cell::new(0) };
-}
-
-fn note_alloc() {
-    // `try_with`: never panics, even while the thread's locals are torn down.
-    let _ = ARMED.try_with(|armed| {
-        if armed.get() {
-            let _ = ALLOCS.try_with(|n| n.set(n.get() + 1));
-        }
-    });
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        note_alloc();
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        note_alloc();
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.alloc_zeroed(layout) }
-    }
-
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        note_alloc();
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
-
-/// Run `f` with this thread's counter armed: its result and how many times it allocated.
-fn counting<R>(f: impl FnOnce() -> R) -> (R, u64) {
-    let before = ALLOCS.with(Cell::get);
-    ARMED.with(|a| a.set(true));
-    let r = f();
-    ARMED.with(|a| a.set(false));
-    (r, ALLOCS.with(Cell::get) - before)
-}
+static GLOBAL: CountingAllocator = CountingAllocator;
 
 const RATE_HZ: f64 = 5000.0;
 const WARM_UP: u64 = 10;

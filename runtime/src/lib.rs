@@ -15,6 +15,7 @@
 //! What this crate must never do: contain control or physics logic, let a
 //! message of tick k be consumed as tick j, or drop a message silently.
 
+pub mod alloc_check;
 pub mod ipc;
 pub mod process;
 
