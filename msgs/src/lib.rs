@@ -303,11 +303,100 @@ pub trait Fields {
     fn fields(&self, f: &mut dyn FnMut(&'static str, usize, Value));
 }
 
+/// A place to write one scalar of a message (decoding a recording).
+#[derive(Debug)]
+pub enum Slot<'a> {
+    U64(&'a mut u64),
+    U32(&'a mut u32),
+    F64(&'a mut f64),
+    Mode(&'a mut Mode),
+}
+
+/// A field, or an element of an array field, to be written in place.
+pub trait ScalarsMut {
+    fn scalars_mut(&mut self, name: &'static str, f: &mut dyn FnMut(&'static str, usize, Slot<'_>));
+}
+
+impl ScalarsMut for u64 {
+    fn scalars_mut(
+        &mut self,
+        name: &'static str,
+        f: &mut dyn FnMut(&'static str, usize, Slot<'_>),
+    ) {
+        f(name, 0, Slot::U64(self))
+    }
+}
+impl ScalarsMut for u32 {
+    fn scalars_mut(
+        &mut self,
+        name: &'static str,
+        f: &mut dyn FnMut(&'static str, usize, Slot<'_>),
+    ) {
+        f(name, 0, Slot::U32(self))
+    }
+}
+impl ScalarsMut for f64 {
+    fn scalars_mut(
+        &mut self,
+        name: &'static str,
+        f: &mut dyn FnMut(&'static str, usize, Slot<'_>),
+    ) {
+        f(name, 0, Slot::F64(self))
+    }
+}
+impl ScalarsMut for Mode {
+    fn scalars_mut(
+        &mut self,
+        name: &'static str,
+        f: &mut dyn FnMut(&'static str, usize, Slot<'_>),
+    ) {
+        f(name, 0, Slot::Mode(self))
+    }
+}
+impl<const N: usize> ScalarsMut for [f64; N] {
+    fn scalars_mut(
+        &mut self,
+        name: &'static str,
+        f: &mut dyn FnMut(&'static str, usize, Slot<'_>),
+    ) {
+        for (i, v) in self.iter_mut().enumerate() {
+            f(name, i, Slot::F64(v))
+        }
+    }
+}
+
+/// Every scalar of a message as a place to write, in the order of [`Fields`]:
+/// what decoding a recorded message fills in.
+pub trait FieldsMut {
+    fn fields_mut(&mut self, f: &mut dyn FnMut(&'static str, usize, Slot<'_>));
+}
+
+impl Mode {
+    /// Every mode, in the order of their numbers.
+    pub const ALL: [Mode; 5] = [
+        Mode::Idle,
+        Mode::Levitate,
+        Mode::Isolate,
+        Mode::Capture,
+        Mode::Safe,
+    ];
+
+    /// The mode of a number, `None` for a number no mode has.
+    pub fn from_u32(n: u32) -> Option<Mode> {
+        Mode::ALL.get(n as usize).copied()
+    }
+}
+
 macro_rules! fields {
     ($($t:ident { $($field:ident),* $(,)? })*) => {$(
         impl Fields for $t {
             fn fields(&self, f: &mut dyn FnMut(&'static str, usize, Value)) {
                 $(Scalars::scalars(&self.$field, stringify!($field), f);)*
+            }
+        }
+        impl FieldsMut for $t {
+            fn fields_mut(&mut self, f: &mut dyn FnMut(&'static str, usize, Slot<'_>)) {
+                $(ScalarsMut::scalars_mut(&mut self.$field, stringify!($field), f);)*
             }
         }
     )*};
@@ -403,6 +492,42 @@ mod tests {
         assert_eq!(scalar_bytes(&Coils::default()), size_of::<Coils>());
         assert_eq!(scalar_bytes(&Heartbeat::default()), size_of::<Heartbeat>());
         assert_eq!(scalar_bytes(&Health::default()), size_of::<Health>());
+    }
+
+    #[test]
+    fn modes_round_trip_through_their_numbers() {
+        for m in Mode::ALL {
+            assert_eq!(Mode::from_u32(m as u32), Some(m));
+        }
+        assert_eq!(Mode::from_u32(5), None);
+    }
+
+    /// `fields_mut` walks the same scalars, in the same order, as `fields`.
+    #[test]
+    fn fields_mut_mirrors_fields() {
+        let mut t = Truth::default();
+        let mut n = 0u64;
+        t.fields_mut(&mut |_, _, slot| {
+            n += 1;
+            match slot {
+                Slot::F64(v) => *v = n as f64,
+                Slot::U64(v) => *v = n,
+                Slot::U32(v) => *v = n as u32,
+                Slot::Mode(_) => {}
+            }
+        });
+        let mut k = 0u64;
+        t.fields(&mut |_, _, v| {
+            k += 1;
+            match v {
+                Value::F64(x) => assert_eq!(x, k as f64),
+                Value::U64(x) => assert_eq!(x, k),
+                _ => unreachable!(),
+            }
+        });
+        assert_eq!(k, n);
+        assert_eq!(t.tick, 1);
+        assert_eq!(t.max_gap_fraction, n as f64);
     }
 
     #[test]

@@ -1,0 +1,308 @@
+//! How a message is written in a recording: CDR (little-endian, the
+//! encoding ROS 2 uses) described by a `ros2msg` schema generated from the
+//! message's own field walk (`msgs::Fields`).
+//!
+//! Why CDR and not JSON: CDR stores every `f64` as its 8 bytes, so a recorded
+//! NaN keeps its payload and −0.0 its sign, and decoding is exact by
+//! construction rather than by a float-printing algorithm; JSON has no NaN or
+//! infinity at all, and a sensor can send both. CDR is also about 3× smaller
+//! than JSON text and costs no float formatting in the recorder. Foxglove
+//! decodes `ros2msg` + `cdr` without plugins, and so do the official readers
+//! (Python: `mcap` with `mcap-ros2-support`).
+
+use msgs::{
+    Coils, Estimate, Fields, FieldsMut, Health, Heartbeat, Mode, Sensors, Slot, Supervision, Truth,
+    Value, Wrench,
+};
+
+/// The schema encoding, message encoding and package of every channel.
+pub const SCHEMA_ENCODING: &str = "ros2msg";
+pub const MESSAGE_ENCODING: &str = "cdr";
+pub const PACKAGE: &str = "maglev_msgs";
+
+/// CDR's encapsulation header: plain CDR, little-endian.
+const CDR_LE: [u8; 4] = [0x00, 0x01, 0x00, 0x00];
+
+/// A message type that can be recorded.
+pub trait Recordable: Fields + FieldsMut + Default + Copy + std::fmt::Debug + 'static {
+    /// The type's name in the schema (`maglev_msgs/msg/<TYPE>`).
+    const TYPE: &'static str;
+}
+
+macro_rules! recordable {
+    ($($t:ident),*) => {$(impl Recordable for $t { const TYPE: &'static str = stringify!($t); })*};
+}
+recordable!(
+    Sensors,
+    Truth,
+    Estimate,
+    Wrench,
+    Supervision,
+    Coils,
+    Heartbeat,
+    Health
+);
+
+/// The schema name of a type, as Foxglove and ROS 2 tools expect it.
+pub fn schema_name<T: Recordable>() -> String {
+    format!("{PACKAGE}/msg/{}", T::TYPE)
+}
+
+/// One field of a message layout: its name, scalar type and array length
+/// (`None` for a scalar).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct FieldLayout {
+    pub name: &'static str,
+    pub ros_type: &'static str,
+    pub len: Option<usize>,
+}
+
+fn ros_type(v: Value) -> &'static str {
+    match v {
+        Value::U64(_) => "uint64",
+        Value::U32(_) | Value::Mode(_) => "uint32",
+        Value::F64(_) => "float64",
+    }
+}
+
+/// The layout of a message type, from its field walk: consecutive scalars of
+/// one name are one array field.
+pub fn layout<T: Recordable>() -> Vec<FieldLayout> {
+    let mut out: Vec<FieldLayout> = Vec::new();
+    T::default().fields(&mut |name, index, v| match out.last_mut() {
+        Some(last) if last.name == name && index > 0 => {
+            last.len = Some(index + 1);
+        }
+        _ => out.push(FieldLayout {
+            name,
+            ros_type: ros_type(v),
+            len: None,
+        }),
+    });
+    out
+}
+
+/// The `ros2msg` schema text of a type. The supervisor's mode is a `uint32`
+/// with one named constant per mode, so a reader sees the names.
+pub fn ros2msg_schema<T: Recordable>() -> String {
+    let mut text = format!(
+        "# {PACKAGE}/{} (maglev message schema version {})\n",
+        T::TYPE,
+        msgs::SCHEMA_VERSION
+    );
+    let mut has_mode = false;
+    T::default().fields(&mut |_, _, v| has_mode |= matches!(v, Value::Mode(_)));
+    if has_mode {
+        for m in Mode::ALL {
+            text += &format!(
+                "uint32 MODE_{}={}\n",
+                format!("{m:?}").to_uppercase(),
+                m as u32
+            );
+        }
+    }
+    for f in layout::<T>() {
+        match f.len {
+            Some(n) => text += &format!("{}[{n}] {}\n", f.ros_type, f.name),
+            None => text += &format!("{} {}\n", f.ros_type, f.name),
+        }
+    }
+    text
+}
+
+/// Append a message in CDR to `out` (cleared first). Never allocates once
+/// `out` has grown to the largest message.
+pub fn encode<T: Recordable>(msg: &T, out: &mut Vec<u8>) {
+    out.clear();
+    out.extend_from_slice(&CDR_LE);
+    msg.fields(&mut |_, _, v| {
+        // CDR aligns each primitive to its size, counted from after the
+        // encapsulation header.
+        let (size, bytes) = match v {
+            Value::U64(x) => (8, x.to_le_bytes()),
+            Value::F64(x) => (8, x.to_bits().to_le_bytes()),
+            Value::U32(x) => (4, (x as u64).to_le_bytes()),
+            Value::Mode(m) => (4, (m as u64).to_le_bytes()),
+        };
+        while (out.len() - CDR_LE.len()) % size != 0 {
+            out.push(0);
+        }
+        out.extend_from_slice(&bytes[..size]);
+    });
+}
+
+/// Why a payload could not be decoded.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum DecodeError {
+    #[error("not little-endian plain CDR (encapsulation {0:02x?})")]
+    Encapsulation([u8; 4]),
+    #[error("payload of {got} bytes, the schema needs {need}")]
+    Length { got: usize, need: usize },
+    #[error("field {field}: {value} is no supervisor mode")]
+    Mode { field: &'static str, value: u32 },
+}
+
+/// Decode a message written by [`encode`]: exact bits, every field checked.
+pub fn decode<T: Recordable>(bytes: &[u8]) -> Result<T, DecodeError> {
+    let mut msg = T::default();
+    if bytes.len() < 4 {
+        return Err(DecodeError::Length {
+            got: bytes.len(),
+            need: encoded_len::<T>(),
+        });
+    }
+    let head = [bytes[0], bytes[1], bytes[2], bytes[3]];
+    if head != CDR_LE {
+        return Err(DecodeError::Encapsulation(head));
+    }
+    let body = &bytes[4..];
+    let need = encoded_len::<T>();
+    if bytes.len() != need {
+        return Err(DecodeError::Length {
+            got: bytes.len(),
+            need,
+        });
+    }
+    let mut at = 0usize;
+    let mut err = None;
+    let mut word = |size: usize| -> u64 {
+        at = at.div_ceil(size) * size;
+        let mut b = [0u8; 8];
+        b[..size].copy_from_slice(&body[at..at + size]);
+        at += size;
+        u64::from_le_bytes(b)
+    };
+    msg.fields_mut(&mut |name, _, slot| match slot {
+        Slot::U64(x) => *x = word(8),
+        Slot::F64(x) => *x = f64::from_bits(word(8)),
+        Slot::U32(x) => *x = word(4) as u32,
+        Slot::Mode(m) => {
+            let n = word(4) as u32;
+            match Mode::from_u32(n) {
+                Some(v) => *m = v,
+                None => {
+                    err.get_or_insert(DecodeError::Mode {
+                        field: name,
+                        value: n,
+                    });
+                }
+            }
+        }
+    });
+    match err {
+        Some(e) => Err(e),
+        None => Ok(msg),
+    }
+}
+
+/// Bytes of a type's CDR payload, header included.
+pub fn encoded_len<T: Recordable>() -> usize {
+    let mut out = Vec::new();
+    encode(&T::default(), &mut out);
+    out.len()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn round_trip<T: Recordable>(msg: T) {
+        let mut buf = Vec::new();
+        encode(&msg, &mut buf);
+        assert_eq!(buf.len(), encoded_len::<T>());
+        let back: T = decode(&buf).unwrap();
+        assert_eq!(msgs::first_difference(&msg, &back), None, "{}", T::TYPE);
+    }
+
+    #[test]
+    fn every_bit_survives_including_nan_payloads_and_signed_zero() {
+        let mut s = Sensors {
+            tick: u64::MAX,
+            ..Default::default()
+        };
+        s.base_accel_mps2[0] = f64::from_bits(0x7ff8_dead_beef_0001);
+        s.base_accel_mps2[1] = -0.0;
+        s.platform_accel_mps2[2] = f64::INFINITY;
+        s.psd_m[7] = f64::MIN_POSITIVE / 3.0;
+        round_trip(s);
+        let sup = Supervision {
+            tick: 7,
+            mode: Mode::Capture,
+            capture_weight: 0.25,
+            ..Default::default()
+        };
+        round_trip(sup);
+        let e = Estimate {
+            valid: 1,
+            rejected_channels: 0xfffff,
+            ..Default::default()
+        };
+        round_trip(e);
+        round_trip(Truth::default());
+        round_trip(Wrench::default());
+        round_trip(Coils::default());
+        round_trip(Heartbeat {
+            process: 3,
+            finished: 1,
+            seq: 9,
+            ticks_done: 100,
+            deadline_misses: 2,
+            overflows: 1,
+        });
+        round_trip(Health::default());
+    }
+
+    /// The CDR layout follows the alignment rules: Supervision has 4 bytes of
+    /// padding after `mode`, Estimate ends on two packed u32s.
+    #[test]
+    fn alignment_follows_cdr() {
+        assert_eq!(encoded_len::<Supervision>(), 4 + 8 + 4 + 4 + 8 + 64 + 8 + 8);
+        assert_eq!(encoded_len::<Estimate>(), 4 + 8 + 36 * 8 + 4 + 4);
+        assert_eq!(encoded_len::<Heartbeat>(), 4 + 4 + 4 + 8 * 4);
+    }
+
+    #[test]
+    fn bad_payloads_are_errors_not_panics() {
+        let mut buf = Vec::new();
+        encode(&Supervision::default(), &mut buf);
+        assert!(matches!(
+            decode::<Supervision>(&buf[..10]),
+            Err(DecodeError::Length { .. })
+        ));
+        assert!(matches!(
+            decode::<Supervision>(&buf[..2]),
+            Err(DecodeError::Length { .. })
+        ));
+        assert!(matches!(
+            decode::<Coils>(&buf),
+            Err(DecodeError::Length { .. })
+        ));
+        let mut big_endian = buf.clone();
+        big_endian[1] = 0;
+        assert!(matches!(
+            decode::<Supervision>(&big_endian),
+            Err(DecodeError::Encapsulation(_))
+        ));
+        let mut bad_mode = buf.clone();
+        bad_mode[4 + 8] = 99;
+        assert_eq!(
+            decode::<Supervision>(&bad_mode),
+            Err(DecodeError::Mode {
+                field: "mode",
+                value: 99
+            })
+        );
+    }
+
+    #[test]
+    fn schema_text_names_arrays_and_modes() {
+        let s = ros2msg_schema::<Supervision>();
+        assert!(s.contains("uint32 MODE_CAPTURE=3\n"), "{s}");
+        assert!(s.contains("uint32 mode\n"));
+        assert!(s.contains("float64[8] gap_fraction\n"));
+        assert!(s.contains("uint64 collision_ticks\n"));
+        let w = ros2msg_schema::<Wrench>();
+        assert!(w.contains("float64[6] filtered\n"), "{w}");
+        assert_eq!(schema_name::<Coils>(), "maglev_msgs/msg/Coils");
+    }
+}

@@ -1,0 +1,28 @@
+//! # replay — every message on disk, and every node again from it
+//!
+//! The recorder ([`recorder`]) writes every message of every topic into one
+//! MCAP file while a run goes, on any transport: one channel per topic,
+//! CDR payloads described by generated `ros2msg` schemas ([`codec`]: why CDR),
+//! log time = the tick's logical time, publish time = the source's stamp, the
+//! run's identity and outcome as metadata records and its configuration as
+//! attachments ([`info`]). The reader ([`reader`]) reads it back, checks it
+//! against this build's schemas and reads as far as a truncated file goes.
+//! Re-execution ([`rerun`]) feeds a fresh node the inputs it was recorded
+//! receiving and compares its outputs bit for bit. Playback ([`publish`])
+//! puts a recording back onto iceoryx2 for a process under development.
+//!
+//! What this crate must never do: change a node's inputs between recording
+//! and replay (no float formatting, no resampling), drop or reorder a
+//! recorded message without counting it, or build a node differently from
+//! the live run (nodes come built from their specs by the caller).
+
+pub mod codec;
+pub mod info;
+pub mod reader;
+pub mod recorder;
+pub mod rerun;
+pub mod topics;
+
+pub use reader::{read, ReadError, Recording};
+pub use recorder::{Recorder, RecorderOptions, RecordingStats};
+pub use topics::Topic;

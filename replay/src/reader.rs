@@ -1,0 +1,442 @@
+//! Reading a recording back: every message of every maglev channel, decoded
+//! and checked against this build's schemas, plus the run's metadata and
+//! attachments. A file that ends early (a killed recorder) or is damaged
+//! part-way is read up to the last whole record, and says so in
+//! [`Recording::truncated`]; everything else wrong is a [`ReadError`].
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::io::Read;
+use std::path::{Path, PathBuf};
+
+use mcap::records::Record;
+use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader};
+use msgs::{Coils, Estimate, Health, Heartbeat, Sensors, Supervision, Truth, Wrench};
+
+use crate::codec::{self, Recordable};
+use crate::info::{self, RunEnd, RunInfo};
+use crate::recorder::schema_of;
+use crate::topics::Topic;
+
+/// A recording that cannot be used at all.
+#[derive(Debug, thiserror::Error)]
+pub enum ReadError {
+    #[error("{path}: {source}")]
+    Open {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{path}: not an MCAP file ({why})")]
+    NotMcap { path: PathBuf, why: String },
+    #[error("{path}: not a maglev recording ({why})")]
+    NotMaglev { path: PathBuf, why: String },
+    #[error("{path}: channel {channel} has message schema version {found}; this build reads version {expected}")]
+    SchemaVersion {
+        path: PathBuf,
+        channel: String,
+        found: String,
+        expected: u32,
+    },
+    #[error("{path}: channel {channel}: {why}")]
+    Schema {
+        path: PathBuf,
+        channel: String,
+        why: String,
+    },
+    #[error("{path}: {source}")]
+    Metadata {
+        path: PathBuf,
+        source: info::MetadataError,
+    },
+}
+
+/// One recorded message and its MCAP header fields.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Entry<T> {
+    pub msg: T,
+    /// Logical time (ns since tick 0).
+    pub log_time_ns: u64,
+    /// The source's stamp (CLOCK_MONOTONIC ns for the processes transport).
+    pub publish_time_ns: u64,
+    pub seq: u32,
+}
+
+/// The messages of one channel, in recorded order.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Series<T> {
+    pub entries: Vec<Entry<T>>,
+}
+
+impl<T> Default for Series<T> {
+    fn default() -> Self {
+        Series {
+            entries: Vec::new(),
+        }
+    }
+}
+
+impl<T: Copy> Series<T> {
+    pub fn len(&self) -> usize {
+        self.entries.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.entries.is_empty()
+    }
+
+    pub fn messages(&self) -> impl Iterator<Item = &T> + '_ {
+        self.entries.iter().map(|e| &e.msg)
+    }
+}
+
+impl<T: Copy + msgs::Stamped> Series<T> {
+    /// The message of tick `k`, if recorded. Ticks are recorded in order, so
+    /// in lockstep entry k is tick k; otherwise a binary search.
+    pub fn at_tick(&self, k: u64) -> Option<&T> {
+        let direct = usize::try_from(k).ok().and_then(|i| self.entries.get(i));
+        if let Some(e) = direct.filter(|e| e.msg.tick() == k) {
+            return Some(&e.msg);
+        }
+        self.entries
+            .binary_search_by_key(&k, |e| e.msg.tick())
+            .ok()
+            .map(|i| &self.entries[i].msg)
+    }
+
+    /// The last tick recorded.
+    pub fn last_tick(&self) -> Option<u64> {
+        self.entries.last().map(|e| e.msg.tick())
+    }
+}
+
+/// Every channel of a recording.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Messages {
+    pub sensors: Series<Sensors>,
+    pub truth: Series<Truth>,
+    pub estimate: Series<Estimate>,
+    pub wrench_abs: Series<Wrench>,
+    pub wrench_rel: Series<Wrench>,
+    pub supervision: Series<Supervision>,
+    pub coils: Series<Coils>,
+    pub heartbeat: Series<Heartbeat>,
+    pub health: Series<Health>,
+}
+
+impl Messages {
+    pub fn count(&self, topic: Topic) -> usize {
+        match topic {
+            Topic::Sensors => self.sensors.len(),
+            Topic::Truth => self.truth.len(),
+            Topic::Estimate => self.estimate.len(),
+            Topic::WrenchAbs => self.wrench_abs.len(),
+            Topic::WrenchRel => self.wrench_rel.len(),
+            Topic::Supervision => self.supervision.len(),
+            Topic::Coils => self.coils.len(),
+            Topic::Heartbeat => self.heartbeat.len(),
+            Topic::Health => self.health.len(),
+        }
+    }
+}
+
+/// A recording, read.
+#[derive(Debug, Clone)]
+pub struct Recording {
+    pub path: PathBuf,
+    pub run: RunInfo,
+    /// `None` when the run did not end normally (killed, or the file is cut).
+    pub end: Option<RunEnd>,
+    pub attachments: BTreeMap<String, Vec<u8>>,
+    pub messages: Messages,
+    /// Every message in file order: (topic, index into its series).
+    pub order: Vec<(Topic, u32)>,
+    /// Channels present (whether or not they hold messages).
+    pub channels: BTreeSet<Topic>,
+    /// Messages on channels this build does not know (skipped).
+    pub foreign_messages: u64,
+    /// Why the file stops early, if it does: where, and how much was read.
+    pub truncated: Option<String>,
+    /// Bytes of the file.
+    pub file_bytes: u64,
+}
+
+impl Recording {
+    /// An attachment as text.
+    pub fn attachment_text(&self, name: &str) -> Option<&str> {
+        self.attachments
+            .get(name)
+            .and_then(|b| std::str::from_utf8(b).ok())
+    }
+
+    /// Total messages read.
+    pub fn message_count(&self) -> usize {
+        self.order.len()
+    }
+}
+
+struct Builder {
+    path: PathBuf,
+    schemas: BTreeMap<u16, (String, String, Vec<u8>)>,
+    channels: BTreeMap<u16, Topic>,
+    present: BTreeSet<Topic>,
+    run: Option<RunInfo>,
+    end: Option<RunEnd>,
+    attachments: BTreeMap<String, Vec<u8>>,
+    messages: Messages,
+    order: Vec<(Topic, u32)>,
+    foreign: u64,
+    seen_header: bool,
+}
+
+fn push<T: Recordable>(
+    series: &mut Series<T>,
+    header: &mcap::records::MessageHeader,
+    data: &[u8],
+) -> Result<u32, codec::DecodeError> {
+    let msg = codec::decode::<T>(data)?;
+    series.entries.push(Entry {
+        msg,
+        log_time_ns: header.log_time,
+        publish_time_ns: header.publish_time,
+        seq: header.sequence,
+    });
+    Ok((series.entries.len() - 1) as u32)
+}
+
+/// What stops reading: a hard error, or damage after which the readable
+/// part stands.
+enum Stop {
+    Fatal(ReadError),
+    Damaged(String),
+}
+
+impl Builder {
+    fn handle(&mut self, rec: Record<'_>) -> Result<(), Stop> {
+        let path = self.path.clone();
+        match rec {
+            Record::Header(h) => {
+                self.seen_header = true;
+                let _ = h;
+            }
+            Record::Schema { header, data } => {
+                self.schemas
+                    .insert(header.id, (header.name, header.encoding, data.into_owned()));
+            }
+            Record::Channel(c) => {
+                let Some(topic) = Topic::from_channel(&c.topic) else {
+                    return Ok(());
+                };
+                let fail = |why: String| {
+                    Stop::Fatal(ReadError::Schema {
+                        path: path.clone(),
+                        channel: c.topic.clone(),
+                        why,
+                    })
+                };
+                let version = c.metadata.get("maglev_schema_version");
+                if version.map(String::as_str) != Some(&msgs::SCHEMA_VERSION.to_string()) {
+                    return Err(Stop::Fatal(ReadError::SchemaVersion {
+                        path,
+                        channel: c.topic.clone(),
+                        found: version.cloned().unwrap_or_else(|| "(none)".into()),
+                        expected: msgs::SCHEMA_VERSION,
+                    }));
+                }
+                if c.message_encoding != codec::MESSAGE_ENCODING {
+                    return Err(fail(format!(
+                        "message encoding {:?}, this build reads {:?}",
+                        c.message_encoding,
+                        codec::MESSAGE_ENCODING
+                    )));
+                }
+                let Some((name, encoding, text)) = self.schemas.get(&c.schema_id) else {
+                    return Err(fail(format!("schema {} is not in the file", c.schema_id)));
+                };
+                let (want_name, want_text) = schema_of(topic);
+                if *name != want_name || encoding != codec::SCHEMA_ENCODING {
+                    return Err(fail(format!(
+                        "schema {name} ({encoding}), expected {want_name} ({})",
+                        codec::SCHEMA_ENCODING
+                    )));
+                }
+                if text.as_slice() != want_text.as_bytes() {
+                    return Err(fail(format!(
+                        "schema {name} has another layout than this build's (same version {}): \
+                         recorded by an incompatible build",
+                        msgs::SCHEMA_VERSION
+                    )));
+                }
+                self.channels.insert(c.id, topic);
+                self.present.insert(topic);
+            }
+            Record::Message { header, data } => {
+                let Some(&topic) = self.channels.get(&header.channel_id) else {
+                    self.foreign += 1;
+                    return Ok(());
+                };
+                let m = &mut self.messages;
+                let at = match topic {
+                    Topic::Sensors => push(&mut m.sensors, &header, &data),
+                    Topic::Truth => push(&mut m.truth, &header, &data),
+                    Topic::Estimate => push(&mut m.estimate, &header, &data),
+                    Topic::WrenchAbs => push(&mut m.wrench_abs, &header, &data),
+                    Topic::WrenchRel => push(&mut m.wrench_rel, &header, &data),
+                    Topic::Supervision => push(&mut m.supervision, &header, &data),
+                    Topic::Coils => push(&mut m.coils, &header, &data),
+                    Topic::Heartbeat => push(&mut m.heartbeat, &header, &data),
+                    Topic::Health => push(&mut m.health, &header, &data),
+                };
+                match at {
+                    Ok(i) => self.order.push((topic, i)),
+                    Err(e) => {
+                        return Err(Stop::Damaged(format!(
+                            "message {} on {} does not decode ({e})",
+                            self.order.len() + 1,
+                            topic.channel()
+                        )))
+                    }
+                }
+            }
+            Record::Metadata(md) => {
+                let merr = |source| {
+                    Stop::Fatal(ReadError::Metadata {
+                        path: path.clone(),
+                        source,
+                    })
+                };
+                if md.name == info::RUN_METADATA {
+                    let run: RunInfo = info::from_map(&md.name, &md.metadata).map_err(merr)?;
+                    self.run = Some(run);
+                } else if md.name == info::END_METADATA {
+                    let end: RunEnd = info::from_map(&md.name, &md.metadata).map_err(merr)?;
+                    self.end = Some(end);
+                }
+            }
+            Record::Attachment { header, data, .. } => {
+                self.attachments.insert(header.name, data.into_owned());
+            }
+            _ => {}
+        }
+        Ok(())
+    }
+}
+
+/// Read a whole recording.
+pub fn read(path: &Path) -> Result<Recording, ReadError> {
+    let mut file = std::fs::File::open(path).map_err(|source| ReadError::Open {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let file_bytes = file.metadata().map(|m| m.len()).unwrap_or(0);
+    let not_mcap = |why: &str| ReadError::NotMcap {
+        path: path.to_path_buf(),
+        why: why.to_string(),
+    };
+    let mut b = Builder {
+        path: path.to_path_buf(),
+        schemas: BTreeMap::new(),
+        channels: BTreeMap::new(),
+        present: BTreeSet::new(),
+        run: None,
+        end: None,
+        attachments: BTreeMap::new(),
+        messages: Messages::default(),
+        order: Vec::new(),
+        foreign: 0,
+        seen_header: false,
+    };
+    let mut reader = LinearReader::new();
+    let mut truncated = None;
+    let mut bytes_read = 0u64;
+    loop {
+        match reader.next_event() {
+            None => break,
+            Some(Ok(LinearReadEvent::ReadRequest(n))) => {
+                let buf = reader.insert(n.min(1 << 24));
+                let got = match file.read(buf) {
+                    Ok(got) => got,
+                    Err(source) => {
+                        return Err(ReadError::Open {
+                            path: path.to_path_buf(),
+                            source,
+                        })
+                    }
+                };
+                bytes_read += got as u64;
+                reader.notify_read(got);
+            }
+            Some(Ok(LinearReadEvent::Record { data, opcode })) => {
+                let rec = match mcap::parse_record(opcode, data) {
+                    Ok(r) => r,
+                    Err(e) if b.seen_header => {
+                        truncated = Some(format!("a damaged record ({e})"));
+                        break;
+                    }
+                    Err(e) => return Err(not_mcap(&e.to_string())),
+                };
+                match b.handle(rec) {
+                    Ok(()) => {}
+                    Err(Stop::Fatal(e)) => return Err(e),
+                    Err(Stop::Damaged(why)) => {
+                        truncated = Some(why);
+                        break;
+                    }
+                }
+            }
+            Some(Err(e)) => {
+                if !b.seen_header {
+                    return Err(not_mcap(&match e {
+                        mcap::McapError::BadMagic => "no MCAP magic at the start".to_string(),
+                        mcap::McapError::UnexpectedEof => "too short".to_string(),
+                        other => other.to_string(),
+                    }));
+                }
+                truncated = Some(match e {
+                    mcap::McapError::UnexpectedEof => format!(
+                        "the file ends after {bytes_read} bytes, inside a record: it was not \
+                         closed (recorder killed?)"
+                    ),
+                    other => format!("damaged after {bytes_read} bytes ({other})"),
+                });
+                break;
+            }
+        }
+    }
+    let Some(run) = b.run.take() else {
+        return Err(ReadError::NotMaglev {
+            path: path.to_path_buf(),
+            why: format!("no {} metadata record", info::RUN_METADATA),
+        });
+    };
+    if run.schema_version != msgs::SCHEMA_VERSION {
+        return Err(ReadError::SchemaVersion {
+            path: path.to_path_buf(),
+            channel: "(all)".into(),
+            found: run.schema_version.to_string(),
+            expected: msgs::SCHEMA_VERSION,
+        });
+    }
+    if let Some(t) = &mut truncated {
+        *t = format!(
+            "{} is truncated: {t}; read {} messages up to tick {}",
+            path.display(),
+            b.order.len(),
+            b.messages
+                .coils
+                .last_tick()
+                .map(|k| k.to_string())
+                .unwrap_or_else(|| "(none)".into())
+        );
+    }
+    Ok(Recording {
+        path: path.to_path_buf(),
+        run,
+        end: b.end,
+        attachments: b.attachments,
+        messages: b.messages,
+        order: b.order,
+        channels: b.present,
+        foreign_messages: b.foreign,
+        truncated,
+        file_bytes,
+    })
+}

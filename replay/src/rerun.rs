@@ -1,0 +1,415 @@
+//! Replay: a fresh instance of one node fed the inputs it was recorded
+//! receiving, tick by tick; each output compared bit for bit (every scalar,
+//! `msgs::Fields`) with the one it was recorded sending.
+//!
+//! What a node reads on tick k (lockstep, `../shared/DESIGN.md`):
+//! estimator sensors[k]; supervisor estimate[k]; both loops estimate[k] and
+//! supervision[k]; allocator estimate[k], wrench/abs[k], wrench/rel[k],
+//! supervision[k]; the plant coils[k], answering sensors[k+1] and
+//! truth[k+1] (and sensors[0], truth[0] before any tick).
+
+use msgs::{Fields, Value};
+use runtime::{Node, Tick};
+
+use crate::reader::{Recording, Series};
+use crate::topics::Topic;
+
+/// The nodes a recording can replay, in process-graph order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NodeKind {
+    Plant,
+    Estimator,
+    Supervisor,
+    ControllerAbs,
+    ControllerRel,
+    Allocator,
+}
+
+impl NodeKind {
+    pub const ALL: [NodeKind; 6] = [
+        NodeKind::Plant,
+        NodeKind::Estimator,
+        NodeKind::Supervisor,
+        NodeKind::ControllerAbs,
+        NodeKind::ControllerRel,
+        NodeKind::Allocator,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            NodeKind::Plant => "plant",
+            NodeKind::Estimator => "estimator",
+            NodeKind::Supervisor => "supervisor",
+            NodeKind::ControllerAbs => "controller-abs",
+            NodeKind::ControllerRel => "controller-rel",
+            NodeKind::Allocator => "allocator",
+        }
+    }
+
+    pub fn from_name(name: &str) -> Option<NodeKind> {
+        NodeKind::ALL.into_iter().find(|n| n.name() == name)
+    }
+
+    /// The topics the node reads.
+    pub fn inputs(self) -> &'static [Topic] {
+        match self {
+            NodeKind::Plant => &[Topic::Coils],
+            NodeKind::Estimator => &[Topic::Sensors],
+            NodeKind::Supervisor => &[Topic::Estimate],
+            NodeKind::ControllerAbs | NodeKind::ControllerRel => {
+                &[Topic::Estimate, Topic::Supervision]
+            }
+            NodeKind::Allocator => &[
+                Topic::Estimate,
+                Topic::WrenchAbs,
+                Topic::WrenchRel,
+                Topic::Supervision,
+            ],
+        }
+    }
+
+    /// The topics the node writes.
+    pub fn outputs(self) -> &'static [Topic] {
+        match self {
+            NodeKind::Plant => &[Topic::Sensors, Topic::Truth],
+            NodeKind::Estimator => &[Topic::Estimate],
+            NodeKind::Supervisor => &[Topic::Supervision],
+            NodeKind::ControllerAbs => &[Topic::WrenchAbs],
+            NodeKind::ControllerRel => &[Topic::WrenchRel],
+            NodeKind::Allocator => &[Topic::Coils],
+        }
+    }
+}
+
+/// The recording cannot replay this node.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ReplayError {
+    #[error("{path}: no channel {channel}, which the {node} {role}")]
+    MissingChannel {
+        path: String,
+        channel: String,
+        node: &'static str,
+        role: &'static str,
+    },
+    #[error(
+        "{path} was recorded with the real-time clock, where nodes act on their newest inputs \
+         and the recording does not say which tick each node read: only lockstep recordings \
+         replay bit for bit"
+    )]
+    RealTime { path: String },
+}
+
+/// Check that the recording has every channel the node reads and writes,
+/// with at least one message each, and was recorded in lockstep.
+pub fn check(rec: &Recording, node: NodeKind) -> Result<(), ReplayError> {
+    let path = rec.path.display().to_string();
+    if rec.run.clock == "realtime" {
+        return Err(ReplayError::RealTime { path });
+    }
+    let roles = node
+        .inputs()
+        .iter()
+        .map(|t| (t, "reads"))
+        .chain(node.outputs().iter().map(|t| (t, "writes")));
+    for (t, role) in roles {
+        if !rec.channels.contains(t) || rec.messages.count(*t) == 0 {
+            return Err(ReplayError::MissingChannel {
+                path,
+                channel: t.channel(),
+                node: node.name(),
+                role: if rec.channels.contains(t) {
+                    if role == "reads" {
+                        "reads (it holds no message)"
+                    } else {
+                        "writes (it holds no message)"
+                    }
+                } else {
+                    role
+                },
+            });
+        }
+    }
+    Ok(())
+}
+
+/// The first scalar where a replayed output differs from the recorded one.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Mismatch {
+    pub tick: u64,
+    pub topic: Topic,
+    pub field: &'static str,
+    pub index: usize,
+    pub recorded: Value,
+    pub replayed: Value,
+    /// The field is an array (printed with its index).
+    pub field_is_array: bool,
+}
+
+impl std::fmt::Display for Mismatch {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let field = if self.field_is_array {
+            format!("{}[{}]", self.field, self.index)
+        } else {
+            self.field.to_string()
+        };
+        write!(
+            f,
+            "tick {}, topic {}, field {field}: recorded {}, replayed {}",
+            self.tick, self.topic, self.recorded, self.replayed
+        )
+    }
+}
+
+/// What replaying one node found.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Verdict {
+    pub node: NodeKind,
+    /// Ticks replayed and compared.
+    pub ticks: u64,
+    /// Ticks where some output differed.
+    pub mismatched_ticks: u64,
+    pub first_mismatch: Option<Mismatch>,
+}
+
+impl Verdict {
+    pub fn identical(&self) -> bool {
+        self.first_mismatch.is_none()
+    }
+}
+
+impl std::fmt::Display for Verdict {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match &self.first_mismatch {
+            None => write!(f, "{}: identical: {} ticks", self.node.name(), self.ticks),
+            Some(m) => write!(
+                f,
+                "{}: MISMATCH at {m} ({} of {} ticks differ)",
+                self.node.name(),
+                self.mismatched_ticks,
+                self.ticks
+            ),
+        }
+    }
+}
+
+fn compare<T: Fields>(tick: u64, topic: Topic, recorded: &T, replayed: &T) -> Option<Mismatch> {
+    let (field, index, recorded_value, replayed_value) =
+        msgs::first_difference(recorded, replayed)?;
+    let mut scalars_of_field = 0;
+    recorded.fields(&mut |name, _, _| scalars_of_field += usize::from(name == field));
+    Some(Mismatch {
+        tick,
+        topic,
+        field,
+        index,
+        recorded: recorded_value,
+        replayed: replayed_value,
+        field_is_array: scalars_of_field > 1,
+    })
+}
+
+/// Report progress every this many ticks.
+const PROGRESS_EVERY: u64 = 4096;
+
+struct Tally {
+    node: NodeKind,
+    ticks: u64,
+    mismatched: u64,
+    first: Option<Mismatch>,
+}
+
+impl Tally {
+    fn add(&mut self, found: [Option<Mismatch>; 2]) {
+        self.ticks += 1;
+        let first = found.into_iter().flatten().next();
+        if let Some(m) = first {
+            self.mismatched += 1;
+            self.first.get_or_insert(m);
+        }
+    }
+
+    fn verdict(self) -> Verdict {
+        Verdict {
+            node: self.node,
+            ticks: self.ticks,
+            mismatched_ticks: self.mismatched,
+            first_mismatch: self.first,
+        }
+    }
+}
+
+fn tick_of(rec: &Recording, k: u64) -> Tick {
+    Tick {
+        index: k,
+        dt_s: 1.0 / rec.run.rate_hz,
+    }
+}
+
+/// Replay a one-input node: `input_of(k)` gathers its input of tick k from
+/// the recording (`None` ends the replay: the recording stops there).
+fn replay_simple<N: Node>(
+    rec: &Recording,
+    kind: NodeKind,
+    node: &mut N,
+    output: &Series<N::Output>,
+    topic: Topic,
+    input_of: impl Fn(u64) -> Option<N::Input>,
+    progress: &mut dyn FnMut(u64),
+) -> Verdict
+where
+    N::Output: Fields + msgs::Stamped,
+{
+    let mut tally = Tally {
+        node: kind,
+        ticks: 0,
+        mismatched: 0,
+        first: None,
+    };
+    for k in 0..rec.run.ticks {
+        let (Some(input), Some(recorded)) = (input_of(k), output.at_tick(k)) else {
+            break;
+        };
+        let replayed = node.step(tick_of(rec, k), &input);
+        tally.add([compare(k, topic, recorded, &replayed), None]);
+        if k % PROGRESS_EVERY == 0 {
+            progress(k);
+        }
+    }
+    tally.verdict()
+}
+
+pub fn estimator(
+    rec: &Recording,
+    node: &mut estimator::Estimator,
+    progress: &mut dyn FnMut(u64),
+) -> Verdict {
+    let m = &rec.messages;
+    replay_simple(
+        rec,
+        NodeKind::Estimator,
+        node,
+        &m.estimate,
+        Topic::Estimate,
+        |k| m.sensors.at_tick(k).copied(),
+        progress,
+    )
+}
+
+pub fn supervisor(
+    rec: &Recording,
+    node: &mut supervisor::Supervisor,
+    progress: &mut dyn FnMut(u64),
+) -> Verdict {
+    let m = &rec.messages;
+    replay_simple(
+        rec,
+        NodeKind::Supervisor,
+        node,
+        &m.supervision,
+        Topic::Supervision,
+        |k| m.estimate.at_tick(k).copied(),
+        progress,
+    )
+}
+
+fn loop_input(rec: &Recording, k: u64) -> Option<smc::LoopInput> {
+    let m = &rec.messages;
+    Some(smc::LoopInput {
+        estimate: *m.estimate.at_tick(k)?,
+        supervision: *m.supervision.at_tick(k)?,
+    })
+}
+
+pub fn controller_abs(
+    rec: &Recording,
+    node: &mut controller_abs::ControllerAbs,
+    progress: &mut dyn FnMut(u64),
+) -> Verdict {
+    replay_simple(
+        rec,
+        NodeKind::ControllerAbs,
+        node,
+        &rec.messages.wrench_abs,
+        Topic::WrenchAbs,
+        |k| loop_input(rec, k),
+        progress,
+    )
+}
+
+pub fn controller_rel(
+    rec: &Recording,
+    node: &mut controller_rel::ControllerRel,
+    progress: &mut dyn FnMut(u64),
+) -> Verdict {
+    replay_simple(
+        rec,
+        NodeKind::ControllerRel,
+        node,
+        &rec.messages.wrench_rel,
+        Topic::WrenchRel,
+        |k| loop_input(rec, k),
+        progress,
+    )
+}
+
+pub fn allocator(
+    rec: &Recording,
+    node: &mut allocator::Allocator,
+    progress: &mut dyn FnMut(u64),
+) -> Verdict {
+    let m = &rec.messages;
+    replay_simple(
+        rec,
+        NodeKind::Allocator,
+        node,
+        &m.coils,
+        Topic::Coils,
+        |k| {
+            Some(allocator::AllocatorInput {
+                estimate: *m.estimate.at_tick(k)?,
+                abs: *m.wrench_abs.at_tick(k)?,
+                rel: *m.wrench_rel.at_tick(k)?,
+                supervision: *m.supervision.at_tick(k)?,
+            })
+        },
+        progress,
+    )
+}
+
+/// The plant: its initial output is compared first (as "tick 0"), then
+/// coils[k] in, sensors[k+1] and truth[k+1] out.
+pub fn plant(rec: &Recording, node: &mut plant::Plant, progress: &mut dyn FnMut(u64)) -> Verdict {
+    let m = &rec.messages;
+    let mut tally = Tally {
+        node: NodeKind::Plant,
+        ticks: 0,
+        mismatched: 0,
+        first: None,
+    };
+    let first = node.initial_output();
+    let (Some(s0), Some(t0)) = (m.sensors.at_tick(0), m.truth.at_tick(0)) else {
+        return tally.verdict();
+    };
+    tally.add([
+        compare(0, Topic::Sensors, s0, &first.sensors),
+        compare(0, Topic::Truth, t0, &first.truth),
+    ]);
+    for k in 0..rec.run.ticks.saturating_sub(1) {
+        let (Some(coils), Some(s), Some(t)) = (
+            m.coils.at_tick(k),
+            m.sensors.at_tick(k + 1),
+            m.truth.at_tick(k + 1),
+        ) else {
+            break;
+        };
+        let out = node.step(tick_of(rec, k), coils);
+        tally.add([
+            compare(k + 1, Topic::Sensors, s, &out.sensors),
+            compare(k + 1, Topic::Truth, t, &out.truth),
+        ]);
+        if k % PROGRESS_EVERY == 0 {
+            progress(k);
+        }
+    }
+    tally.verdict()
+}
