@@ -124,7 +124,7 @@ pub fn encode<T: Recordable>(msg: &T, out: &mut Vec<u8>) {
             Value::U32(x) => (4, (x as u64).to_le_bytes()),
             Value::Mode(m) => (4, (m as u64).to_le_bytes()),
         };
-        while (out.len() - CDR_LE.len()) % size != 0 {
+        while !(out.len() - CDR_LE.len()).is_multiple_of(size) {
             out.push(0);
         }
         out.extend_from_slice(&bytes[..size]);
