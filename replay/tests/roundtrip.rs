@@ -32,7 +32,7 @@ fn info(ticks: u64) -> RunInfo {
 
 /// Write `ticks` ticks of every per-tick topic (each message marked by its
 /// tick), and a heartbeat stream with one message missing.
-fn write(path: &PathBuf, ticks: u64, compression: Compression, finish: bool) {
+fn write(path: &std::path::Path, ticks: u64, compression: Compression, finish: bool) {
     let opts = RecorderOptions {
         compression,
         chunk_size: 4096,
