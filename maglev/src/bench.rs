@@ -87,6 +87,30 @@ pub struct RealtimeFigures {
     pub end_to_end_us: Percentiles,
 }
 
+/// The recorder's cost: the same real-time run recorded and not, twice each,
+/// alternating (this VM's noise drifts over minutes).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RecordingFigures {
+    /// End-to-end p99 (µs) of each run, unrecorded and recorded.
+    pub p99_without_us: Vec<f64>,
+    pub p99_with_us: Vec<f64>,
+    /// (mean recorded − mean unrecorded) / mean unrecorded.
+    pub p99_cost: f64,
+    /// Of the recorded real-time runs: file size (bytes), wall time, rate.
+    pub file_bytes: u64,
+    pub wall_s: f64,
+    pub mb_per_s: f64,
+    pub messages: u64,
+    /// Messages of the loop's topics the recorder never received.
+    pub dropped: u64,
+    /// Deadline misses of the recorded runs, to compare with the unrecorded.
+    pub deadline_misses_without: u64,
+    pub deadline_misses_with: u64,
+    /// Lockstep throughput of processes, recording (ticks/s), beside the
+    /// unrecorded figure in `throughput_ticks_per_s.processes`.
+    pub lockstep_recorded_ticks_per_s: f64,
+}
+
 /// Everything `maglev bench latency` measured.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct LatencyBench {
@@ -99,6 +123,7 @@ pub struct LatencyBench {
     /// Lockstep ticks per second on each transport, the same scenario.
     pub throughput_ticks_per_s: Throughput,
     pub realtime: RealtimeFigures,
+    pub recording: RecordingFigures,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -250,9 +275,20 @@ pub fn latency(
         end_to_end_us: end_to_end(&rt.latency)?,
     };
 
+    let recording = recording_cost(
+        &cfg,
+        &rt_cfg,
+        opts,
+        &rt_opts,
+        realtime.end_to_end_us.p99,
+        realtime.deadline_misses,
+        progress,
+    )?;
+
     let e2e = lockstep.end_to_end_us;
     Ok(LatencyBench {
         realtime,
+        recording,
         wait: wait.name().to_string(),
         ratio_p50: e2e.p50 / (CRITICAL_PATH_HOPS * baseline.hop_us.p50),
         ratio_p99: e2e.p99 / (CRITICAL_PATH_HOPS * baseline.hop_us.p99),
@@ -263,6 +299,111 @@ pub fn latency(
             threads,
             in_process,
         },
+    })
+}
+
+/// A recording in the temp directory, removed when dropped.
+struct ScratchRecording(PathBuf);
+
+impl Drop for ScratchRecording {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.0);
+    }
+}
+
+/// The recorder's cost in real time (end-to-end p99 recorded and not) and
+/// its throughput in lockstep. `p99_first`: the unrecorded run just made.
+fn recording_cost(
+    cfg: &Loaded,
+    rt_cfg: &Loaded,
+    opts: RunOptions,
+    rt_opts: &ProcessOptions,
+    p99_first: f64,
+    misses_first: u64,
+    progress: &dyn Fn(&str),
+) -> anyhow::Result<RecordingFigures> {
+    use crate::record::RunRecorder;
+    let scratch = ScratchRecording(
+        std::env::temp_dir().join(format!("maglev-bench-{}.mcap", std::process::id())),
+    );
+    let transport = |clock| crate::sim::Transport::Processes {
+        wait: rt_opts.wait,
+        clock,
+    };
+    let mut p99_without = vec![p99_first];
+    let mut p99_with = Vec::new();
+    let (mut misses_without, mut misses_with) = (misses_first, 0);
+    let (mut file_bytes, mut wall_s, mut messages, mut dropped) = (0, 0.0, 0, 0);
+    // Recorded, recorded, unrecorded: with the first unrecorded run, two of each.
+    for recorded in [true, true, false] {
+        progress(&format!(
+            "real time {}…",
+            if recorded { "recorded" } else { "unrecorded" }
+        ));
+        let mut recorder = if recorded {
+            Some(RunRecorder::create(
+                &scratch.0,
+                rt_cfg,
+                opts,
+                transport(runtime::process::Clock::Realtime),
+                Default::default(),
+            )?)
+        } else {
+            None
+        };
+        let run = crate::processes::run_processes_recorded(
+            rt_cfg,
+            opts,
+            rt_opts,
+            recorder.as_mut(),
+            |_| {},
+        )?;
+        let p99 = end_to_end(&run.latency)?.p99;
+        let misses: u64 = run.deadline_misses.iter().map(|(_, n)| n).sum();
+        if let Some(r) = recorder {
+            let stats = r.finish(replay::info::RunEnd {
+                wall_s: run.wall_s,
+                ..Default::default()
+            })?;
+            file_bytes = stats.file_bytes;
+            messages = stats.messages;
+            dropped += stats.dropped_per_tick();
+            wall_s = run.wall_s;
+            p99_with.push(p99);
+            misses_with += misses;
+        } else {
+            p99_without.push(p99);
+            misses_without += misses;
+        }
+    }
+    progress("processes, lockstep, recorded…");
+    let mut recorder = RunRecorder::create(
+        &scratch.0,
+        cfg,
+        opts,
+        transport(runtime::process::Clock::Lockstep),
+        Default::default(),
+    )?;
+    let popts = ProcessOptions {
+        wait: rt_opts.wait,
+        ..Default::default()
+    };
+    let run =
+        crate::processes::run_processes_recorded(cfg, opts, &popts, Some(&mut recorder), |_| {})?;
+    recorder.finish(Default::default())?;
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+    Ok(RecordingFigures {
+        p99_cost: (mean(&p99_with) - mean(&p99_without)) / mean(&p99_without),
+        p99_without_us: p99_without,
+        p99_with_us: p99_with,
+        file_bytes,
+        wall_s,
+        mb_per_s: file_bytes as f64 / 1e6 / wall_s.max(1e-9),
+        messages,
+        dropped,
+        deadline_misses_without: misses_without,
+        deadline_misses_with: misses_with,
+        lockstep_recorded_ticks_per_s: ticks_per_s(run.ticks, run.wall_s),
     })
 }
 
@@ -315,6 +456,32 @@ impl LatencyBench {
         s += &format!(
             "lockstep throughput: processes {:.0} ticks/s, threads {:.0}, in-process {:.0}\n",
             t.processes, t.threads, t.in_process
+        );
+        let c = &self.recording;
+        let list = |v: &[f64]| {
+            v.iter()
+                .map(|x| format!("{x:.1}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        s += &format!(
+            "recording, real time: end-to-end p99 without {} µs, with {} µs: cost {:+.1} %\n",
+            list(&c.p99_without_us),
+            list(&c.p99_with_us),
+            100.0 * c.p99_cost
+        );
+        s += &format!(
+            "  deadline misses without {}, with {}; recorder dropped {} messages\n",
+            c.deadline_misses_without, c.deadline_misses_with, c.dropped
+        );
+        s += &format!(
+            "  file {:.1} MB for {:.1} s ({} messages): {:.2} MB/s; lockstep recorded {:.0} ticks/s (unrecorded {:.0})\n",
+            c.file_bytes as f64 / 1e6,
+            c.wall_s,
+            c.messages,
+            c.mb_per_s,
+            c.lockstep_recorded_ticks_per_s,
+            t.processes
         );
         s
     }

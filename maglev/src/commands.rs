@@ -14,6 +14,7 @@ use serde::Serialize;
 use crate::analysis::{Analysis, ACC_UNITS};
 use crate::config::{DofSignals, Loaded};
 use crate::plots::{self, Line, Panel};
+use crate::record::RunRecorder;
 use crate::report::Summary;
 use crate::sim::{ClosedLoop, RunOptions, TickRecord, Transport};
 
@@ -63,8 +64,57 @@ pub fn run_loaded_with(
     opts: RunOptions,
     transport: Transport,
     show_progress: bool,
-    mut extra: impl FnMut(&TickRecord),
+    extra: impl FnMut(&TickRecord),
 ) -> anyhow::Result<RunResult> {
+    run_loaded_recorded(cfg, opts, transport, show_progress, None, extra).map(|(r, _)| r)
+}
+
+/// The summary of a run from its analysis and how it went; the live run and
+/// `maglev report` on its recording both make it here.
+pub fn summary_of(
+    run: &replay::info::RunInfo,
+    analysis: &Analysis,
+    end: &replay::info::RunEnd,
+) -> Summary {
+    let mut summary = Summary::new(
+        &run.scenario,
+        &run.scenario_description,
+        run.rate_hz,
+        run.duration_s,
+        run.control == "on",
+        run.seed,
+        run.noise,
+        analysis,
+        run.analysis_window_s,
+        end.wall_s,
+    );
+    summary.transport = run.transport.clone();
+    summary.clock = run.clock.clone();
+    summary.deadline_misses = end.deadline_misses;
+    summary.deadline_misses_by_process = end.deadline_misses_by_process.clone();
+    summary.overflows = end.overflows;
+    summary.incomplete_ticks = end.incomplete_ticks;
+    summary.dropped_messages_by_topic = end.dropped.clone();
+    summary.dropped_messages = end
+        .dropped
+        .iter()
+        .filter(|(t, _)| replay::Topic::from_channel(t).is_some_and(|t| t.is_per_tick()))
+        .map(|(_, n)| n)
+        .sum();
+    summary
+}
+
+/// Run a loaded scenario on the chosen transport, recording every message
+/// into `recorder` if given (finished here, also when the run fails: the
+/// file then says why in its end record).
+pub fn run_loaded_recorded(
+    cfg: &Loaded,
+    opts: RunOptions,
+    transport: Transport,
+    show_progress: bool,
+    mut recorder: Option<RunRecorder>,
+    mut extra: impl FnMut(&TickRecord),
+) -> anyhow::Result<(RunResult, Option<replay::RecordingStats>)> {
     let ticks =
         runtime::LockstepClock::new(cfg.config.control.rate_hz, cfg.scenario.duration_s).ticks;
     let window = cfg.scenario.analysis_window_s;
@@ -77,53 +127,87 @@ pub fn run_loaded_with(
     let bar = progress_bar(ticks, &label, show_progress);
     let every = (ticks / 200).max(1);
     let start = Instant::now();
-    let observe = |r: &TickRecord| {
-        analysis.observe(r);
-        extra(r);
-        if r.truth.tick.is_multiple_of(every) {
-            bar.set_position(r.truth.tick);
+    let mut observed = 0u64;
+    let mut process_run = None;
+    let outcome = {
+        // One thread and threads: the recorder sees what the observer sees.
+        let (mut tick_recorder, process_recorder) = match transport {
+            Transport::Processes { .. } => (None, recorder.as_mut()),
+            _ => (recorder.as_mut(), None),
+        };
+        let observe = |r: &TickRecord| {
+            analysis.observe(r);
+            extra(r);
+            if let Some(rec) = tick_recorder.as_deref_mut() {
+                rec.record_tick(r);
+            }
+            observed += 1;
+            if r.truth.tick.is_multiple_of(every) {
+                bar.set_position(r.truth.tick);
+            }
+        };
+        match transport {
+            Transport::InProcess => {
+                ClosedLoop::new(cfg, opts).and_then(|mut l| Ok(l.run(observe)?))
+            }
+            Transport::Threads => crate::threads::run_threads(cfg, opts, observe),
+            Transport::Processes { wait, clock } => {
+                let popts = crate::processes::ProcessOptions {
+                    wait,
+                    clock,
+                    ..Default::default()
+                };
+                crate::processes::run_processes_recorded(
+                    cfg,
+                    opts,
+                    &popts,
+                    process_recorder,
+                    observe,
+                )
+                .map(|run| process_run = Some(run))
+            }
         }
     };
-    let mut process_run = None;
-    match transport {
-        Transport::InProcess => ClosedLoop::new(cfg, opts)?.run(observe)?,
-        Transport::Threads => crate::threads::run_threads(cfg, opts, observe)?,
-        Transport::Processes { wait, clock } => {
-            let popts = crate::processes::ProcessOptions {
-                wait,
-                clock,
-                ..Default::default()
-            };
-            process_run = Some(crate::processes::run_processes(cfg, opts, &popts, observe)?);
-        }
-    }
     let wall = start.elapsed().as_secs_f64();
     bar.finish_and_clear();
-    let mut summary = Summary::new(
-        &cfg.name,
-        &cfg.scenario.description,
-        cfg.config.control.rate_hz,
-        cfg.scenario.duration_s,
-        opts.control_on,
-        opts.seed,
-        cfg.scenario.noise,
-        &analysis,
-        window,
-        wall,
-    );
-    summary.transport = transport.name().into();
-    if let (Some(run), Transport::Processes { clock, .. }) = (&process_run, transport) {
-        summary.clock = clock.name().into();
-        summary.deadline_misses = run.deadline_misses.iter().map(|(_, n)| n).sum();
-        summary.overflows = run.overflows;
-        summary.incomplete_ticks = run.incomplete_ticks;
-        summary.deadline_misses_by_process = run
+    let mut end = replay::info::RunEnd {
+        wall_s: wall,
+        ticks_observed: observed,
+        error: outcome
+            .as_ref()
+            .err()
+            .map(|e| format!("{e:#}"))
+            .unwrap_or_default(),
+        ..Default::default()
+    };
+    if let Some(run) = &process_run {
+        end.deadline_misses = run.deadline_misses.iter().map(|(_, n)| n).sum();
+        end.overflows = run.overflows;
+        end.incomplete_ticks = run.incomplete_ticks;
+        end.deadline_misses_by_process = run
             .deadline_misses
             .iter()
             .map(|(n, m)| (n.to_string(), *m))
             .collect();
     }
-    Ok(RunResult { summary, analysis })
+    let stats = match recorder {
+        Some(r) => {
+            let finished = r.finish(end.clone());
+            match (&outcome, finished) {
+                (Err(_), _) => None,
+                (Ok(_), Ok(stats)) => Some(stats),
+                (Ok(_), Err(e)) => return Err(e),
+            }
+        }
+        None => None,
+    };
+    outcome?;
+    if let Some(st) = &stats {
+        end.dropped = st.dropped.clone();
+    }
+    let run = crate::record::run_info(cfg, opts, transport);
+    let summary = summary_of(&run, &analysis, &end);
+    Ok((RunResult { summary, analysis }, stats))
 }
 
 /// Picks a series out of a history.

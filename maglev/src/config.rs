@@ -212,6 +212,11 @@ pub struct Loaded {
     pub scenario: ScenarioFile,
     pub params: model::Params,
     pub geometry: model::sensors::SensorGeometry,
+    /// What it was loaded from, exactly: recordings carry these so a replay
+    /// can load the same configuration again, with more `--set`s on top.
+    pub config_source: Source,
+    pub scenario_source: Source,
+    pub sets: Vec<String>,
 }
 
 /// Line (1-based) of a byte offset.
@@ -563,6 +568,9 @@ impl Loaded {
             scenario: scenario_file,
             params,
             geometry,
+            config_source: config.clone(),
+            scenario_source: scenario.clone(),
+            sets: sets.to_vec(),
         })
     }
 }

@@ -78,6 +78,65 @@ enum Command {
         /// time: late answers are deadline misses, counted).
         #[arg(long, value_enum)]
         clock: Option<ClockArg>,
+        /// Record every message to this MCAP file (default:
+        /// runs/<scenario>-<UTC time>.mcap).
+        #[arg(long, value_name = "FILE.mcap", conflicts_with = "no_record")]
+        record: Option<PathBuf>,
+        /// Do not record.
+        #[arg(long)]
+        no_record: bool,
+    },
+    /// Re-run nodes against a recording: each fed its recorded inputs, its
+    /// outputs compared bit for bit with the recorded ones (exit 0 only if
+    /// all are identical); or play the recording back onto iceoryx2.
+    #[command(group(clap::ArgGroup::new("what").required(true).args(["node", "all", "publish"])))]
+    Replay {
+        /// The recording (an MCAP file written by `maglev run`).
+        file: PathBuf,
+        /// Replay this node.
+        #[arg(long, value_enum)]
+        node: Option<NodeArg>,
+        /// Replay every node.
+        #[arg(long)]
+        all: bool,
+        /// Override a configuration or scenario key for the replayed nodes
+        /// (on top of the run's own), e.g. --set control.abs.k1=200.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        sets: Vec<String>,
+        /// Publish the recording onto iceoryx2 under a fresh run id, for a
+        /// process under development to attach to.
+        #[arg(long)]
+        publish: bool,
+        /// Playback speed for --publish: 1 = as recorded (by log time), 0 = as
+        /// fast as possible.
+        #[arg(long, default_value_t = 1.0, requires = "publish")]
+        speed: f64,
+        /// With --publish: do not publish this topic (e.g. the output of the
+        /// node under development). Repeatable.
+        #[arg(long = "skip", value_name = "TOPIC", requires = "publish")]
+        skip: Vec<String>,
+        /// With --publish: the run id to publish under (default: a fresh one).
+        #[arg(long, value_name = "ID", requires = "publish")]
+        run_id: Option<String>,
+        /// With --publish: wait up to this long (s) for a subscriber on every
+        /// published topic before sending.
+        #[arg(long, value_name = "SECONDS", requires = "publish")]
+        wait_subscribers: Option<f64>,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// From a recording alone: the run's summary (the same JSON as the live
+    /// run's) and plots.
+    Report {
+        /// The recording (an MCAP file written by `maglev run`).
+        file: PathBuf,
+        /// Write the summary JSON here.
+        #[arg(long, value_name = "F.json")]
+        summary: Option<PathBuf>,
+        /// Write PNG plots into this directory.
+        #[arg(long, value_name = "DIR")]
+        plots: Option<PathBuf>,
     },
     /// Write the passive plant linearised about rest: M, C, K, modes.
     Linearize {
@@ -146,6 +205,30 @@ enum BenchWhat {
         #[arg(long, value_name = "F.json")]
         json: Option<PathBuf>,
     },
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum NodeArg {
+    Plant,
+    Estimator,
+    Supervisor,
+    ControllerAbs,
+    ControllerRel,
+    Allocator,
+}
+
+impl From<NodeArg> for replay::rerun::NodeKind {
+    fn from(n: NodeArg) -> Self {
+        use replay::rerun::NodeKind as K;
+        match n {
+            NodeArg::Plant => K::Plant,
+            NodeArg::Estimator => K::Estimator,
+            NodeArg::Supervisor => K::Supervisor,
+            NodeArg::ControllerAbs => K::ControllerAbs,
+            NodeArg::ControllerRel => K::ControllerRel,
+            NodeArg::Allocator => K::Allocator,
+        }
+    }
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -262,6 +345,8 @@ fn run(cli: Cli) -> Result<Result<(), anyhow::Error>, Usage> {
         transport: TransportArg::InProcess,
         wait: None,
         clock: None,
+        record: None,
+        no_record: false,
     });
     match command {
         Command::Run {
@@ -272,6 +357,8 @@ fn run(cli: Cli) -> Result<Result<(), anyhow::Error>, Usage> {
             transport,
             wait,
             clock,
+            record,
+            no_record,
         } => {
             let transport = match (transport, wait, clock) {
                 (TransportArg::Processes, w, c) => maglev::sim::Transport::Processes {
@@ -292,11 +379,50 @@ fn run(cli: Cli) -> Result<Result<(), anyhow::Error>, Usage> {
                 control_on: common.control == OnOff::On,
                 seed: common.seed,
             };
-            let result = match commands::run_loaded_on(&cfg, opts, transport, !common.quiet) {
+            let record_path = match (no_record, record) {
+                (true, _) => None,
+                (false, Some(p)) => Some(p),
+                (false, None) => Some(maglev::record::default_path(&cfg.name)),
+            };
+            let recorder = match &record_path {
+                Some(p) => Some(
+                    maglev::record::RunRecorder::create(
+                        p,
+                        &cfg,
+                        opts,
+                        transport,
+                        Default::default(),
+                    )
+                    .map_err(|e| usage(format!("{e:#}")))?,
+                ),
+                None => None,
+            };
+            let (result, stats) = match commands::run_loaded_recorded(
+                &cfg,
+                opts,
+                transport,
+                !common.quiet,
+                recorder,
+                |_| {},
+            ) {
                 Ok(r) => r,
-                Err(e) => return Ok(Err(e)),
+                Err(e) => {
+                    if let Some(p) = &record_path {
+                        eprintln!("recorded (up to the failure): {}", p.display());
+                    }
+                    return Ok(Err(e));
+                }
             };
             say(&result.summary.table());
+            if let Some(st) = &stats {
+                say(&format!(
+                    "recorded: {} ({} messages, {:.1} MB, {} dropped)\n",
+                    st.path.display(),
+                    st.messages,
+                    st.file_bytes as f64 / 1e6,
+                    st.dropped_per_tick()
+                ));
+            }
             if summary.is_some() {
                 write_json(&summary, &result.summary)?;
             }
@@ -321,6 +447,107 @@ fn run(cli: Cli) -> Result<Result<(), anyhow::Error>, Usage> {
                     }
                     Err(e) => return Err(usage(format!("{e:#}"))),
                 }
+            }
+            Ok(Ok(()))
+        }
+        Command::Replay {
+            file,
+            node,
+            all,
+            sets,
+            publish,
+            speed,
+            skip,
+            run_id,
+            wait_subscribers,
+            quiet,
+        } => {
+            let rec = replay::read(&file).map_err(usage)?;
+            if publish {
+                return publish_recording(&rec, speed, &skip, run_id, wait_subscribers, quiet);
+            }
+            let nodes: Vec<replay::rerun::NodeKind> = match (node, all) {
+                (Some(n), _) => vec![n.into()],
+                _ => replay::rerun::NodeKind::ALL.to_vec(),
+            };
+            for n in &nodes {
+                replay::rerun::check(&rec, *n).map_err(usage)?;
+            }
+            let specs =
+                maglev::playback::node_specs(&rec, &sets).map_err(|e| usage(format!("{e:#}")))?;
+            let bar = replay_bar(rec.run.ticks, quiet);
+            let verdicts =
+                match maglev::playback::replay_nodes(&rec, &nodes, &specs, &mut |n, k| {
+                    bar.set_message(n.name());
+                    bar.set_position(k);
+                }) {
+                    Ok(v) => v,
+                    Err(e) => return Ok(Err(e)),
+                };
+            bar.finish_and_clear();
+            if !sets.is_empty() {
+                say(&format!("replayed with --set {}\n", sets.join(" --set ")));
+            }
+            for v in &verdicts {
+                say(&format!("{v}\n"));
+            }
+            if let Some(why) = &rec.truncated {
+                return Err(Usage(format!("{why}; the readable part was replayed")));
+            }
+            let differ = verdicts.iter().filter(|v| !v.identical()).count();
+            if differ > 0 {
+                return Ok(Err(anyhow::anyhow!(
+                    "{differ} of {} nodes differ from the recording",
+                    verdicts.len()
+                )));
+            }
+            Ok(Ok(()))
+        }
+        Command::Report {
+            file,
+            summary,
+            plots,
+        } => {
+            check_writable(&summary)?;
+            let rec = replay::read(&file).map_err(usage)?;
+            for t in [replay::Topic::Truth, replay::Topic::Coils] {
+                if rec.messages.count(t) == 0 {
+                    return Err(Usage(format!(
+                        "{}: no messages on {}, which the report needs",
+                        file.display(),
+                        t.channel()
+                    )));
+                }
+            }
+            let result = maglev::playback::report(&rec);
+            say(&result.summary.table());
+            say(&format!(
+                "from {}: {} messages, {} of {} ticks whole{}\n",
+                file.display(),
+                rec.message_count(),
+                rec.messages.coils.len(),
+                rec.run.ticks,
+                if rec.end.is_none() {
+                    ", no end record (the run did not end normally)"
+                } else {
+                    ""
+                }
+            ));
+            if summary.is_some() {
+                write_json(&summary, &result.summary)?;
+            }
+            if let Some(dir) = plots {
+                match commands::write_run_plots(&dir, &result, None) {
+                    Ok(files) => {
+                        for f in files {
+                            say(&format!("plot: {f}\n"));
+                        }
+                    }
+                    Err(e) => return Err(usage(format!("{e:#}"))),
+                }
+            }
+            if let Some(why) = &rec.truncated {
+                return Err(Usage(format!("{why}; the readable part was reported")));
             }
             Ok(Ok(()))
         }
@@ -461,6 +688,108 @@ fn run(cli: Cli) -> Result<Result<(), anyhow::Error>, Usage> {
             Ok(Ok(()))
         }
     }
+}
+
+fn replay_bar(ticks: u64, quiet: bool) -> indicatif::ProgressBar {
+    if quiet {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new(ticks);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("replay {msg} [{bar:40}] {percent:>3}% eta {eta}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    bar
+}
+
+fn publish_recording(
+    rec: &replay::Recording,
+    speed: f64,
+    skip: &[String],
+    run_id: Option<String>,
+    wait: Option<f64>,
+    quiet: bool,
+) -> Result<Result<(), anyhow::Error>, Usage> {
+    use replay::publish::{publish, PublishOptions};
+    if !(speed.is_finite() && speed >= 0.0) {
+        return Err(Usage(format!(
+            "--speed: must be ≥ 0 (0 = as fast as possible), got {speed}"
+        )));
+    }
+    let skip = skip
+        .iter()
+        .map(|t| {
+            replay::Topic::from_channel(t).ok_or_else(|| {
+                let names: Vec<&str> = replay::Topic::ALL.iter().map(|t| t.name()).collect();
+                Usage(format!("--skip {t}: no such topic ({})", names.join(", ")))
+            })
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let wait_for_subscribers = match wait {
+        None => None,
+        Some(s) if s.is_finite() && s > 0.0 && s <= 3600.0 => {
+            Some(std::time::Duration::from_secs_f64(s))
+        }
+        Some(s) => {
+            return Err(Usage(format!(
+                "--wait-subscribers: must be in (0, 3600] s, got {s}"
+            )))
+        }
+    };
+    let run = match run_id {
+        Some(id) => runtime::ipc::RunId::new(&id).map_err(usage)?,
+        None => runtime::ipc::RunId::fresh(),
+    };
+    // A given run id may already have readers: the process under
+    // development may well have been started first.
+    let opts = PublishOptions {
+        run: run.clone(),
+        speed: (speed > 0.0).then_some(speed),
+        skip,
+        wait_for_subscribers,
+    };
+    eprintln!(
+        "publishing {} messages of {} on run id {run} (services maglev/{run}/<topic>, \
+         iceoryx2 prefix {}){}",
+        rec.message_count(),
+        rec.path.display(),
+        run.file_prefix(),
+        if speed > 0.0 {
+            format!(", at {speed}× the recorded pace")
+        } else {
+            ", as fast as the readers take them".to_string()
+        }
+    );
+    let bar = if quiet {
+        indicatif::ProgressBar::hidden()
+    } else {
+        indicatif::ProgressBar::new(rec.message_count() as u64)
+    };
+    let stats = match publish(rec, &opts, &mut |sent, _| bar.set_position(sent)) {
+        Ok(s) => s,
+        Err(e) => return Ok(Err(e.into())),
+    };
+    bar.finish_and_clear();
+    say(&format!(
+        "published {} of {} messages in {:.2} s, {} dropped for full readers{}\n",
+        stats.messages_sent(),
+        stats.total,
+        stats.wall_s,
+        stats.messages_dropped(),
+        if stats.stopped {
+            " (stopped by Ctrl-C)"
+        } else {
+            ""
+        }
+    ));
+    if stats.stopped {
+        return Ok(Err(anyhow::anyhow!("interrupted")));
+    }
+    if let Some(why) = &rec.truncated {
+        return Err(Usage(format!("{why}; the readable part was published")));
+    }
+    Ok(Ok(()))
 }
 
 fn main() -> ExitCode {

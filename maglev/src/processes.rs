@@ -27,7 +27,10 @@ use runtime::ipc::{self, In, Ipc, IpcError, RunId, Wait};
 use runtime::process::{ChildArgs, Clock};
 
 use crate::config::Loaded;
+use crate::record::RunRecorder;
 use crate::sim::{NodeSpecs, RunOptions, TickRecord};
+use replay::codec::Recordable;
+use replay::Topic;
 
 /// How the processes transport runs.
 #[derive(Debug, Clone, PartialEq)]
@@ -264,6 +267,76 @@ pub fn run_processes(
     cfg: &Loaded,
     opts: RunOptions,
     popts: &ProcessOptions,
+    observe: impl FnMut(&TickRecord),
+) -> anyhow::Result<ProcessRun> {
+    run_processes_recorded(cfg, opts, popts, None, observe)
+}
+
+/// Hand `r` every message `input` received since the last call, with the
+/// publisher's stamp.
+fn record_tap<T>(r: &mut RunRecorder, input: &mut In<T>, topic: Topic)
+where
+    T: runtime::ipc::Message + Recordable + msgs::Stamped,
+{
+    input.drain_tap(|m, stamp| {
+        let t = r.log_time_ns(m.tick());
+        r.record(topic, 0, stamp.seq, t, stamp.sent_mono_ns, m);
+    });
+}
+
+impl Observer {
+    fn tap_all(&mut self) {
+        self.sensors.enable_tap();
+        self.truth.enable_tap();
+        self.estimate.enable_tap();
+        self.abs.enable_tap();
+        self.rel.enable_tap();
+        self.supervision.enable_tap();
+        self.coils.enable_tap();
+    }
+
+    /// Record what every subscriber received since the last call, and the
+    /// heartbeats and health reports drained meanwhile (`k`: the newest tick).
+    fn record(
+        &mut self,
+        r: &mut RunRecorder,
+        beats: &mut Vec<(Heartbeat, ipc::Stamp)>,
+        health: &mut Vec<(Health, ipc::Stamp)>,
+        k: u64,
+    ) {
+        record_tap(r, &mut self.sensors, Topic::Sensors);
+        record_tap(r, &mut self.truth, Topic::Truth);
+        record_tap(r, &mut self.estimate, Topic::Estimate);
+        record_tap(r, &mut self.abs, Topic::WrenchAbs);
+        record_tap(r, &mut self.rel, Topic::WrenchRel);
+        record_tap(r, &mut self.supervision, Topic::Supervision);
+        record_tap(r, &mut self.coils, Topic::Coils);
+        for (b, stamp) in beats.drain(..) {
+            // A heartbeat's logical time: how far its process has got.
+            let t = r.log_time_ns(b.ticks_done);
+            r.record(
+                Topic::Heartbeat,
+                b.process as usize,
+                stamp.seq,
+                t,
+                stamp.sent_mono_ns,
+                &b,
+            );
+        }
+        for (h, stamp) in health.drain(..) {
+            let t = r.log_time_ns(k);
+            r.record(Topic::Health, 0, stamp.seq, t, stamp.sent_mono_ns, &h);
+        }
+    }
+}
+
+/// [`run_processes`], recording every message the launcher receives into
+/// `recorder` (when given).
+pub fn run_processes_recorded(
+    cfg: &Loaded,
+    opts: RunOptions,
+    popts: &ProcessOptions,
+    mut recorder: Option<&mut RunRecorder>,
     mut observe: impl FnMut(&TickRecord),
 ) -> anyhow::Result<ProcessRun> {
     let specs = NodeSpecs::new(cfg, opts)?;
@@ -308,6 +381,13 @@ pub fn run_processes(
         health: observer_ipc.lossy_subscriber(topic::HEALTH)?,
         heartbeats: observer_ipc.lossy_subscriber(topic::HEARTBEAT)?,
     };
+    if recorder.is_some() {
+        obs.tap_all();
+    }
+    // Heartbeats and health reports drained between ticks, for the recorder.
+    let recording = recorder.is_some();
+    let mut beats_seen: Vec<(Heartbeat, ipc::Stamp)> = Vec::new();
+    let mut health_seen: Vec<(Health, ipc::Stamp)> = Vec::new();
 
     // Start every process; a reader thread per child turns its stdout into
     // (index, line) messages, None at end of file.
@@ -416,36 +496,41 @@ pub fn run_processes(
     let go = Instant::now();
     let ticks = specs.clock.ticks;
     let mut last_health = Instant::now();
-    let mut housekeeping =
-        |crew: &mut Crew, obs_health: &mut ipc::LossyIn<Health>| -> anyhow::Result<()> {
-            if ipc::signalled() {
-                bail!("interrupted");
-            }
-            crew.check(false)?;
-            if last_health.elapsed() >= Duration::from_millis(50) {
-                last_health = Instant::now();
-                let mut silent = 0u32;
-                let mut longest = 0u32;
-                obs_health.drain(|h| {
-                    silent = h.silent_mask;
-                    longest = h.longest_silence_ms;
-                })?;
-                if silent != 0 {
-                    let names: Vec<&str> = PROCESSES
-                        .iter()
-                        .enumerate()
-                        .filter(|(i, _)| silent & (1 << i) != 0)
-                        .map(|(_, n)| *n)
-                        .collect();
-                    bail!(
-                        "the supervisor reports no heartbeat from {} for {:.1} s",
-                        names.join(", "),
-                        longest as f64 / 1000.0
-                    );
+    let mut housekeeping = |crew: &mut Crew,
+                            obs_health: &mut ipc::LossyIn<Health>,
+                            health_seen: &mut Vec<(Health, ipc::Stamp)>|
+     -> anyhow::Result<()> {
+        if ipc::signalled() {
+            bail!("interrupted");
+        }
+        crew.check(false)?;
+        if last_health.elapsed() >= Duration::from_millis(50) {
+            last_health = Instant::now();
+            let mut silent = 0u32;
+            let mut longest = 0u32;
+            obs_health.drain_stamped(|h, stamp| {
+                silent = h.silent_mask;
+                longest = h.longest_silence_ms;
+                if recording {
+                    health_seen.push((h, stamp));
                 }
+            })?;
+            if silent != 0 {
+                let names: Vec<&str> = PROCESSES
+                    .iter()
+                    .enumerate()
+                    .filter(|(i, _)| silent & (1 << i) != 0)
+                    .map(|(_, n)| *n)
+                    .collect();
+                bail!(
+                    "the supervisor reports no heartbeat from {} for {:.1} s",
+                    names.join(", "),
+                    longest as f64 / 1000.0
+                );
             }
-            Ok(())
-        };
+        }
+        Ok(())
+    };
     let mut newest_beat: [Option<Heartbeat>; PROCESSES.len()] = [None; PROCESSES.len()];
     let mut incomplete_ticks = 0u64;
     let mut k = 0u64;
@@ -458,10 +543,13 @@ pub fn run_processes(
                              beats: &mut ipc::LossyIn<Heartbeat>|
          -> Result<(), IpcError> {
             let mut step = || -> anyhow::Result<()> {
-                housekeeping(crew, health)?;
-                beats.drain(|b| {
+                housekeeping(crew, health, &mut health_seen)?;
+                beats.drain_stamped(|b, stamp| {
                     if let Some(slot) = newest_beat.get_mut(b.process as usize) {
                         *slot = Some(b);
+                    }
+                    if recording {
+                        beats_seen.push((b, stamp));
                     }
                 })?;
                 if popts.clock == Clock::Realtime && crew.members[0].status.is_some() {
@@ -510,6 +598,9 @@ pub fn run_processes(
                 coils,
             }))
         })();
+        if let Some(r) = recorder.as_deref_mut() {
+            obs.record(r, &mut beats_seen, &mut health_seen, k);
+        }
         match rec {
             Ok(Some(r)) => observe(&r),
             Ok(None) => incomplete_ticks += 1,
@@ -537,11 +628,23 @@ pub fn run_processes(
         std::thread::sleep(Duration::from_millis(2));
     }
     crew.check(false)?;
-    obs.heartbeats.drain(|b| {
+    obs.heartbeats.drain_stamped(|b, stamp| {
         if let Some(slot) = newest_beat.get_mut(b.process as usize) {
             *slot = Some(b);
         }
+        if recording {
+            beats_seen.push((b, stamp));
+        }
     })?;
+    if let Some(r) = recorder {
+        // What came after the last tick observed (real time: late messages).
+        obs.record(
+            r,
+            &mut beats_seen,
+            &mut health_seen,
+            ticks.saturating_sub(1),
+        );
+    }
     let deadline_misses: Vec<(&'static str, u64)> = PROCESSES
         .iter()
         .zip(&newest_beat)

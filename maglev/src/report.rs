@@ -76,6 +76,13 @@ pub struct Summary {
     pub incomplete_ticks: u64,
     /// Deadline misses of each process (processes only).
     pub deadline_misses_by_process: std::collections::BTreeMap<String, u64>,
+    /// Messages of the loop's topics the recorder never received (sequence
+    /// gaps; 0 when the run was not recorded). Lockstep never drops; real
+    /// time counts each drop here, never silently.
+    pub dropped_messages: u64,
+    /// The same, per topic (heartbeat and health included: they are lossy by
+    /// design and not in `dropped_messages`).
+    pub dropped_messages_by_topic: std::collections::BTreeMap<String, u64>,
     pub wall_s: f64,
     pub real_time_factor: f64,
     pub metrics: Metrics,
@@ -116,6 +123,8 @@ impl Summary {
             overflows: 0,
             incomplete_ticks: 0,
             deadline_misses_by_process: Default::default(),
+            dropped_messages: 0,
+            dropped_messages_by_topic: Default::default(),
             wall_s,
             real_time_factor: if wall_s > 0.0 {
                 duration_s / wall_s

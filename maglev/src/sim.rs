@@ -102,8 +102,8 @@ fn signal(components: &[plant::Component]) -> Signal {
 /// What every node is built from: plain, serialisable data. The processes
 /// transport sends each node's spec to its process as JSON (exact float
 /// round-trip), so every transport builds its nodes from the same values with
-/// the same code.
-#[derive(Debug, Clone, PartialEq)]
+/// the same code; recordings carry them, so a replay builds them again.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct NodeSpecs {
     pub clock: LockstepClock,
     pub plant: PlantSpec,

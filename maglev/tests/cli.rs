@@ -2,11 +2,15 @@
 
 use std::process::Command;
 
+/// Runs `maglev`; a `run` without `--record` is not recorded (the default
+/// would write into runs/ under the test's directory).
 fn maglev(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_maglev"))
-        .args(args)
-        .output()
-        .expect("maglev runs")
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_maglev"));
+    cmd.args(args);
+    if args.first() == Some(&"run") && !args.contains(&"--record") {
+        cmd.arg("--no-record");
+    }
+    cmd.output().expect("maglev runs")
 }
 
 /// A scratch directory, removed when the test ends (pass or fail).

@@ -18,6 +18,7 @@
 
 pub mod codec;
 pub mod info;
+pub mod publish;
 pub mod reader;
 pub mod recorder;
 pub mod rerun;

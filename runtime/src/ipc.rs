@@ -264,7 +264,8 @@ impl RunId {
         Ok(config)
     }
 
-    fn service_name(&self, topic: &str) -> Result<ServiceName, IpcError> {
+    /// The iceoryx2 service of `topic` in this run.
+    pub fn service_name(&self, topic: &str) -> Result<ServiceName, IpcError> {
         let name = format!("maglev/{}/{topic}", self.0);
         ServiceName::new(&name).map_err(ice(format!("service name {name}")))
     }
@@ -624,6 +625,7 @@ impl Ipc {
             latency: self.latency_log(topic),
             pending: None,
             last: None,
+            tap: None,
         })
     }
 
@@ -734,6 +736,9 @@ pub struct In<T: ZeroCopySend + Copy + std::fmt::Debug + 'static> {
     pending: Option<T>,
     /// The last message handed out (real time: what a late input falls back on).
     last: Option<T>,
+    /// Every message received, with its stamp, until drained (the recorder's
+    /// view: it sees what this reader skipped too). Off unless tapped.
+    tap: Option<Vec<(T, Stamp)>>,
 }
 
 /// How long one wait may block before the caller's housekeeping runs
@@ -760,10 +765,30 @@ impl<T: ZeroCopySend + Copy + std::fmt::Debug + 'static> In<T> {
                 }
                 self.last_seq = stamp.seq;
                 self.last_stamp = stamp;
-                Ok(Some(*sample.payload()))
+                let msg = *sample.payload();
+                if let Some(tap) = &mut self.tap {
+                    tap.push((msg, stamp));
+                }
+                Ok(Some(msg))
             }
             Ok(None) => Ok(None),
             Err(e) => Err(ice(format!("receive on {}", self.topic))(e)),
+        }
+    }
+
+    /// Keep every message received, with its stamp, for [`In::drain_tap`]
+    /// (the launcher's recorder; never a node: it allocates).
+    pub fn enable_tap(&mut self) {
+        self.tap = Some(Vec::with_capacity(256));
+    }
+
+    /// Hand every message received since the last drain to `f`, oldest
+    /// first, including those a `take_tick`/`recv_at_least` skipped.
+    pub fn drain_tap(&mut self, mut f: impl FnMut(&T, Stamp)) {
+        if let Some(tap) = &mut self.tap {
+            for (m, s) in tap.drain(..) {
+                f(&m, s);
+            }
         }
     }
 
@@ -983,9 +1008,14 @@ pub struct LossyIn<T: ZeroCopySend + Copy + std::fmt::Debug + 'static> {
 impl<T: ZeroCopySend + Copy + std::fmt::Debug + 'static> LossyIn<T> {
     /// Every message waiting, oldest first, handed to `f`.
     pub fn drain(&mut self, mut f: impl FnMut(T)) -> Result<(), IpcError> {
+        self.drain_stamped(|m, _| f(m))
+    }
+
+    /// Every message waiting, oldest first, with its stamp.
+    pub fn drain_stamped(&mut self, mut f: impl FnMut(T, Stamp)) -> Result<(), IpcError> {
         loop {
             match self.subscriber.receive() {
-                Ok(Some(s)) => f(*s.payload()),
+                Ok(Some(s)) => f(*s.payload(), *s.user_header()),
                 Ok(None) => return Ok(()),
                 Err(e) => return Err(ice(format!("receive on {}", self.topic))(e)),
             }

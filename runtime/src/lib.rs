@@ -148,7 +148,7 @@ impl<T: Copy + Stamped> Mailbox<T> {
 }
 
 /// The lockstep clock: the plant is the clock, ticks 0, 1, … at a fixed rate.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct LockstepClock {
     pub rate_hz: f64,
     pub ticks: u64,

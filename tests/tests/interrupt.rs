@@ -44,6 +44,8 @@ fn interrupt(whole_group: bool, tag: &str) {
             "table2",
             "--transport",
             "processes",
+            "--record",
+            tmp.join("interrupted.mcap").to_str().unwrap(),
             "--quiet",
         ])
         .env("TMPDIR", &tmp)
@@ -79,6 +81,12 @@ fn interrupt(whole_group: bool, tag: &str) {
     assert!(left.is_empty(), "processes left: {left:?}");
     let files = leftover_files(&run);
     assert!(files.is_empty(), "files left: {files:?}");
+    // The recording is closed properly and says how the run ended.
+    let rec = replay::read(&tmp.join("interrupted.mcap")).unwrap();
+    assert_eq!(rec.truncated, None);
+    let end = rec.end.expect("an end record");
+    assert!(end.error.contains("interrupted"), "{end:?}");
+    assert!(!rec.messages.coils.is_empty());
     let _ = std::fs::remove_dir_all(&tmp);
 }
 

@@ -1,0 +1,186 @@
+//! `maglev replay` and `maglev report`: what a recording alone tells.
+//!
+//! Replay builds each node again — from the node specs the recording carries,
+//! or, with `--set`, from its configuration and scenario loaded again with
+//! the extra overrides — and hands it to `replay::rerun`. Report feeds the
+//! recorded ticks through the same analysis as a live run and makes the same
+//! summary from it and the run's end record.
+
+use anyhow::{anyhow, Context};
+use replay::info::{RunEnd, RunInfo};
+use replay::rerun::{self, NodeKind, Verdict};
+use replay::Recording;
+
+use crate::analysis::Analysis;
+use crate::commands::{summary_of, RunResult};
+use crate::config::{Loaded, Source};
+use crate::sim::{NodeSpecs, RunOptions, TickRecord};
+
+/// The configuration a recording was run with, loaded again with `sets`
+/// on top of the run's own.
+pub fn load_config(rec: &Recording, sets: &[String]) -> anyhow::Result<Loaded> {
+    let text = |name: &str| -> anyhow::Result<String> {
+        rec.attachment_text(name)
+            .map(str::to_string)
+            .ok_or_else(|| anyhow!("{}: no attachment {name}", rec.path.display()))
+    };
+    let config = Source {
+        name: rec.run.config_source.clone(),
+        text: text(replay::info::CONFIG_ATTACHMENT)?,
+    };
+    let scenario = Source {
+        name: rec.run.scenario_source.clone(),
+        text: text(replay::info::SCENARIO_ATTACHMENT)?,
+    };
+    let all: Vec<String> = rec.run.sets.iter().chain(sets).cloned().collect();
+    Loaded::load(&config, &scenario, &all).map_err(|e| anyhow!("{e}"))
+}
+
+fn run_options(run: &RunInfo) -> RunOptions {
+    RunOptions {
+        control_on: run.control == "on",
+        seed: run.seed,
+    }
+}
+
+/// What every node of the recorded run was built from; with `sets`, what it
+/// would have been built from with those overrides.
+pub fn node_specs(rec: &Recording, sets: &[String]) -> anyhow::Result<NodeSpecs> {
+    if sets.is_empty() {
+        let text = rec
+            .attachment_text(replay::info::SPECS_ATTACHMENT)
+            .ok_or_else(|| {
+                anyhow!(
+                    "{}: no attachment {}",
+                    rec.path.display(),
+                    replay::info::SPECS_ATTACHMENT
+                )
+            })?;
+        return serde_json::from_str(text).with_context(|| {
+            format!(
+                "{}: attachment {} is not the node specs of this build",
+                rec.path.display(),
+                replay::info::SPECS_ATTACHMENT
+            )
+        });
+    }
+    let cfg = load_config(rec, sets)?;
+    NodeSpecs::new(&cfg, run_options(&rec.run))
+}
+
+/// Replay the given nodes, one after the other, each a fresh instance.
+pub fn replay_nodes(
+    rec: &Recording,
+    nodes: &[NodeKind],
+    specs: &NodeSpecs,
+    progress: &mut dyn FnMut(NodeKind, u64),
+) -> anyhow::Result<Vec<Verdict>> {
+    let e = anyhow::Error::msg;
+    let mut out = Vec::new();
+    for &kind in nodes {
+        let mut p = |k: u64| progress(kind, k);
+        let v = match kind {
+            NodeKind::Plant => rerun::plant(rec, &mut specs.plant.build().map_err(e)?, &mut p),
+            NodeKind::Estimator => {
+                rerun::estimator(rec, &mut specs.estimator.build().map_err(e)?, &mut p)
+            }
+            NodeKind::Supervisor => {
+                rerun::supervisor(rec, &mut specs.supervisor.build().map_err(e)?, &mut p)
+            }
+            NodeKind::ControllerAbs => rerun::controller_abs(
+                rec,
+                &mut controller_abs::ControllerAbs::from_spec(&specs.controller).map_err(e)?,
+                &mut p,
+            ),
+            NodeKind::ControllerRel => rerun::controller_rel(
+                rec,
+                &mut controller_rel::ControllerRel::from_spec(&specs.controller).map_err(e)?,
+                &mut p,
+            ),
+            NodeKind::Allocator => {
+                rerun::allocator(rec, &mut specs.allocator.build().map_err(e)?, &mut p)
+            }
+        };
+        out.push(v);
+    }
+    Ok(out)
+}
+
+/// The ticks of a recording with every message of the tick present, in
+/// order (what the live observer handed the analysis).
+pub fn whole_ticks(rec: &Recording) -> impl Iterator<Item = TickRecord> + '_ {
+    let m = &rec.messages;
+    m.coils.messages().filter_map(move |c| {
+        let k = c.tick;
+        Some(TickRecord {
+            sensors: *m.sensors.at_tick(k)?,
+            truth: *m.truth.at_tick(k)?,
+            estimate: *m.estimate.at_tick(k)?,
+            wrench_abs: *m.wrench_abs.at_tick(k)?,
+            wrench_rel: *m.wrench_rel.at_tick(k)?,
+            supervision: *m.supervision.at_tick(k)?,
+            coils: *c,
+        })
+    })
+}
+
+/// How the run went, for a recording without an end record (a killed run):
+/// wall time from the publish stamps, drops from the sequence numbers.
+fn end_of_cut_run(rec: &Recording) -> RunEnd {
+    let mut end = RunEnd::default();
+    let stamps = rec.order.first().zip(rec.order.last());
+    let publish = |(t, i): &(replay::Topic, u32)| -> u64 {
+        let m = &rec.messages;
+        let i = *i as usize;
+        match t {
+            replay::Topic::Sensors => m.sensors.entries[i].publish_time_ns,
+            replay::Topic::Truth => m.truth.entries[i].publish_time_ns,
+            replay::Topic::Estimate => m.estimate.entries[i].publish_time_ns,
+            replay::Topic::WrenchAbs => m.wrench_abs.entries[i].publish_time_ns,
+            replay::Topic::WrenchRel => m.wrench_rel.entries[i].publish_time_ns,
+            replay::Topic::Supervision => m.supervision.entries[i].publish_time_ns,
+            replay::Topic::Coils => m.coils.entries[i].publish_time_ns,
+            replay::Topic::Heartbeat => m.heartbeat.entries[i].publish_time_ns,
+            replay::Topic::Health => m.health.entries[i].publish_time_ns,
+        }
+    };
+    if let Some((a, b)) = stamps {
+        end.wall_s = publish(b).saturating_sub(publish(a)) as f64 * 1e-9;
+    }
+    fn gaps<T>(s: &replay::reader::Series<T>) -> u64 {
+        s.entries
+            .windows(2)
+            .map(|w| u64::from(w[1].seq.wrapping_sub(w[0].seq).saturating_sub(1)))
+            .sum()
+    }
+    let m = &rec.messages;
+    for (t, n) in [
+        (replay::Topic::Sensors, gaps(&m.sensors)),
+        (replay::Topic::Truth, gaps(&m.truth)),
+        (replay::Topic::Estimate, gaps(&m.estimate)),
+        (replay::Topic::WrenchAbs, gaps(&m.wrench_abs)),
+        (replay::Topic::WrenchRel, gaps(&m.wrench_rel)),
+        (replay::Topic::Supervision, gaps(&m.supervision)),
+        (replay::Topic::Coils, gaps(&m.coils)),
+    ] {
+        end.dropped.insert(t.name().to_string(), n);
+        end.recorded
+            .insert(t.name().to_string(), rec.messages.count(t) as u64);
+    }
+    end.ticks_observed = rec.messages.coils.len() as u64;
+    end
+}
+
+/// The summary and analysis of a recorded run, as the live run made them.
+pub fn report(rec: &Recording) -> RunResult {
+    let run = &rec.run;
+    let mut analysis = Analysis::new(run.rate_hz, run.ticks, run.analysis_window_s);
+    for r in whole_ticks(rec) {
+        analysis.observe(&r);
+    }
+    let end = rec.end.clone().unwrap_or_else(|| end_of_cut_run(rec));
+    RunResult {
+        summary: summary_of(run, &analysis, &end),
+        analysis,
+    }
+}

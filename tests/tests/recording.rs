@@ -1,0 +1,440 @@
+//! Recording a run of processes and replaying it: every node identical on
+//! every tick, a changed gain found at the first tick it matters, the
+//! report's summary equal to the live run's, the official Python reader
+//! decoding every message to the same bits, and a run killed with SIGKILL
+//! leaving a file readable up to its last flush.
+
+use std::collections::BTreeMap;
+use std::os::unix::process::CommandExt;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use maglev::sim::{RunOptions, Transport};
+use maglev_tests::{load, maglev_exe, processes_mentioning};
+use msgs::Digest;
+use replay::Topic;
+
+/// A scratch directory, removed when the test ends (pass or fail).
+struct Scratch(PathBuf);
+
+impl Scratch {
+    fn new(tag: &str) -> Scratch {
+        let d = std::env::temp_dir().join(format!("maglev-rec-{}-{tag}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        Scratch(d)
+    }
+    fn file(&self, name: &str) -> PathBuf {
+        self.0.join(name)
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+fn maglev(args: &[&str]) -> Output {
+    Command::new(maglev_exe())
+        .args(args)
+        .output()
+        .expect("maglev runs")
+}
+
+fn text(b: &[u8]) -> String {
+    String::from_utf8_lossy(b).into_owned()
+}
+
+fn json(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+/// The first tick where the absolute loop's output differs between the
+/// whole loop run live with and without `set`, and the field: found without
+/// the replay, so the replay's answer is checked, not repeated.
+fn first_live_difference(set: &str) -> (u64, &'static str) {
+    let opts = RunOptions {
+        control_on: true,
+        seed: 1,
+    };
+    let mut runs = Vec::new();
+    for sets in [vec![], vec![set]] {
+        let cfg = load("table2", &sets);
+        let mut wrench = Vec::new();
+        maglev::commands::run_loaded_with(&cfg, opts, Transport::InProcess, false, |r| {
+            wrench.push(r.wrench_abs)
+        })
+        .unwrap();
+        runs.push(wrench);
+    }
+    runs[0]
+        .iter()
+        .zip(&runs[1])
+        .find_map(|(a, b)| msgs::first_difference(a, b).map(|(f, ..)| (a.tick, f)))
+        .expect("the gain changes the absolute loop's output")
+}
+
+#[test]
+fn a_recorded_run_of_processes_replays_bit_for_bit_and_reports_its_summary() {
+    let d = Scratch::new("table2");
+    let file = d.file("table2.mcap");
+    let f = file.to_str().unwrap();
+    let live = d.file("live.json");
+    let out = maglev(&[
+        "run",
+        "--scenario",
+        "table2",
+        "--transport",
+        "processes",
+        "--record",
+        f,
+        "--summary",
+        live.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    assert!(
+        text(&out.stdout).contains("recorded: "),
+        "{}",
+        text(&out.stdout)
+    );
+
+    // Every node, every tick.
+    let out = maglev(&["replay", f, "--all", "--quiet"]);
+    let stdout = text(&out.stdout);
+    assert!(out.status.success(), "{stdout}\n{}", text(&out.stderr));
+    for node in replay::rerun::NodeKind::ALL {
+        assert!(
+            stdout.contains(&format!("{}: identical: 100000 ticks", node.name())),
+            "{stdout}"
+        );
+    }
+
+    // The report's summary is the live run's, field for field.
+    let rep = d.file("report.json");
+    let out = maglev(&["report", f, "--summary", rep.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    assert_eq!(json(&rep), json(&live));
+
+    // One gain changed: the absolute loop differs from the first tick where
+    // it does live, on the same field; every other node stays identical.
+    let set = "control.abs.k1=301";
+    let (tick, field) = first_live_difference(set);
+    let out = maglev(&["replay", f, "--all", "--set", set, "--quiet"]);
+    let stdout = text(&out.stdout);
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "{stdout}\n{}",
+        text(&out.stderr)
+    );
+    let line = stdout
+        .lines()
+        .find(|l| l.starts_with("controller-abs:"))
+        .unwrap_or_else(|| panic!("{stdout}"));
+    assert!(
+        line.contains(&format!(
+            "MISMATCH at tick {tick}, topic wrench/abs, field {field}["
+        )),
+        "live runs first differ at tick {tick} in {field}; the replay says: {line}"
+    );
+    for node in replay::rerun::NodeKind::ALL {
+        if node != replay::rerun::NodeKind::ControllerAbs {
+            assert!(
+                stdout.contains(&format!("{}: identical: 100000 ticks", node.name())),
+                "{stdout}"
+            );
+        }
+    }
+    assert!(text(&out.stderr).contains("1 of 6 nodes differ"));
+}
+
+fn repo_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
+}
+
+/// The official Python reader's per-channel counts and digests of a file
+/// (`tests/python/read_recording.py` in the venv of `tests/python/setup.sh`).
+fn python_digests(file: &Path) -> serde_json::Value {
+    let root = repo_root();
+    let setup = Command::new("bash")
+        .arg(root.join("tests/python/setup.sh"))
+        .arg(root.join("target/python-venv"))
+        .output()
+        .expect("bash runs tests/python/setup.sh");
+    assert!(
+        setup.status.success(),
+        "tests/python/setup.sh failed (the official Python MCAP reader is needed; \
+         .ci/run installs Python): {}",
+        text(&setup.stderr)
+    );
+    let stdout = text(&setup.stdout);
+    let python = stdout.lines().last().unwrap().trim().to_string();
+    let out = Command::new(&python)
+        .arg(root.join("tests/python/read_recording.py"))
+        .arg(file)
+        .output()
+        .expect("python runs");
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+#[test]
+fn the_official_python_reader_decodes_a_recording_of_processes_to_the_same_bits() {
+    let d = Scratch::new("python");
+    let file = d.file("short.mcap");
+    let out = maglev(&[
+        "run",
+        "--transport",
+        "processes",
+        "--set",
+        "duration_s=2",
+        "--set",
+        "analysis_window_s=[1.0, 2.0]",
+        "--record",
+        file.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let rec = replay::read(&file).unwrap();
+    let m = &rec.messages;
+    let mut ours: BTreeMap<String, (usize, Digest)> = BTreeMap::new();
+    fn digest<T: msgs::Fields + Copy>(s: &replay::reader::Series<T>) -> Digest {
+        let mut d = Digest::default();
+        s.messages().for_each(|x| d.add(x));
+        d
+    }
+    let all = [
+        (Topic::Sensors, digest(&m.sensors)),
+        (Topic::Truth, digest(&m.truth)),
+        (Topic::Estimate, digest(&m.estimate)),
+        (Topic::WrenchAbs, digest(&m.wrench_abs)),
+        (Topic::WrenchRel, digest(&m.wrench_rel)),
+        (Topic::Supervision, digest(&m.supervision)),
+        (Topic::Coils, digest(&m.coils)),
+        (Topic::Heartbeat, digest(&m.heartbeat)),
+        (Topic::Health, digest(&m.health)),
+    ];
+    for (t, dg) in all {
+        ours.insert(t.channel(), (m.count(t), dg));
+    }
+    assert_eq!(m.coils.len(), 10_000);
+    assert!(m.heartbeat.len() >= 6, "heartbeats are recorded too");
+    let py = python_digests(&file);
+    assert_eq!(py["truncated"], false);
+    assert_eq!(py["messages"].as_u64(), Some(rec.message_count() as u64));
+    for (channel, (count, dg)) in ours {
+        let c = &py["channels"][&channel];
+        if count == 0 {
+            continue;
+        }
+        assert_eq!(c["count"].as_u64(), Some(count as u64), "{channel}");
+        assert_eq!(
+            c["digest"].as_str(),
+            Some(format!("0x{:016x}", dg.0).as_str()),
+            "{channel}"
+        );
+    }
+}
+
+/// The run's id, from the run directory the launcher made under `tmp`.
+fn run_id_under(tmp: &Path) -> Option<runtime::ipc::RunId> {
+    std::fs::read_dir(tmp).ok()?.flatten().find_map(|e| {
+        let name = e.file_name().to_string_lossy().into_owned();
+        name.strip_prefix("maglev-run-")
+            .and_then(|id| runtime::ipc::RunId::new(id).ok())
+    })
+}
+
+#[test]
+fn a_run_killed_with_sigkill_leaves_a_recording_readable_up_to_the_last_flush() {
+    let d = Scratch::new("killed");
+    let file = d.file("killed.mcap");
+    let tmp = d.file("tmp");
+    std::fs::create_dir_all(&tmp).unwrap();
+    let mut child = Command::new(maglev_exe())
+        .args([
+            "run",
+            "--scenario",
+            "step",
+            "--transport",
+            "processes",
+            "--record",
+            file.to_str().unwrap(),
+            "--quiet",
+        ])
+        .env("TMPDIR", &tmp)
+        .process_group(0)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    // Let it record for a while: a few flush periods at least.
+    let start = Instant::now();
+    while std::fs::metadata(&file).map(|m| m.len()).unwrap_or(0) < 8_000_000 {
+        assert!(start.elapsed() < Duration::from_secs(60), "not recording");
+        assert!(child.try_wait().unwrap().is_none(), "the run ended early");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(500));
+    let killed_at_ns = runtime::ipc::mono_ns();
+    child.kill().unwrap();
+    child.wait().unwrap();
+
+    // The file reads up to the cut; the report says so and still reports.
+    let summary = d.file("killed.json");
+    let out = maglev(&[
+        "report",
+        file.to_str().unwrap(),
+        "--summary",
+        summary.to_str().unwrap(),
+    ]);
+    let stderr = text(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert_eq!(stderr.lines().count(), 1, "one line: {stderr}");
+    assert!(stderr.contains("truncated"), "{stderr}");
+    let s = json(&summary);
+    assert_eq!(s["scenario"], "step");
+    assert_eq!(s["transport"], "processes");
+
+    // What was lost: at most the last flush period (100 ms), plus the time
+    // the launcher's subscribers lag behind the publishers.
+    let rec = replay::read(&file).unwrap();
+    assert!(rec.truncated.is_some());
+    let last_ns = rec
+        .messages
+        .coils
+        .entries
+        .last()
+        .expect("coils recorded")
+        .publish_time_ns;
+    let lost_ms = killed_at_ns.saturating_sub(last_ns) as f64 * 1e-6;
+    println!(
+        "killed after {} ticks recorded; the last recorded message was sent {lost_ms:.1} ms \
+         before the kill",
+        rec.messages.coils.len()
+    );
+    assert!(lost_ms < 250.0, "lost {lost_ms:.1} ms of messages");
+
+    // The readable part replays, and the truncation is the exit code's reason.
+    let out = maglev(&[
+        "replay",
+        file.to_str().unwrap(),
+        "--node",
+        "estimator",
+        "--quiet",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        text(&out.stdout).starts_with("estimator: identical: "),
+        "{}",
+        text(&out.stdout)
+    );
+
+    // The children end on the launcher's death (stdin closes); remove what
+    // the killed launcher could not.
+    let start = Instant::now();
+    while !processes_mentioning(&tmp.display().to_string()).is_empty() {
+        assert!(start.elapsed() < Duration::from_secs(10), "children left");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    if let Some(run) = run_id_under(&tmp) {
+        let _ = run.remove_stale_resources();
+        let _ = run.remove_domain();
+        let left = runtime::ipc::leftover_files(&run);
+        assert!(left.is_empty(), "{left:?}");
+    }
+}
+
+#[test]
+fn a_recording_published_onto_iceoryx2_reaches_a_process_under_development() {
+    let d = Scratch::new("publish");
+    let file = d.file("short.mcap");
+    let out = maglev(&[
+        "run",
+        "--set",
+        "duration_s=1",
+        "--set",
+        "analysis_window_s=[0.5, 1.0]",
+        "--record",
+        file.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let rec = replay::read(&file).unwrap();
+    let run = maglev_tests::test_run_id(41);
+    // A developer's estimator reads sensors: play those only.
+    let mut child = Command::new(maglev_exe())
+        .args([
+            "replay",
+            file.to_str().unwrap(),
+            "--publish",
+            "--speed",
+            "0",
+            "--run-id",
+            run.as_str(),
+            "--wait-subscribers",
+            "30",
+            "--skip",
+            "truth",
+            "--skip",
+            "estimate",
+            "--skip",
+            "wrench/abs",
+            "--skip",
+            "wrench/rel",
+            "--skip",
+            "supervision",
+            "--skip",
+            "coils",
+            "--quiet",
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let ipc = runtime::ipc::Ipc::new(&run, "dev", runtime::ipc::Wait::Block, stop).unwrap();
+    let mut sensors = ipc
+        .subscriber::<msgs::Sensors>(msgs::topic::SENSORS)
+        .unwrap();
+    let mut got = Vec::new();
+    let start = Instant::now();
+    while got.len() < rec.messages.sensors.len() {
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "got {}",
+            got.len()
+        );
+        if child.try_wait().unwrap().is_some() {
+            // It has sent everything it will: take what is waiting.
+            while let Some(m) = sensors.try_recv().unwrap() {
+                got.push(m);
+            }
+            break;
+        }
+        match sensors.try_recv().unwrap() {
+            Some(m) => got.push(m),
+            None => std::thread::sleep(Duration::from_micros(200)),
+        }
+    }
+    let out = child.wait_with_output().unwrap();
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    assert_eq!(got.len(), rec.messages.sensors.len());
+    assert!(
+        text(&out.stderr).contains(&format!("on run id {run}")),
+        "{}",
+        text(&out.stderr)
+    );
+    for (a, b) in rec.messages.sensors.messages().zip(&got) {
+        assert_eq!(msgs::first_difference(a, b), None, "tick {}", a.tick);
+    }
+    drop(sensors);
+    drop(ipc);
+    let _ = run.remove_domain();
+}
