@@ -109,6 +109,10 @@ pub struct RecordingFigures {
     /// Lockstep throughput of processes, recording (ticks/s), beside the
     /// unrecorded figure in `throughput_ticks_per_s.processes`.
     pub lockstep_recorded_ticks_per_s: f64,
+    /// One thread, recording: there the recorder is the bottleneck, so this
+    /// is about what the recorder can take (ticks/s, and MB/s of file).
+    pub in_process_recorded_ticks_per_s: f64,
+    pub in_process_recorded_mb_per_s: f64,
 }
 
 /// Everything `maglev bench latency` measured.
@@ -391,6 +395,20 @@ fn recording_cost(
     let run =
         crate::processes::run_processes_recorded(cfg, opts, &popts, Some(&mut recorder), |_| {})?;
     recorder.finish(Default::default())?;
+
+    progress("one thread, recorded…");
+    let mut recorder = RunRecorder::create(
+        &scratch.0,
+        cfg,
+        opts,
+        crate::sim::Transport::InProcess,
+        Default::default(),
+    )?;
+    let start = Instant::now();
+    ClosedLoop::new(cfg, opts)?.run(|r| recorder.record_tick(r))?;
+    let in_process_s = start.elapsed().as_secs_f64();
+    let in_process_file = recorder.finish(Default::default())?.file_bytes;
+
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
     Ok(RecordingFigures {
         p99_cost: (mean(&p99_with) - mean(&p99_without)) / mean(&p99_without),
@@ -404,6 +422,8 @@ fn recording_cost(
         deadline_misses_without: misses_without,
         deadline_misses_with: misses_with,
         lockstep_recorded_ticks_per_s: ticks_per_s(run.ticks, run.wall_s),
+        in_process_recorded_ticks_per_s: ticks_per_s(run.ticks, in_process_s),
+        in_process_recorded_mb_per_s: in_process_file as f64 / 1e6 / in_process_s.max(1e-9),
     })
 }
 
@@ -482,6 +502,10 @@ impl LatencyBench {
             c.mb_per_s,
             c.lockstep_recorded_ticks_per_s,
             t.processes
+        );
+        s += &format!(
+            "  one thread recorded {:.0} ticks/s ({:.0} MB/s of file; unrecorded {:.0} ticks/s)\n",
+            c.in_process_recorded_ticks_per_s, c.in_process_recorded_mb_per_s, t.in_process
         );
         s
     }

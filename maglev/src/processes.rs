@@ -29,7 +29,7 @@ use runtime::process::{ChildArgs, Clock};
 use crate::config::Loaded;
 use crate::record::RunRecorder;
 use crate::sim::{NodeSpecs, RunOptions, TickRecord};
-use replay::codec::Recordable;
+use replay::background::IntoAny;
 use replay::Topic;
 
 /// How the processes transport runs.
@@ -276,7 +276,7 @@ pub fn run_processes(
 /// publisher's stamp.
 fn record_tap<T>(r: &mut RunRecorder, input: &mut In<T>, topic: Topic)
 where
-    T: runtime::ipc::Message + Recordable + msgs::Stamped,
+    T: runtime::ipc::Message + IntoAny + msgs::Stamped,
 {
     input.drain_tap(|m, stamp| {
         let t = r.log_time_ns(m.tick());
@@ -371,13 +371,14 @@ pub fn run_processes_recorded(
     let stop = Arc::new(AtomicBool::new(false));
     let observer_ipc = Ipc::new(&run, "launcher", Wait::Block, stop)?;
     let mut obs = Observer {
-        sensors: observer_ipc.subscriber(topic::SENSORS)?,
-        truth: observer_ipc.subscriber(topic::TRUTH)?,
-        estimate: observer_ipc.subscriber(topic::ESTIMATE)?,
-        abs: observer_ipc.subscriber(topic::WRENCH_ABS)?,
-        rel: observer_ipc.subscriber(topic::WRENCH_REL)?,
-        supervision: observer_ipc.subscriber(topic::SUPERVISION)?,
-        coils: observer_ipc.subscriber(topic::COILS)?,
+        sensors: observer_ipc.subscriber_with_buffer(topic::SENSORS, ipc::OBSERVER_BUFFER)?,
+        truth: observer_ipc.subscriber_with_buffer(topic::TRUTH, ipc::OBSERVER_BUFFER)?,
+        estimate: observer_ipc.subscriber_with_buffer(topic::ESTIMATE, ipc::OBSERVER_BUFFER)?,
+        abs: observer_ipc.subscriber_with_buffer(topic::WRENCH_ABS, ipc::OBSERVER_BUFFER)?,
+        rel: observer_ipc.subscriber_with_buffer(topic::WRENCH_REL, ipc::OBSERVER_BUFFER)?,
+        supervision: observer_ipc
+            .subscriber_with_buffer(topic::SUPERVISION, ipc::OBSERVER_BUFFER)?,
+        coils: observer_ipc.subscriber_with_buffer(topic::COILS, ipc::OBSERVER_BUFFER)?,
         health: observer_ipc.lossy_subscriber(topic::HEALTH)?,
         heartbeats: observer_ipc.lossy_subscriber(topic::HEARTBEAT)?,
     };

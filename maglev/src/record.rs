@@ -10,7 +10,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use replay::codec::Recordable;
+use replay::background::{BackgroundRecorder, IntoAny};
 use replay::info::{self, RunEnd, RunInfo};
 use replay::recorder::{Attachment, Recorder, RecorderOptions, RecordingStats};
 use replay::Topic;
@@ -63,13 +63,13 @@ pub fn default_path(scenario: &str) -> PathBuf {
         .unwrap_or(first)
 }
 
-/// A run's recorder.
+/// A run's recorder, writing on its own thread (`replay::background`).
 pub struct RunRecorder {
-    rec: Recorder,
+    rec: BackgroundRecorder,
     ns_per_tick: f64,
-    /// The first error writing the file: the run goes on, unrecorded, and
-    /// fails at the end.
-    failed: Option<anyhow::Error>,
+    /// The writer failed: the run goes on, unrecorded, and fails at the end
+    /// with the writer's error.
+    failed: bool,
 }
 
 impl RunRecorder {
@@ -112,9 +112,9 @@ impl RunRecorder {
             recorder,
         )?;
         Ok(RunRecorder {
-            rec,
+            rec: BackgroundRecorder::spawn(rec, recorder.flush_period),
             ns_per_tick: 1e9 / cfg.config.control.rate_hz,
-            failed: None,
+            failed: false,
         })
     }
 
@@ -130,7 +130,7 @@ impl RunRecorder {
 
     /// Record one message (see `replay::Recorder::record`).
     #[inline]
-    pub fn record<T: Recordable>(
+    pub fn record<T: IntoAny>(
         &mut self,
         topic: Topic,
         source: usize,
@@ -139,14 +139,10 @@ impl RunRecorder {
         publish_time_ns: u64,
         msg: &T,
     ) {
-        if self.failed.is_some() {
-            return;
-        }
-        if let Err(e) = self
-            .rec
-            .record(topic, source, seq, log_time_ns, publish_time_ns, msg)
-        {
-            self.failed = Some(e.into());
+        if !self.failed {
+            self.failed = !self
+                .rec
+                .record(topic, source, seq, log_time_ns, publish_time_ns, msg);
         }
     }
 
@@ -165,15 +161,8 @@ impl RunRecorder {
         self.record(Topic::Coils, 0, seq, t, now, &r.coils);
     }
 
-    pub fn dropped(&self, topic: Topic) -> u64 {
-        self.rec.dropped(topic)
-    }
-
     /// Write the end record and close the file.
     pub fn finish(self, end: RunEnd) -> anyhow::Result<RecordingStats> {
-        if let Some(e) = self.failed {
-            return Err(e.context(format!("recording {}", self.rec.path().display())));
-        }
         Ok(self.rec.finish(end)?)
     }
 }

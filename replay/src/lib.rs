@@ -16,6 +16,7 @@
 //! recorded message without counting it, or build a node differently from
 //! the live run (nodes come built from their specs by the caller).
 
+pub mod background;
 pub mod codec;
 pub mod info;
 pub mod publish;

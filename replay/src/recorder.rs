@@ -27,7 +27,8 @@ pub const MAX_SOURCES: usize = msgs::PROCESSES.len();
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Compression {
     None,
-    /// Fast, about 1.3× on this data (measured in docs/replay.md).
+    /// 1.22× on a table2 recording for 0.28 µs more per message; Zstandard
+    /// 1.32× for 1.9 µs more (docs/replay.md, `examples/compression.rs`).
     #[default]
     Lz4,
     Zstd,
@@ -65,6 +66,8 @@ pub enum RecordError {
         path: PathBuf,
         source: mcap::McapError,
     },
+    #[error("recording {path}: the recorder thread could not be started or died")]
+    Thread { path: PathBuf },
 }
 
 /// A file attached to the recording.
@@ -198,6 +201,10 @@ impl Recorder {
 
     pub fn path(&self) -> &Path {
         &self.path
+    }
+
+    pub fn options(&self) -> RecorderOptions {
+        self.opts
     }
 
     /// Record one message. `source` tells the publishers of one topic apart

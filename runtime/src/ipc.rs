@@ -32,6 +32,10 @@ pub use iceoryx2::prelude::ZeroCopySend as Message;
 /// the observer may lag behind the loop by more, and a full buffer makes the
 /// publisher wait rather than drop.
 pub const SUBSCRIBER_BUFFER: usize = 64;
+/// Messages the launcher's subscribers (the observer and recorder) hold:
+/// deeper than a node's, so a recorder that stalls for a flush or a VM hiccup
+/// (up to 65 ms measured) at 5 kHz loses nothing in real time (200 ms).
+pub const OBSERVER_BUFFER: usize = 1024;
 /// Readers per topic: the nodes, the observer (or recorder), and spares for a
 /// process under development attached to a run.
 pub const MAX_SUBSCRIBERS: usize = 8;
@@ -525,7 +529,7 @@ impl Ipc {
             .publish_subscribe::<T>()
             .user_header::<Stamp>()
             .enable_safe_overflow(lossy)
-            .subscriber_max_buffer_size(SUBSCRIBER_BUFFER)
+            .subscriber_max_buffer_size(OBSERVER_BUFFER)
             .subscriber_max_borrowed_samples(2)
             .history_size(0)
             .max_subscribers(MAX_SUBSCRIBERS)
@@ -598,10 +602,19 @@ impl Ipc {
         &self,
         topic: &'static str,
     ) -> Result<In<T>, IpcError> {
+        self.subscriber_with_buffer(topic, SUBSCRIBER_BUFFER)
+    }
+
+    /// A subscriber holding up to `buffer` messages (at most [`OBSERVER_BUFFER`]).
+    pub fn subscriber_with_buffer<T: ZeroCopySend + Copy + std::fmt::Debug + 'static>(
+        &self,
+        topic: &'static str,
+        buffer: usize,
+    ) -> Result<In<T>, IpcError> {
         let service = self.pubsub::<T>(topic, false)?;
         let subscriber = service
             .subscriber_builder()
-            .buffer_size(SUBSCRIBER_BUFFER)
+            .buffer_size(buffer.min(OBSERVER_BUFFER))
             .create()
             .map_err(ice(format!("subscriber on {topic}")))?;
         let listener = match self.wait {
