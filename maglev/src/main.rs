@@ -462,7 +462,7 @@ fn run(cli: Cli) -> Result<Result<(), anyhow::Error>, Usage> {
             wait_subscribers,
             quiet,
         } => {
-            let rec = replay::read(&file).map_err(usage)?;
+            let rec = read_recording(&file, quiet)?;
             if publish {
                 return publish_recording(&rec, speed, &skip, run_id, wait_subscribers, quiet);
             }
@@ -509,7 +509,7 @@ fn run(cli: Cli) -> Result<Result<(), anyhow::Error>, Usage> {
             plots,
         } => {
             check_writable(&summary)?;
-            let rec = replay::read(&file).map_err(usage)?;
+            let rec = read_recording(&file, false)?;
             for t in [replay::Topic::Truth, replay::Topic::Coils] {
                 if rec.messages.count(t) == 0 {
                     return Err(Usage(format!(
@@ -688,6 +688,27 @@ fn run(cli: Cli) -> Result<Result<(), anyhow::Error>, Usage> {
             Ok(Ok(()))
         }
     }
+}
+
+/// Read a recording, with a progress bar in bytes (drawn only on a terminal).
+fn read_recording(file: &std::path::Path, quiet: bool) -> Result<replay::Recording, Usage> {
+    let bar = if quiet {
+        indicatif::ProgressBar::hidden()
+    } else {
+        indicatif::ProgressBar::new(0)
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("reading {msg} [{bar:40}] {bytes}/{total_bytes}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    bar.set_message(file.display().to_string());
+    let rec = replay::read_with_progress(file, &mut |done, total| {
+        bar.set_length(total);
+        bar.set_position(done);
+    });
+    bar.finish_and_clear();
+    rec.map_err(usage)
 }
 
 fn replay_bar(ticks: u64, quiet: bool) -> indicatif::ProgressBar {

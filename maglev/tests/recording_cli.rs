@@ -243,3 +243,64 @@ fn a_cut_recording_is_replayed_and_reported_as_far_as_it_goes() {
     assert_eq!(s["scenario"], "table2");
     assert!(text(&out.stdout).contains("no end record"));
 }
+
+#[test]
+fn report_draws_the_run_plots_from_a_recording() {
+    let d = tmp("plots");
+    let out = maglev_in(
+        &d.0,
+        &[&["run", "--quiet", "--record", "r.mcap"][..], &SHORT].concat(),
+    );
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let out = maglev_in(&d.0, &["report", "r.mcap", "--plots", "plots"]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    for f in [
+        "displacement",
+        "velocity",
+        "acceleration",
+        "relative",
+        "spectrum",
+    ] {
+        let p = d.0.join("plots").join(format!("table2-{f}.png"));
+        let size = std::fs::metadata(&p).map(|m| m.len()).unwrap_or(0);
+        assert!(size > 10_000, "{}: {size} bytes", p.display());
+    }
+}
+
+#[test]
+fn bad_playback_options_are_one_line_errors() {
+    let d = tmp("publish");
+    let out = maglev_in(
+        &d.0,
+        &[&["run", "--quiet", "--record", "r.mcap"][..], &SHORT].concat(),
+    );
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let base = ["replay", "r.mcap", "--publish", "--quiet"];
+    assert_usage_error(
+        &maglev_in(&d.0, &[&base[..], &["--skip", "gossip"]].concat()),
+        "--skip gossip: no such topic",
+    );
+    assert_usage_error(
+        &maglev_in(&d.0, &[&base[..], &["--speed=-1"]].concat()),
+        "--speed",
+    );
+    assert_usage_error(
+        &maglev_in(&d.0, &[&base[..], &["--run-id", "Not/Valid"]].concat()),
+        "Not/Valid",
+    );
+    assert_usage_error(
+        &maglev_in(&d.0, &[&base[..], &["--wait-subscribers", "0"]].concat()),
+        "--wait-subscribers",
+    );
+    // Nobody listening within the wait: a failure of the run (exit 1), named.
+    let out = maglev_in(
+        &d.0,
+        &[&base[..], &["--wait-subscribers", "0.2", "--speed", "0"]].concat(),
+    );
+    assert_eq!(out.status.code(), Some(1), "{}", text(&out.stderr));
+    assert!(
+        text(&out.stderr).contains("no subscriber"),
+        "{}",
+        text(&out.stderr)
+    );
+}

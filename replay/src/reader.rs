@@ -322,6 +322,15 @@ impl Builder {
 
 /// Read a whole recording.
 pub fn read(path: &Path) -> Result<Recording, ReadError> {
+    read_with_progress(path, &mut |_, _| {})
+}
+
+/// Read a whole recording, telling `progress` (bytes read, file bytes) as
+/// it goes: a minute's recording at 5 kHz is half a gigabyte.
+pub fn read_with_progress(
+    path: &Path,
+    progress: &mut dyn FnMut(u64, u64),
+) -> Result<Recording, ReadError> {
     let mut file = std::fs::File::open(path).map_err(|source| ReadError::Open {
         path: path.to_path_buf(),
         source,
@@ -363,6 +372,7 @@ pub fn read(path: &Path) -> Result<Recording, ReadError> {
                 };
                 bytes_read += got as u64;
                 reader.notify_read(got);
+                progress(bytes_read, file_bytes);
             }
             Some(Ok(LinearReadEvent::Record { data, opcode })) => {
                 let rec = match mcap::parse_record(opcode, data) {
