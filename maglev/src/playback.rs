@@ -80,7 +80,12 @@ pub fn replay_nodes(
     for &kind in nodes {
         let mut p = |k: u64| progress(kind, k);
         let v = match kind {
-            NodeKind::Plant => rerun::plant(rec, &mut specs.plant.build().map_err(e)?, &mut p),
+            NodeKind::Plant => rerun::plant(
+                rec,
+                &mut specs.plant.build().map_err(e)?,
+                specs.plant.initial_current_a,
+                &mut p,
+            ),
             NodeKind::Estimator => {
                 rerun::estimator(rec, &mut specs.estimator.build().map_err(e)?, &mut p)
             }
@@ -142,6 +147,7 @@ fn end_of_cut_run(rec: &Recording) -> RunEnd {
             replay::Topic::Coils => m.coils.entries[i].publish_time_ns,
             replay::Topic::Heartbeat => m.heartbeat.entries[i].publish_time_ns,
             replay::Topic::Health => m.health.entries[i].publish_time_ns,
+            replay::Topic::Trace => m.trace.entries[i].publish_time_ns,
         }
     };
     if let Some((a, b)) = stamps {

@@ -257,6 +257,8 @@ struct Observer {
     rel: In<Wrench>,
     supervision: In<Supervision>,
     coils: In<Coils>,
+    /// Real time: what each node step read (replay needs it).
+    trace: In<msgs::Trace>,
     health: ipc::LossyIn<Health>,
     heartbeats: ipc::LossyIn<Heartbeat>,
 }
@@ -293,6 +295,7 @@ impl Observer {
         self.rel.enable_tap();
         self.supervision.enable_tap();
         self.coils.enable_tap();
+        self.trace.enable_tap();
     }
 
     /// Record what every subscriber received since the last call, and the
@@ -311,6 +314,18 @@ impl Observer {
         record_tap(r, &mut self.rel, Topic::WrenchRel);
         record_tap(r, &mut self.supervision, Topic::Supervision);
         record_tap(r, &mut self.coils, Topic::Coils);
+        // Several publishers on one topic: each process's sequence apart.
+        self.trace.drain_tap(|m, stamp| {
+            let t = r.log_time_ns(m.tick);
+            r.record(
+                Topic::Trace,
+                m.process as usize,
+                stamp.seq,
+                t,
+                stamp.sent_mono_ns,
+                m,
+            );
+        });
         for (b, stamp) in beats.drain(..) {
             // A heartbeat's logical time: how far its process has got.
             let t = r.log_time_ns(b.ticks_done);
@@ -379,6 +394,7 @@ pub fn run_processes_recorded(
         supervision: observer_ipc
             .subscriber_with_buffer(topic::SUPERVISION, ipc::OBSERVER_BUFFER)?,
         coils: observer_ipc.subscriber_with_buffer(topic::COILS, ipc::OBSERVER_BUFFER)?,
+        trace: observer_ipc.subscriber_with_buffer(topic::TRACE, ipc::OBSERVER_BUFFER)?,
         health: observer_ipc.lossy_subscriber(topic::HEALTH)?,
         heartbeats: observer_ipc.lossy_subscriber(topic::HEARTBEAT)?,
     };
@@ -599,6 +615,9 @@ pub fn run_processes_recorded(
                 coils,
             }))
         })();
+        // Traces are read whether recorded or not: a full reader would make
+        // the nodes count overflows.
+        while obs.trace.try_recv()?.is_some() {}
         if let Some(r) = recorder.as_deref_mut() {
             obs.record(r, &mut beats_seen, &mut health_seen, k);
         }
@@ -637,6 +656,7 @@ pub fn run_processes_recorded(
             beats_seen.push((b, stamp));
         }
     })?;
+    while obs.trace.try_recv()?.is_some() {}
     if let Some(r) = recorder {
         // What came after the last tick observed (real time: late messages).
         obs.record(

@@ -29,6 +29,8 @@ pub mod topic {
     pub const HEARTBEAT: &str = "heartbeat";
     /// The supervisor process's watchdog report on the heartbeats.
     pub const HEALTH: &str = "health";
+    /// Real time: which inputs each node step used (for replay).
+    pub const TRACE: &str = "trace";
 }
 
 /// The processes of the process graph, in the order of [`Heartbeat::process`]
@@ -228,7 +230,33 @@ pub struct Health {
     pub deadline_misses: u64,
 }
 
-stamped!(Sensors, Truth, Estimate, Wrench, Supervision, Coils);
+/// Real time only: what one published step of a node read. In lockstep a
+/// node's inputs of tick k are the messages of tick k; in real time a node
+/// acts on its newest input and falls back on the last it had, so replay
+/// needs to be told. Ticks the node skipped are stepped on the inputs of its
+/// previous traced step (`runtime::process::Process::catch_up`) and are not
+/// traced.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct Trace {
+    /// Index in [`PROCESSES`].
+    pub process: u32,
+    /// Bit i set: input i was no message at all (none had come yet: the
+    /// type's default was used).
+    pub defaulted: u32,
+    /// The step's tick (its output's tick).
+    pub tick: u64,
+    /// The tick of each input used, in the order the node reads them
+    /// (`u64::MAX` for the plant's currents before the loop's first answer).
+    pub inputs: [u64; 4],
+    /// How many of `inputs` are used.
+    pub count: u64,
+}
+
+/// Trace input tick of the plant's currents before any coils came.
+pub const INITIAL_COILS_TICK: u64 = u64::MAX;
+
+stamped!(Sensors, Truth, Estimate, Wrench, Supervision, Coils, Trace);
 
 /// One scalar of a message, as stored.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -286,6 +314,13 @@ impl Scalars for f64 {
 impl Scalars for Mode {
     fn scalars(&self, name: &'static str, f: &mut dyn FnMut(&'static str, usize, Value)) {
         f(name, 0, Value::Mode(*self))
+    }
+}
+impl<const N: usize> Scalars for [u64; N] {
+    fn scalars(&self, name: &'static str, f: &mut dyn FnMut(&'static str, usize, Value)) {
+        for (i, v) in self.iter().enumerate() {
+            f(name, i, Value::U64(*v))
+        }
     }
 }
 impl<const N: usize> Scalars for [f64; N] {
@@ -353,6 +388,17 @@ impl ScalarsMut for Mode {
         f(name, 0, Slot::Mode(self))
     }
 }
+impl<const N: usize> ScalarsMut for [u64; N] {
+    fn scalars_mut(
+        &mut self,
+        name: &'static str,
+        f: &mut dyn FnMut(&'static str, usize, Slot<'_>),
+    ) {
+        for (i, v) in self.iter_mut().enumerate() {
+            f(name, i, Slot::U64(v))
+        }
+    }
+}
 impl<const N: usize> ScalarsMut for [f64; N] {
     fn scalars_mut(
         &mut self,
@@ -417,6 +463,7 @@ fields! {
     Coils { tick, current_cmd_a, requested, achieved, saturation_scale }
     Heartbeat { process, finished, seq, ticks_done, deadline_misses, overflows }
     Health { silent_mask, longest_silence_ms, seq, deadline_misses }
+    Trace { process, defaulted, tick, inputs, count }
 }
 
 /// A running 64-bit FNV-1a digest over messages' scalars.
@@ -492,6 +539,7 @@ mod tests {
         assert_eq!(scalar_bytes(&Coils::default()), size_of::<Coils>());
         assert_eq!(scalar_bytes(&Heartbeat::default()), size_of::<Heartbeat>());
         assert_eq!(scalar_bytes(&Health::default()), size_of::<Health>());
+        assert_eq!(scalar_bytes(&Trace::default()), size_of::<Trace>());
     }
 
     #[test]
@@ -574,6 +622,7 @@ mod zero_copy {
         Supervision,
         Coils,
         Heartbeat,
-        Health
+        Health,
+        Trace
     );
 }

@@ -44,6 +44,7 @@ fn rerecord(rec: &Recording, compression: Compression, out: &std::path::Path) ->
             Topic::Coils => put!(m.coils),
             Topic::Heartbeat => put!(m.heartbeat),
             Topic::Health => put!(m.health),
+            Topic::Trace => put!(m.trace),
         }
     }
     let stats = r.finish(RunEnd::default()).expect("finish");

@@ -7,7 +7,7 @@ use std::thread::JoinHandle;
 use std::time::Duration;
 
 use crossbeam_channel::{bounded, Receiver, RecvTimeoutError, Sender};
-use msgs::{Coils, Estimate, Health, Heartbeat, Sensors, Supervision, Truth, Wrench};
+use msgs::{Coils, Estimate, Health, Heartbeat, Sensors, Supervision, Trace, Truth, Wrench};
 
 use crate::codec::Recordable;
 use crate::info::RunEnd;
@@ -25,6 +25,7 @@ pub enum AnyMessage {
     Coils(Coils),
     Heartbeat(Heartbeat),
     Health(Health),
+    Trace(Trace),
 }
 
 /// Wraps a message of a recordable type.
@@ -48,7 +49,8 @@ into_any!(
     Supervision,
     Coils,
     Heartbeat,
-    Health
+    Health,
+    Trace
 );
 
 #[derive(Debug, Clone, Copy)]
@@ -91,6 +93,7 @@ fn write(rec: &mut Recorder, it: &Item) -> Result<(), RecordError> {
         AnyMessage::Coils(m) => rec.record(t, s, q, l, p, m),
         AnyMessage::Heartbeat(m) => rec.record(t, s, q, l, p, m),
         AnyMessage::Health(m) => rec.record(t, s, q, l, p, m),
+        AnyMessage::Trace(m) => rec.record(t, s, q, l, p, m),
     }
 }
 

@@ -11,8 +11,8 @@
 //! (Python: `mcap` with `mcap-ros2-support`).
 
 use msgs::{
-    Coils, Estimate, Fields, FieldsMut, Health, Heartbeat, Mode, Sensors, Slot, Supervision, Truth,
-    Value, Wrench,
+    Coils, Estimate, Fields, FieldsMut, Health, Heartbeat, Mode, Sensors, Slot, Supervision, Trace,
+    Truth, Value, Wrench,
 };
 
 /// The schema encoding, message encoding and package of every channel.
@@ -40,7 +40,8 @@ recordable!(
     Supervision,
     Coils,
     Heartbeat,
-    Health
+    Health,
+    Trace
 );
 
 /// The schema name of a type, as Foxglove and ROS 2 tools expect it.

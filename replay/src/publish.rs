@@ -198,7 +198,9 @@ fn plan(rec: &Recording, skip: &[Topic]) -> Result<Vec<Step>, PublishError> {
     let m = &rec.messages;
     let mut steps = Vec::with_capacity(rec.order.len());
     for (position, &(topic, index)) in rec.order.iter().enumerate() {
-        if skip.contains(&topic) {
+        // Traces describe the recorded nodes' steps, for replay: nothing a
+        // process under development reads.
+        if skip.contains(&topic) || topic == Topic::Trace {
             continue;
         }
         let Some(log_time_ns) = log_time(m, topic, index as usize) else {
@@ -233,6 +235,7 @@ fn log_time(m: &Messages, topic: Topic, i: usize) -> Option<u64> {
         Topic::Coils => entry_time(&m.coils, i),
         Topic::Heartbeat => entry_time(&m.heartbeat, i),
         Topic::Health => entry_time(&m.health, i),
+        Topic::Trace => entry_time(&m.trace, i),
     }
 }
 
@@ -265,6 +268,7 @@ impl Ports {
                 Topic::Coils => p.coils = Some(ipc.publisher(name)?),
                 Topic::Heartbeat => p.heartbeat = Some(ipc.lossy_publisher(name)?),
                 Topic::Health => p.health = Some(ipc.lossy_publisher(name)?),
+                Topic::Trace => {}
             }
         }
         Ok(p)
@@ -281,6 +285,7 @@ impl Ports {
             Topic::Coils => send(&mut self.coils, &m.coils, i),
             Topic::Heartbeat => send_lossy(&mut self.heartbeat, &m.heartbeat, i),
             Topic::Health => send_lossy(&mut self.health, &m.health, i),
+            Topic::Trace => Ok(()),
         }
     }
 
@@ -496,6 +501,7 @@ fn wait_for_subscribers(
             Topic::Coils => counter::<Coils>(&node, run, t),
             Topic::Heartbeat => counter::<Heartbeat>(&node, run, t),
             Topic::Health => counter::<Health>(&node, run, t),
+            Topic::Trace => counter::<msgs::Trace>(&node, run, t),
         }
         .map_err(ipc_err)?;
         counts.push((t, count));

@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 
 use mcap::records::Record;
 use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader};
-use msgs::{Coils, Estimate, Health, Heartbeat, Sensors, Supervision, Truth, Wrench};
+use msgs::{Coils, Estimate, Health, Heartbeat, Sensors, Supervision, Trace, Truth, Wrench};
 
 use crate::codec::{self, Recordable};
 use crate::info::{self, RunEnd, RunInfo};
@@ -120,6 +120,8 @@ pub struct Messages {
     pub coils: Series<Coils>,
     pub heartbeat: Series<Heartbeat>,
     pub health: Series<Health>,
+    /// Real time: every node step's inputs, all processes in one series.
+    pub trace: Series<Trace>,
 }
 
 impl Messages {
@@ -134,6 +136,7 @@ impl Messages {
             Topic::Coils => self.coils.len(),
             Topic::Heartbeat => self.heartbeat.len(),
             Topic::Health => self.health.len(),
+            Topic::Trace => self.trace.len(),
         }
     }
 }
@@ -284,6 +287,7 @@ impl Builder {
                     Topic::Coils => push(&mut m.coils, &header, &data),
                     Topic::Heartbeat => push(&mut m.heartbeat, &header, &data),
                     Topic::Health => push(&mut m.health, &header, &data),
+                    Topic::Trace => push(&mut m.trace, &header, &data),
                 };
                 match at {
                     Ok(i) => self.order.push((topic, i)),

@@ -330,6 +330,7 @@ pub fn schema_of(topic: Topic) -> (String, String) {
         Topic::Coils => named::<Coils>(),
         Topic::Heartbeat => named::<Heartbeat>(),
         Topic::Health => named::<Health>(),
+        Topic::Trace => named::<Trace>(),
     }
 }
 

@@ -7,6 +7,12 @@
 //! supervision[k]; allocator estimate[k], wrench/abs[k], wrench/rel[k],
 //! supervision[k]; the plant coils[k], answering sensors[k+1] and
 //! truth[k+1] (and sensors[0], truth[0] before any tick).
+//!
+//! Real time: a node acts on its newest input and falls back on the last it
+//! had, so each process traces what every published step read (`/trace`,
+//! `msgs::Trace`); replay feeds exactly those messages, and steps the ticks a
+//! node skipped on the inputs of its previous step, as the process did
+//! (`runtime::process::Process::catch_up`).
 
 use msgs::{Fields, Value};
 use runtime::{Node, Tick};
@@ -92,19 +98,21 @@ pub enum ReplayError {
         role: &'static str,
     },
     #[error(
-        "{path} was recorded with the real-time clock, where nodes act on their newest inputs \
-         and the recording does not say which tick each node read: only lockstep recordings \
-         replay bit for bit"
+        "{path} was recorded with the real-time clock and has no step traces of the {node} \
+         (channel /trace): without them nobody knows which tick it read"
     )]
-    RealTime { path: String },
+    RealTime { path: String, node: &'static str },
 }
 
 /// Check that the recording has every channel the node reads and writes,
 /// with at least one message each, and was recorded in lockstep.
 pub fn check(rec: &Recording, node: NodeKind) -> Result<(), ReplayError> {
     let path = rec.path.display().to_string();
-    if rec.run.clock == "realtime" {
-        return Err(ReplayError::RealTime { path });
+    if rec.run.clock == "realtime" && traces_of(rec, node).next().is_none() {
+        return Err(ReplayError::RealTime {
+            path,
+            node: node.name(),
+        });
     }
     let roles = node
         .inputs()
@@ -169,6 +177,9 @@ pub struct Verdict {
     /// Ticks where some output differed.
     pub mismatched_ticks: u64,
     pub first_mismatch: Option<Mismatch>,
+    /// Why the replay stopped before the recording's end, if it did for
+    /// another reason than the recording ending.
+    pub stopped: Option<String>,
 }
 
 impl Verdict {
@@ -180,14 +191,18 @@ impl Verdict {
 impl std::fmt::Display for Verdict {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match &self.first_mismatch {
-            None => write!(f, "{}: identical: {} ticks", self.node.name(), self.ticks),
+            None => write!(f, "{}: identical: {} ticks", self.node.name(), self.ticks)?,
             Some(m) => write!(
                 f,
                 "{}: MISMATCH at {m} ({} of {} ticks differ)",
                 self.node.name(),
                 self.mismatched_ticks,
                 self.ticks
-            ),
+            )?,
+        }
+        match &self.stopped {
+            Some(why) => write!(f, " (stopped: {why})"),
+            None => Ok(()),
         }
     }
 }
@@ -216,6 +231,7 @@ struct Tally {
     ticks: u64,
     mismatched: u64,
     first: Option<Mismatch>,
+    stopped: Option<String>,
 }
 
 impl Tally {
@@ -234,6 +250,7 @@ impl Tally {
             ticks: self.ticks,
             mismatched_ticks: self.mismatched,
             first_mismatch: self.first,
+            stopped: self.stopped,
         }
     }
 }
@@ -243,6 +260,86 @@ fn tick_of(rec: &Recording, k: u64) -> Tick {
         index: k,
         dt_s: 1.0 / rec.run.rate_hz,
     }
+}
+
+/// The traced steps of one node's process, in order.
+fn traces_of(rec: &Recording, kind: NodeKind) -> impl Iterator<Item = &msgs::Trace> + '_ {
+    let process = msgs::process_index(kind.name()).map(|i| i as u32);
+    rec.messages
+        .trace
+        .messages()
+        .filter(move |t| Some(t.process) == process)
+}
+
+/// Input `i` of a traced step: the recorded message of the traced tick, or
+/// the default if the node had none; `Err` names a message not recorded.
+fn traced<T: Copy + Default + msgs::Stamped>(
+    series: &Series<T>,
+    topic: Topic,
+    tr: &msgs::Trace,
+    i: usize,
+) -> Result<T, String> {
+    if tr.defaulted & (1 << i) != 0 {
+        return Ok(T::default());
+    }
+    let k = tr.inputs[i];
+    series.at_tick(k).copied().ok_or_else(|| {
+        format!(
+            "{} of tick {k}, read at tick {}, is not recorded",
+            topic, tr.tick
+        )
+    })
+}
+
+/// Real time: replay a node's traced steps, stepping the ticks it skipped on
+/// its previous step's inputs.
+fn replay_traced<N: Node>(
+    rec: &Recording,
+    kind: NodeKind,
+    node: &mut N,
+    output: &Series<N::Output>,
+    topic: Topic,
+    input_of: impl Fn(&msgs::Trace) -> Result<N::Input, String>,
+    progress: &mut dyn FnMut(u64),
+) -> Verdict
+where
+    N::Output: Fields + msgs::Stamped,
+{
+    let mut tally = Tally {
+        node: kind,
+        ticks: 0,
+        mismatched: 0,
+        first: None,
+        stopped: None,
+    };
+    let mut held: Option<N::Input> = None;
+    let mut next = 0u64;
+    for tr in traces_of(rec, kind) {
+        if let Some(h) = &held {
+            for j in next..tr.tick {
+                node.step(tick_of(rec, j), h);
+            }
+        }
+        let input = match input_of(tr) {
+            Ok(i) => i,
+            Err(why) => {
+                tally.stopped = Some(why);
+                break;
+            }
+        };
+        let replayed = node.step(tick_of(rec, tr.tick), &input);
+        let Some(recorded) = output.at_tick(tr.tick) else {
+            tally.stopped = Some(format!("its output of tick {} is not recorded", tr.tick));
+            break;
+        };
+        tally.add([compare(tr.tick, topic, recorded, &replayed), None]);
+        if tally.ticks.is_multiple_of(PROGRESS_EVERY) {
+            progress(tr.tick);
+        }
+        held = Some(input);
+        next = tr.tick + 1;
+    }
+    tally.verdict()
 }
 
 /// Replay a one-input node: `input_of(k)` gathers its input of tick k from
@@ -264,6 +361,7 @@ where
         ticks: 0,
         mismatched: 0,
         first: None,
+        stopped: None,
     };
     for k in 0..rec.run.ticks {
         let (Some(input), Some(recorded)) = (input_of(k), output.at_tick(k)) else {
@@ -271,7 +369,7 @@ where
         };
         let replayed = node.step(tick_of(rec, k), &input);
         tally.add([compare(k, topic, recorded, &replayed), None]);
-        if k % PROGRESS_EVERY == 0 {
+        if k.is_multiple_of(PROGRESS_EVERY) {
             progress(k);
         }
     }
@@ -284,6 +382,17 @@ pub fn estimator(
     progress: &mut dyn FnMut(u64),
 ) -> Verdict {
     let m = &rec.messages;
+    if is_realtime(rec) {
+        return replay_traced(
+            rec,
+            NodeKind::Estimator,
+            node,
+            &m.estimate,
+            Topic::Estimate,
+            |tr| traced(&m.sensors, Topic::Sensors, tr, 0),
+            progress,
+        );
+    }
     replay_simple(
         rec,
         NodeKind::Estimator,
@@ -301,6 +410,17 @@ pub fn supervisor(
     progress: &mut dyn FnMut(u64),
 ) -> Verdict {
     let m = &rec.messages;
+    if is_realtime(rec) {
+        return replay_traced(
+            rec,
+            NodeKind::Supervisor,
+            node,
+            &m.supervision,
+            Topic::Supervision,
+            |tr| traced(&m.estimate, Topic::Estimate, tr, 0),
+            progress,
+        );
+    }
     replay_simple(
         rec,
         NodeKind::Supervisor,
@@ -310,6 +430,19 @@ pub fn supervisor(
         |k| m.estimate.at_tick(k).copied(),
         progress,
     )
+}
+
+fn is_realtime(rec: &Recording) -> bool {
+    rec.run.clock == "realtime"
+}
+
+/// Both loops read supervision first, then the estimate.
+fn traced_loop_input(rec: &Recording, tr: &msgs::Trace) -> Result<smc::LoopInput, String> {
+    let m = &rec.messages;
+    Ok(smc::LoopInput {
+        supervision: traced(&m.supervision, Topic::Supervision, tr, 0)?,
+        estimate: traced(&m.estimate, Topic::Estimate, tr, 1)?,
+    })
 }
 
 fn loop_input(rec: &Recording, k: u64) -> Option<smc::LoopInput> {
@@ -325,6 +458,17 @@ pub fn controller_abs(
     node: &mut controller_abs::ControllerAbs,
     progress: &mut dyn FnMut(u64),
 ) -> Verdict {
+    if is_realtime(rec) {
+        return replay_traced(
+            rec,
+            NodeKind::ControllerAbs,
+            node,
+            &rec.messages.wrench_abs,
+            Topic::WrenchAbs,
+            |tr| traced_loop_input(rec, tr),
+            progress,
+        );
+    }
     replay_simple(
         rec,
         NodeKind::ControllerAbs,
@@ -341,6 +485,17 @@ pub fn controller_rel(
     node: &mut controller_rel::ControllerRel,
     progress: &mut dyn FnMut(u64),
 ) -> Verdict {
+    if is_realtime(rec) {
+        return replay_traced(
+            rec,
+            NodeKind::ControllerRel,
+            node,
+            &rec.messages.wrench_rel,
+            Topic::WrenchRel,
+            |tr| traced_loop_input(rec, tr),
+            progress,
+        );
+    }
     replay_simple(
         rec,
         NodeKind::ControllerRel,
@@ -358,6 +513,25 @@ pub fn allocator(
     progress: &mut dyn FnMut(u64),
 ) -> Verdict {
     let m = &rec.messages;
+    if is_realtime(rec) {
+        // The allocator reads the wrenches first, then estimate, supervision.
+        return replay_traced(
+            rec,
+            NodeKind::Allocator,
+            node,
+            &m.coils,
+            Topic::Coils,
+            |tr| {
+                Ok(allocator::AllocatorInput {
+                    abs: traced(&m.wrench_abs, Topic::WrenchAbs, tr, 0)?,
+                    rel: traced(&m.wrench_rel, Topic::WrenchRel, tr, 1)?,
+                    estimate: traced(&m.estimate, Topic::Estimate, tr, 2)?,
+                    supervision: traced(&m.supervision, Topic::Supervision, tr, 3)?,
+                })
+            },
+            progress,
+        );
+    }
     replay_simple(
         rec,
         NodeKind::Allocator,
@@ -377,14 +551,25 @@ pub fn allocator(
 }
 
 /// The plant: its initial output is compared first (as "tick 0"), then
-/// coils[k] in, sensors[k+1] and truth[k+1] out.
-pub fn plant(rec: &Recording, node: &mut plant::Plant, progress: &mut dyn FnMut(u64)) -> Verdict {
+/// coils[k] in, sensors[k+1] and truth[k+1] out. In real time it steps every
+/// tick on the newest coils it had (traced), and before the loop's first
+/// answer on `initial_current_a` (A, the spec's).
+pub fn plant(
+    rec: &Recording,
+    node: &mut plant::Plant,
+    initial_current_a: [f64; 8],
+    progress: &mut dyn FnMut(u64),
+) -> Verdict {
+    if is_realtime(rec) {
+        return plant_traced(rec, node, initial_current_a, progress);
+    }
     let m = &rec.messages;
     let mut tally = Tally {
         node: NodeKind::Plant,
         ticks: 0,
         mismatched: 0,
         first: None,
+        stopped: None,
     };
     let first = node.initial_output();
     let (Some(s0), Some(t0)) = (m.sensors.at_tick(0), m.truth.at_tick(0)) else {
@@ -407,7 +592,66 @@ pub fn plant(rec: &Recording, node: &mut plant::Plant, progress: &mut dyn FnMut(
             compare(k + 1, Topic::Sensors, s, &out.sensors),
             compare(k + 1, Topic::Truth, t, &out.truth),
         ]);
-        if k % PROGRESS_EVERY == 0 {
+        if k.is_multiple_of(PROGRESS_EVERY) {
+            progress(k);
+        }
+    }
+    tally.verdict()
+}
+
+fn plant_traced(
+    rec: &Recording,
+    node: &mut plant::Plant,
+    initial_current_a: [f64; 8],
+    progress: &mut dyn FnMut(u64),
+) -> Verdict {
+    let m = &rec.messages;
+    let mut tally = Tally {
+        node: NodeKind::Plant,
+        ticks: 0,
+        mismatched: 0,
+        first: None,
+        stopped: None,
+    };
+    let first = node.initial_output();
+    let (Some(s0), Some(t0)) = (m.sensors.at_tick(0), m.truth.at_tick(0)) else {
+        return tally.verdict();
+    };
+    tally.add([
+        compare(0, Topic::Sensors, s0, &first.sensors),
+        compare(0, Topic::Truth, t0, &first.truth),
+    ]);
+    let initial = msgs::Coils {
+        tick: msgs::INITIAL_COILS_TICK,
+        current_cmd_a: initial_current_a,
+        ..Default::default()
+    };
+    for tr in traces_of(rec, NodeKind::Plant) {
+        let k = tr.tick;
+        let coils = if tr.inputs[0] == msgs::INITIAL_COILS_TICK {
+            initial
+        } else {
+            match traced(&m.coils, Topic::Coils, tr, 0) {
+                Ok(c) => c,
+                Err(why) => {
+                    tally.stopped = Some(why);
+                    break;
+                }
+            }
+        };
+        let out = node.step(tick_of(rec, k), &coils);
+        // The last tick's answer is never sent.
+        let (Some(s), Some(t)) = (m.sensors.at_tick(k + 1), m.truth.at_tick(k + 1)) else {
+            if k + 1 < rec.run.ticks {
+                tally.stopped = Some(format!("its output of tick {} is not recorded", k + 1));
+            }
+            break;
+        };
+        tally.add([
+            compare(k + 1, Topic::Sensors, s, &out.sensors),
+            compare(k + 1, Topic::Truth, t, &out.truth),
+        ]);
+        if k.is_multiple_of(PROGRESS_EVERY) {
             progress(k);
         }
     }

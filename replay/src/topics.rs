@@ -15,10 +15,12 @@ pub enum Topic {
     Coils,
     Heartbeat,
     Health,
+    /// Real time: which inputs each node step used.
+    Trace,
 }
 
 impl Topic {
-    pub const ALL: [Topic; 9] = [
+    pub const ALL: [Topic; 10] = [
         Topic::Sensors,
         Topic::Truth,
         Topic::Estimate,
@@ -28,6 +30,7 @@ impl Topic {
         Topic::Coils,
         Topic::Heartbeat,
         Topic::Health,
+        Topic::Trace,
     ];
 
     /// The topic's name in the process graph (`msgs::topic`).
@@ -42,6 +45,7 @@ impl Topic {
             Topic::Coils => topic::COILS,
             Topic::Heartbeat => topic::HEARTBEAT,
             Topic::Health => topic::HEALTH,
+            Topic::Trace => topic::TRACE,
         }
     }
 
@@ -67,6 +71,7 @@ impl Topic {
             Topic::Coils => "Coils",
             Topic::Heartbeat => "Heartbeat",
             Topic::Health => "Health",
+            Topic::Trace => "Trace",
         }
     }
 

@@ -214,6 +214,8 @@ impl Received {
             Topic::Coils => self.coils.len(),
             Topic::Heartbeat => self.heartbeat.len(),
             Topic::Health => self.health.len(),
+            // Never played back.
+            Topic::Trace => 0,
         }
     }
 }
@@ -421,7 +423,7 @@ fn a_reader_gets_every_message_in_order_and_bit_for_bit() {
     assert_eq!(stats.total, total);
     assert!(!stats.stopped);
     assert_eq!(stats.messages_sent(), total);
-    for t in Topic::ALL {
+    for t in Topic::ALL.into_iter().filter(|t| *t != Topic::Trace) {
         assert_eq!(stats.sent[&t], rec.messages.count(t) as u64, "{t}: sent");
     }
     assert_eq!(stats.messages_dropped(), 0, "{:?}", stats.dropped);

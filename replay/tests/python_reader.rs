@@ -292,6 +292,14 @@ fn write(path: &Path, compression: Compression) -> Expected {
                 w.put(Topic::Heartbeat, p, hb.seq, t, &hb);
             }
         }
+        // Real-time step traces: u64 arrays, from several processes.
+        for p in 0..3u32 {
+            let mut tr = msgs::Trace::default();
+            fill(&mut tr, &mut rng);
+            tr.process = p;
+            tr.tick = k;
+            w.put(Topic::Trace, p as usize, k + 1, t, &tr);
+        }
         if k % 10 == 0 {
             health_seq += 1;
             let mut h = Health::default();

@@ -805,6 +805,11 @@ impl<T: ZeroCopySend + Copy + std::fmt::Debug + 'static> In<T> {
         }
     }
 
+    /// Whether this reader has handed out a message to fall back on.
+    pub fn has_last(&self) -> bool {
+        self.last.is_some()
+    }
+
     /// Messages of this topic that never reached this reader (sequence gaps).
     pub fn gaps(&self) -> u64 {
         self.gaps

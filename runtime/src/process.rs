@@ -229,6 +229,9 @@ pub struct Process {
     deadline_misses: u64,
     last_missed: Option<u64>,
     watchdog: Option<Watchdog>,
+    /// Real time: what the current step read, published with `tick_done`.
+    trace: Option<crate::ipc::Out<msgs::Trace>>,
+    step_inputs: msgs::Trace,
 }
 
 impl Process {
@@ -270,6 +273,10 @@ impl Process {
             ipc.set_delivery(crate::ipc::Delivery::DropAndCount);
         }
         let heartbeat = ipc.lossy_publisher::<Heartbeat>(topic::HEARTBEAT)?;
+        let trace = match args.clock {
+            Clock::Realtime => Some(ipc.publisher::<msgs::Trace>(topic::TRACE)?),
+            Clock::Lockstep => None,
+        };
         Ok(Process {
             name,
             ipc,
@@ -284,7 +291,47 @@ impl Process {
             deadline_misses: 0,
             last_missed: None,
             watchdog: None,
+            trace,
+            step_inputs: msgs::Trace {
+                process: index as u32,
+                ..Default::default()
+            },
         })
+    }
+
+    /// Note input tick `tick` of the current step (`first`: it begins a step).
+    fn note_input(&mut self, tick: u64, defaulted: bool, first: bool) {
+        let t = &mut self.step_inputs;
+        if first {
+            t.count = 0;
+            t.defaulted = 0;
+        }
+        if let Some(slot) = t.inputs.get_mut(t.count as usize) {
+            *slot = tick;
+            if defaulted {
+                t.defaulted |= 1 << t.count;
+            }
+            t.count += 1;
+        }
+    }
+
+    /// Real time: publish what step `k` read (replay needs it; lockstep
+    /// steps read tick k, nothing to say).
+    fn send_trace(&mut self, k: u64) -> Result<(), IpcError> {
+        if let Some(out) = &mut self.trace {
+            self.step_inputs.tick = k;
+            out.send(self.step_inputs)?;
+        }
+        Ok(())
+    }
+
+    /// Real time, for a node without `recv_next` (the plant): step `k` read
+    /// these input ticks; published now.
+    pub fn trace_step(&mut self, k: u64, inputs: &[u64]) -> Result<(), IpcError> {
+        for (i, tick) in inputs.iter().enumerate() {
+            self.note_input(*tick, false, i == 0);
+        }
+        self.send_trace(k)
     }
 
     /// Watch every process's heartbeats and publish `health` (the supervisor).
@@ -377,10 +424,12 @@ impl Process {
             return input.recv_tick(k, || self.housekeeping());
         }
         let deadline = self.tick_start_ns(k + 1);
+        let had_one = input.has_last();
         let (m, on_time) = input.recv_by(k, deadline, || self.housekeeping())?;
         if !on_time {
             self.miss(k);
         }
+        self.note_input(m.tick(), !on_time && !had_one, false);
         Ok(m)
     }
 
@@ -388,6 +437,7 @@ impl Process {
     /// has already begun. Heartbeat if one is due.
     #[inline]
     pub fn tick_done(&mut self, k: u64) -> Result<(), IpcError> {
+        self.send_trace(k)?;
         self.ticks_done += 1;
         if self.args.clock == Clock::Realtime && crate::ipc::mono_ns() > self.tick_start_ns(k + 1) {
             self.miss(k);
@@ -468,7 +518,9 @@ impl Process {
         T: iceoryx2::prelude::ZeroCopySend + Copy + std::fmt::Debug + Stamped + 'static,
     {
         if self.realtime() {
-            input.recv_newest_at_least(k, || self.housekeeping())
+            let m = input.recv_newest_at_least(k, || self.housekeeping())?;
+            self.note_input(m.tick(), false, true);
+            Ok(m)
         } else {
             input.recv_tick(k, || self.housekeeping())
         }

@@ -438,3 +438,102 @@ fn a_recording_published_onto_iceoryx2_reaches_a_process_under_development() {
     drop(ipc);
     let _ = run.remove_domain();
 }
+
+#[test]
+fn a_real_time_recording_with_a_stalled_node_replays_bit_for_bit_from_its_traces() {
+    let d = Scratch::new("realtime");
+    let file = d.file("rt.mcap");
+    let tmp = d.file("tmp");
+    std::fs::create_dir_all(&tmp).unwrap();
+    let child = Command::new(maglev_exe())
+        .args([
+            "run",
+            "--transport",
+            "processes",
+            "--clock",
+            "realtime",
+            "--set",
+            "control.rate_hz=1000",
+            "--set",
+            "duration_s=4",
+            "--set",
+            "analysis_window_s=[1.0, 4.0]",
+            "--record",
+            file.to_str().unwrap(),
+            "--summary",
+            d.file("rt.json").to_str().unwrap(),
+            "--quiet",
+        ])
+        .env("TMPDIR", &tmp)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Freeze the estimator for 150 ms mid-run: every node downstream falls
+    // back on held inputs and steps the ticks it missed when it wakes.
+    let start = Instant::now();
+    let estimator = loop {
+        assert!(
+            start.elapsed() < Duration::from_secs(30),
+            "the run did not start"
+        );
+        let found = run_id_under(&tmp).and_then(|run| {
+            maglev_tests::processes_of_run(&run)
+                .into_iter()
+                .find(|p| p.node == "estimator")
+        });
+        if let Some(p) = found {
+            break p.pid;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    std::thread::sleep(Duration::from_millis(2000));
+    // SAFETY: kill(2) on a pid read from /proc for this run.
+    unsafe { libc::kill(estimator, libc::SIGSTOP) };
+    std::thread::sleep(Duration::from_millis(150));
+    // SAFETY: as above.
+    unsafe { libc::kill(estimator, libc::SIGCONT) };
+    let out = child.wait_with_output().unwrap();
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let s = json(&d.file("rt.json"));
+    let estimator_misses = s["deadline_misses_by_process"]["estimator"]
+        .as_u64()
+        .unwrap();
+    assert!(
+        estimator_misses >= 100,
+        "estimator misses {estimator_misses}"
+    );
+    assert_eq!(s["dropped_messages"], 0);
+
+    let out = maglev(&["replay", file.to_str().unwrap(), "--all", "--quiet"]);
+    let stdout = text(&out.stdout);
+    assert!(out.status.success(), "{stdout}\n{}", text(&out.stderr));
+    for node in replay::rerun::NodeKind::ALL {
+        let line = stdout
+            .lines()
+            .find(|l| l.starts_with(&format!("{}:", node.name())))
+            .unwrap_or_else(|| panic!("{stdout}"));
+        assert!(line.contains(": identical: "), "{line}");
+        let n: u64 = line
+            .rsplit(": identical: ")
+            .next()
+            .and_then(|t| t.split(' ').next())
+            .and_then(|t| t.parse().ok())
+            .unwrap();
+        // The estimator published one step per tick it was awake for.
+        assert!(n > 3000, "{line}");
+        println!("{line}");
+    }
+    // A changed gain still shows, at a traced step.
+    let out = maglev(&[
+        "replay",
+        file.to_str().unwrap(),
+        "--node",
+        "controller-rel",
+        "--set",
+        "control.rel.c1=2.5",
+        "--quiet",
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(text(&out.stdout).contains("controller-rel: MISMATCH at tick"));
+}

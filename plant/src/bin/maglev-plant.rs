@@ -34,7 +34,7 @@ fn main() -> std::process::ExitCode {
         truth.send(first.truth)?;
         // Real time, before the loop's first answer: the currents flowing at t = 0.
         let mut applied = Coils {
-            tick: u64::MAX,
+            tick: msgs::INITIAL_COILS_TICK,
             current_cmd_a: spec.initial_current_a,
             ..Default::default()
         };
@@ -60,6 +60,9 @@ fn main() -> std::process::ExitCode {
                 if let Some(log) = &end_to_end {
                     log.record_ns(mono_ns().saturating_sub(sensors_sent_ns));
                 }
+            }
+            if realtime {
+                p.trace_step(k, &[applied.tick])?;
             }
             let out = plant.step(tick, &applied);
             if k + 1 < clock.ticks {
