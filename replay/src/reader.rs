@@ -216,10 +216,7 @@ impl Builder {
     fn handle(&mut self, rec: Record<'_>) -> Result<(), Stop> {
         let path = self.path.clone();
         match rec {
-            Record::Header(h) => {
-                self.seen_header = true;
-                let _ = h;
-            }
+            Record::Header(_) => self.seen_header = true,
             Record::Schema { header, data } => {
                 self.schemas
                     .insert(header.id, (header.name, header.encoding, data.into_owned()));
