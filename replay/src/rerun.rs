@@ -262,6 +262,10 @@ fn tick_of(rec: &Recording, k: u64) -> Tick {
     }
 }
 
+fn is_realtime(rec: &Recording) -> bool {
+    rec.run.clock == "realtime"
+}
+
 /// The traced steps of one node's process, in order.
 fn traces_of(rec: &Recording, kind: NodeKind) -> impl Iterator<Item = &msgs::Trace> + '_ {
     let process = msgs::process_index(kind.name()).map(|i| i as u32);
@@ -271,7 +275,23 @@ fn traces_of(rec: &Recording, kind: NodeKind) -> impl Iterator<Item = &msgs::Tra
         .filter(move |t| Some(t.process) == process)
 }
 
-/// Input `i` of a traced step: the recorded message of the traced tick, or
+/// The steps a node took: in real time its traces; in lockstep one step per
+/// tick, every input of that same tick (what lockstep guarantees, so nothing
+/// is traced).
+fn steps<'a>(rec: &'a Recording, kind: NodeKind) -> Box<dyn Iterator<Item = msgs::Trace> + 'a> {
+    if is_realtime(rec) {
+        Box::new(traces_of(rec, kind).copied())
+    } else {
+        Box::new((0..rec.run.ticks).map(|k| msgs::Trace {
+            tick: k,
+            inputs: [k; 4],
+            count: 4,
+            ..Default::default()
+        }))
+    }
+}
+
+/// Input `i` of a step: the recorded message of the step's input tick, or
 /// the default if the node had none; `Err` names a message not recorded.
 fn traced<T: Copy + Default + msgs::Stamped>(
     series: &Series<T>,
@@ -291,9 +311,31 @@ fn traced<T: Copy + Default + msgs::Stamped>(
     })
 }
 
-/// Real time: replay a node's traced steps, stepping the ticks it skipped on
-/// its previous step's inputs.
-fn replay_traced<N: Node>(
+impl Tally {
+    fn new(node: NodeKind) -> Tally {
+        Tally {
+            node,
+            ticks: 0,
+            mismatched: 0,
+            first: None,
+            stopped: None,
+        }
+    }
+
+    /// The replay ends at something missing: in lockstep that is where the
+    /// recording ends (a truncated file); in real time a step the recording
+    /// cannot feed, which is worth saying.
+    fn stop(&mut self, rec: &Recording, why: String) {
+        if is_realtime(rec) {
+            self.stopped = Some(why);
+        }
+    }
+}
+
+/// Replay a node's steps (`steps`), stepping ticks it skipped on its
+/// previous step's inputs as `runtime::process::Process::catch_up` did (in
+/// lockstep none are skipped).
+fn replay_steps<N: Node>(
     rec: &Recording,
     kind: NodeKind,
     node: &mut N,
@@ -305,33 +347,30 @@ fn replay_traced<N: Node>(
 where
     N::Output: Fields + msgs::Stamped,
 {
-    let mut tally = Tally {
-        node: kind,
-        ticks: 0,
-        mismatched: 0,
-        first: None,
-        stopped: None,
-    };
+    let mut tally = Tally::new(kind);
     let mut held: Option<N::Input> = None;
     let mut next = 0u64;
-    for tr in traces_of(rec, kind) {
+    for tr in steps(rec, kind) {
         if let Some(h) = &held {
             for j in next..tr.tick {
                 node.step(tick_of(rec, j), h);
             }
         }
-        let input = match input_of(tr) {
+        let input = match input_of(&tr) {
             Ok(i) => i,
             Err(why) => {
-                tally.stopped = Some(why);
+                tally.stop(rec, why);
                 break;
             }
         };
-        let replayed = node.step(tick_of(rec, tr.tick), &input);
         let Some(recorded) = output.at_tick(tr.tick) else {
-            tally.stopped = Some(format!("its output of tick {} is not recorded", tr.tick));
+            tally.stop(
+                rec,
+                format!("its output of tick {} is not recorded", tr.tick),
+            );
             break;
         };
+        let replayed = node.step(tick_of(rec, tr.tick), &input);
         tally.add([compare(tr.tick, topic, recorded, &replayed), None]);
         if tally.ticks.is_multiple_of(PROGRESS_EVERY) {
             progress(tr.tick);
@@ -342,64 +381,19 @@ where
     tally.verdict()
 }
 
-/// Replay a one-input node: `input_of(k)` gathers its input of tick k from
-/// the recording (`None` ends the replay: the recording stops there).
-fn replay_simple<N: Node>(
-    rec: &Recording,
-    kind: NodeKind,
-    node: &mut N,
-    output: &Series<N::Output>,
-    topic: Topic,
-    input_of: impl Fn(u64) -> Option<N::Input>,
-    progress: &mut dyn FnMut(u64),
-) -> Verdict
-where
-    N::Output: Fields + msgs::Stamped,
-{
-    let mut tally = Tally {
-        node: kind,
-        ticks: 0,
-        mismatched: 0,
-        first: None,
-        stopped: None,
-    };
-    for k in 0..rec.run.ticks {
-        let (Some(input), Some(recorded)) = (input_of(k), output.at_tick(k)) else {
-            break;
-        };
-        let replayed = node.step(tick_of(rec, k), &input);
-        tally.add([compare(k, topic, recorded, &replayed), None]);
-        if k.is_multiple_of(PROGRESS_EVERY) {
-            progress(k);
-        }
-    }
-    tally.verdict()
-}
-
 pub fn estimator(
     rec: &Recording,
     node: &mut estimator::Estimator,
     progress: &mut dyn FnMut(u64),
 ) -> Verdict {
     let m = &rec.messages;
-    if is_realtime(rec) {
-        return replay_traced(
-            rec,
-            NodeKind::Estimator,
-            node,
-            &m.estimate,
-            Topic::Estimate,
-            |tr| traced(&m.sensors, Topic::Sensors, tr, 0),
-            progress,
-        );
-    }
-    replay_simple(
+    replay_steps(
         rec,
         NodeKind::Estimator,
         node,
         &m.estimate,
         Topic::Estimate,
-        |k| m.sensors.at_tick(k).copied(),
+        |tr| traced(&m.sensors, Topic::Sensors, tr, 0),
         progress,
     )
 }
@@ -410,46 +404,23 @@ pub fn supervisor(
     progress: &mut dyn FnMut(u64),
 ) -> Verdict {
     let m = &rec.messages;
-    if is_realtime(rec) {
-        return replay_traced(
-            rec,
-            NodeKind::Supervisor,
-            node,
-            &m.supervision,
-            Topic::Supervision,
-            |tr| traced(&m.estimate, Topic::Estimate, tr, 0),
-            progress,
-        );
-    }
-    replay_simple(
+    replay_steps(
         rec,
         NodeKind::Supervisor,
         node,
         &m.supervision,
         Topic::Supervision,
-        |k| m.estimate.at_tick(k).copied(),
+        |tr| traced(&m.estimate, Topic::Estimate, tr, 0),
         progress,
     )
 }
 
-fn is_realtime(rec: &Recording) -> bool {
-    rec.run.clock == "realtime"
-}
-
 /// Both loops read supervision first, then the estimate.
-fn traced_loop_input(rec: &Recording, tr: &msgs::Trace) -> Result<smc::LoopInput, String> {
+fn loop_input(rec: &Recording, tr: &msgs::Trace) -> Result<smc::LoopInput, String> {
     let m = &rec.messages;
     Ok(smc::LoopInput {
         supervision: traced(&m.supervision, Topic::Supervision, tr, 0)?,
         estimate: traced(&m.estimate, Topic::Estimate, tr, 1)?,
-    })
-}
-
-fn loop_input(rec: &Recording, k: u64) -> Option<smc::LoopInput> {
-    let m = &rec.messages;
-    Some(smc::LoopInput {
-        estimate: *m.estimate.at_tick(k)?,
-        supervision: *m.supervision.at_tick(k)?,
     })
 }
 
@@ -458,24 +429,13 @@ pub fn controller_abs(
     node: &mut controller_abs::ControllerAbs,
     progress: &mut dyn FnMut(u64),
 ) -> Verdict {
-    if is_realtime(rec) {
-        return replay_traced(
-            rec,
-            NodeKind::ControllerAbs,
-            node,
-            &rec.messages.wrench_abs,
-            Topic::WrenchAbs,
-            |tr| traced_loop_input(rec, tr),
-            progress,
-        );
-    }
-    replay_simple(
+    replay_steps(
         rec,
         NodeKind::ControllerAbs,
         node,
         &rec.messages.wrench_abs,
         Topic::WrenchAbs,
-        |k| loop_input(rec, k),
+        |tr| loop_input(rec, tr),
         progress,
     )
 }
@@ -485,24 +445,13 @@ pub fn controller_rel(
     node: &mut controller_rel::ControllerRel,
     progress: &mut dyn FnMut(u64),
 ) -> Verdict {
-    if is_realtime(rec) {
-        return replay_traced(
-            rec,
-            NodeKind::ControllerRel,
-            node,
-            &rec.messages.wrench_rel,
-            Topic::WrenchRel,
-            |tr| traced_loop_input(rec, tr),
-            progress,
-        );
-    }
-    replay_simple(
+    replay_steps(
         rec,
         NodeKind::ControllerRel,
         node,
         &rec.messages.wrench_rel,
         Topic::WrenchRel,
-        |k| loop_input(rec, k),
+        |tr| loop_input(rec, tr),
         progress,
     )
 }
@@ -513,106 +462,37 @@ pub fn allocator(
     progress: &mut dyn FnMut(u64),
 ) -> Verdict {
     let m = &rec.messages;
-    if is_realtime(rec) {
-        // The allocator reads the wrenches first, then estimate, supervision.
-        return replay_traced(
-            rec,
-            NodeKind::Allocator,
-            node,
-            &m.coils,
-            Topic::Coils,
-            |tr| {
-                Ok(allocator::AllocatorInput {
-                    abs: traced(&m.wrench_abs, Topic::WrenchAbs, tr, 0)?,
-                    rel: traced(&m.wrench_rel, Topic::WrenchRel, tr, 1)?,
-                    estimate: traced(&m.estimate, Topic::Estimate, tr, 2)?,
-                    supervision: traced(&m.supervision, Topic::Supervision, tr, 3)?,
-                })
-            },
-            progress,
-        );
-    }
-    replay_simple(
+    // The allocator reads the wrenches first, then estimate, supervision.
+    replay_steps(
         rec,
         NodeKind::Allocator,
         node,
         &m.coils,
         Topic::Coils,
-        |k| {
-            Some(allocator::AllocatorInput {
-                estimate: *m.estimate.at_tick(k)?,
-                abs: *m.wrench_abs.at_tick(k)?,
-                rel: *m.wrench_rel.at_tick(k)?,
-                supervision: *m.supervision.at_tick(k)?,
+        |tr| {
+            Ok(allocator::AllocatorInput {
+                abs: traced(&m.wrench_abs, Topic::WrenchAbs, tr, 0)?,
+                rel: traced(&m.wrench_rel, Topic::WrenchRel, tr, 1)?,
+                estimate: traced(&m.estimate, Topic::Estimate, tr, 2)?,
+                supervision: traced(&m.supervision, Topic::Supervision, tr, 3)?,
             })
         },
         progress,
     )
 }
 
-/// The plant: its initial output is compared first (as "tick 0"), then
-/// coils[k] in, sensors[k+1] and truth[k+1] out. In real time it steps every
-/// tick on the newest coils it had (traced), and before the loop's first
-/// answer on `initial_current_a` (A, the spec's).
+/// The plant: its initial output is compared first (as "tick 0"), then at
+/// every tick k the coils it applied in, sensors[k+1] and truth[k+1] out. In
+/// lockstep those are coils[k]; in real time the newest it had (traced), and
+/// before the loop's first answer `initial_current_a` (A, the spec's).
 pub fn plant(
     rec: &Recording,
     node: &mut plant::Plant,
     initial_current_a: [f64; 8],
     progress: &mut dyn FnMut(u64),
 ) -> Verdict {
-    if is_realtime(rec) {
-        return plant_traced(rec, node, initial_current_a, progress);
-    }
     let m = &rec.messages;
-    let mut tally = Tally {
-        node: NodeKind::Plant,
-        ticks: 0,
-        mismatched: 0,
-        first: None,
-        stopped: None,
-    };
-    let first = node.initial_output();
-    let (Some(s0), Some(t0)) = (m.sensors.at_tick(0), m.truth.at_tick(0)) else {
-        return tally.verdict();
-    };
-    tally.add([
-        compare(0, Topic::Sensors, s0, &first.sensors),
-        compare(0, Topic::Truth, t0, &first.truth),
-    ]);
-    for k in 0..rec.run.ticks.saturating_sub(1) {
-        let (Some(coils), Some(s), Some(t)) = (
-            m.coils.at_tick(k),
-            m.sensors.at_tick(k + 1),
-            m.truth.at_tick(k + 1),
-        ) else {
-            break;
-        };
-        let out = node.step(tick_of(rec, k), coils);
-        tally.add([
-            compare(k + 1, Topic::Sensors, s, &out.sensors),
-            compare(k + 1, Topic::Truth, t, &out.truth),
-        ]);
-        if k.is_multiple_of(PROGRESS_EVERY) {
-            progress(k);
-        }
-    }
-    tally.verdict()
-}
-
-fn plant_traced(
-    rec: &Recording,
-    node: &mut plant::Plant,
-    initial_current_a: [f64; 8],
-    progress: &mut dyn FnMut(u64),
-) -> Verdict {
-    let m = &rec.messages;
-    let mut tally = Tally {
-        node: NodeKind::Plant,
-        ticks: 0,
-        mismatched: 0,
-        first: None,
-        stopped: None,
-    };
+    let mut tally = Tally::new(NodeKind::Plant);
     let first = node.initial_output();
     let (Some(s0), Some(t0)) = (m.sensors.at_tick(0), m.truth.at_tick(0)) else {
         return tally.verdict();
@@ -626,27 +506,27 @@ fn plant_traced(
         current_cmd_a: initial_current_a,
         ..Default::default()
     };
-    for tr in traces_of(rec, NodeKind::Plant) {
+    for tr in steps(rec, NodeKind::Plant) {
         let k = tr.tick;
         let coils = if tr.inputs[0] == msgs::INITIAL_COILS_TICK {
             initial
         } else {
-            match traced(&m.coils, Topic::Coils, tr, 0) {
+            match traced(&m.coils, Topic::Coils, &tr, 0) {
                 Ok(c) => c,
                 Err(why) => {
-                    tally.stopped = Some(why);
+                    tally.stop(rec, why);
                     break;
                 }
             }
         };
-        let out = node.step(tick_of(rec, k), &coils);
         // The last tick's answer is never sent.
         let (Some(s), Some(t)) = (m.sensors.at_tick(k + 1), m.truth.at_tick(k + 1)) else {
             if k + 1 < rec.run.ticks {
-                tally.stopped = Some(format!("its output of tick {} is not recorded", k + 1));
+                tally.stop(rec, format!("its output of tick {} is not recorded", k + 1));
             }
             break;
         };
+        let out = node.step(tick_of(rec, k), &coils);
         tally.add([
             compare(k + 1, Topic::Sensors, s, &out.sensors),
             compare(k + 1, Topic::Truth, t, &out.truth),
