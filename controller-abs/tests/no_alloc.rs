@@ -48,6 +48,7 @@ fn estimate(k: u64) -> Estimate {
         abs_disp: std::array::from_fn(|i| -0.02 / (wb * wb) * phb(i).sin()),
         valid: 1,
         rejected_channels: 0,
+        ..Default::default()
     };
     if k % 777 == 5 {
         e.rel_pose[1] = f64::NAN;
@@ -62,20 +63,21 @@ fn estimate(k: u64) -> Estimate {
 /// nominal blend alone, then with the centring law taking authority between
 /// the soft and the hard gap limit), a Capture, Isolate again, a short Safe.
 fn supervision(k: u64) -> Supervision {
-    let (mode, capture_weight) = match k {
-        0..200 => (Mode::Levitate, 1.0),
-        200..1200 => (Mode::Isolate, 0.0),
-        1200..1500 => (Mode::Isolate, (k - 1200) as f64 / 300.0),
-        1500..1800 => (Mode::Capture, 1.0),
-        2500..2520 => (Mode::Safe, 0.0),
-        _ => (Mode::Isolate, 0.0),
+    let (mode, capture_weight, centring_weight) = match k {
+        0..200 => (Mode::Levitate, 1.0, 0.0),
+        200..1200 => (Mode::Isolate, 0.0, 0.0),
+        1200..1500 => (Mode::Isolate, 0.0, (k - 1200) as f64 / 300.0),
+        1500..1800 => (Mode::Capture, 1.0, 0.0),
+        2500..2520 => (Mode::Safe, 0.0, 0.0),
+        _ => (Mode::Isolate, 0.0, 0.0),
     };
     Supervision {
         tick: k,
         mode,
         capture_weight,
-        max_gap_fraction: 0.1 + 0.8 * capture_weight,
-        gap_fraction: [0.1 + 0.8 * capture_weight; 8],
+        centring_weight,
+        max_gap_fraction: 0.1 + 0.8 * capture_weight.max(centring_weight),
+        gap_fraction: [0.1 + 0.8 * capture_weight.max(centring_weight); 8],
         collision_ticks: 0,
     }
 }

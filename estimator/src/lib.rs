@@ -329,6 +329,11 @@ impl Node for Estimator {
             base_acc,
             abs_vel,
             abs_disp,
+            platform_acc_measured: platform_acc,
+            accel_bias_diff: [0.0; 6],
+            rel_pose_std: [0.0; 6],
+            rel_vel_std: [0.0; 6],
+            base_tilt_rad: [0.0; 2],
             valid: u32::from(pose_ok && rejected & 0xfff == 0),
             rejected_channels: rejected,
         }

@@ -14,7 +14,7 @@
 use serde::{Deserialize, Serialize};
 
 /// Schema version of every message in this crate. Bump on any layout change.
-pub const SCHEMA_VERSION: u32 = 1;
+pub const SCHEMA_VERSION: u32 = 2;
 
 /// Topic names (iceoryx2 service names get a per-run prefix in front).
 pub mod topic {
@@ -105,7 +105,9 @@ pub struct Estimate {
     pub rel_pose: [f64; 6],
     /// Relative velocity Ẋ (m/s, rad/s), complementary PSD/accelerometer filter.
     pub rel_vel: [f64; 6],
-    /// Platform absolute acceleration (m/s², rad/s²), from its accelerometers.
+    /// Platform absolute acceleration (m/s², rad/s²): what the absolute loop
+    /// integrates. v1: its own accelerometers; v2: fused with the base
+    /// accelerometers and the PSDs below the fusion corner (docs/estimator.md).
     pub platform_acc: [f64; 6],
     /// Base absolute acceleration (m/s², rad/s²), from its accelerometers.
     pub base_acc: [f64; 6],
@@ -114,6 +116,18 @@ pub struct Estimate {
     pub abs_vel: [f64; 6],
     /// Band-limited absolute displacement of the platform (m, rad), likewise.
     pub abs_disp: [f64; 6],
+    /// Platform acceleration from its own six accelerometer channels alone
+    /// (m/s², rad/s²): what `platform_acc` is with `estimator.kind = "v1"`.
+    pub platform_acc_measured: [f64; 6],
+    /// Estimated bias difference, platform minus base accelerometers, per DOF
+    /// (m/s², rad/s²). In orbit only the difference is observable. 0 for v1.
+    pub accel_bias_diff: [f64; 6],
+    /// 1σ of the relative pose estimate from the filter's covariance (m, rad); 0 for v1.
+    pub rel_pose_std: [f64; 6],
+    /// 1σ of the relative velocity estimate (m/s, rad/s); 0 for v1.
+    pub rel_vel_std: [f64; 6],
+    /// Ground mode: estimated base tilt about x and y (rad); 0 in orbit and for v1.
+    pub base_tilt_rad: [f64; 2],
     /// 1 when every input channel was finite and in range, else 0.
     pub valid: u32,
     /// Bit mask of rejected input channels (bits 0–5 base accel, 6–11 platform
@@ -135,10 +149,9 @@ pub struct Wrench {
     /// not high-passed (diagnosis). For the relative loop, eq. (42) with the
     /// capture gains, used when the supervisor captures.
     pub unfiltered: [f64; 6],
-    /// Relative loop only (zero from the absolute loop): eq. (42) with the
-    /// centring gains on the low-passed relative motion — the gentle pull the
-    /// supervisor blends in between the soft and the hard gap limit, which
-    /// re-centres the platform without passing the base vibration through.
+    /// This loop's share of the centring blend: the same law through the
+    /// centring crossover pair (higher than the isolation crossover), which
+    /// the allocator weighs against `filtered` by `Supervision::centring_weight`.
     pub centring: [f64; 6],
     /// Sliding variable s per DOF (m or rad), for diagnosis.
     pub sliding: [f64; 6],
@@ -167,11 +180,13 @@ pub enum Mode {
 pub struct Supervision {
     pub tick: u64,
     pub mode: Mode,
-    /// Weight (0–1) of the relative loop's centring law against the nominal
-    /// blend in Isolate: 0 below the soft gap limit, rising linearly to 1 at the
-    /// hard limit (collision avoidance). 1 in Levitate and Capture, where the
-    /// capture law acts alone.
+    /// 1 in Levitate and Capture, where the capture law acts alone; 0 otherwise.
     pub capture_weight: f64,
+    /// Isolate only: weight (0–1) of the centring blend (both loops through the
+    /// higher centring crossover, `Wrench::centring`) against the isolation
+    /// blend. Scheduled on the gap use of the drift and rate-limited, so that
+    /// clearance is managed continuously and never by a jump (docs/control.md).
+    pub centring_weight: f64,
     /// Gap use at every coil (largest axis |displacement| / clearance).
     pub gap_fraction: [f64; 8],
     pub max_gap_fraction: f64,
@@ -455,11 +470,12 @@ fields! {
         coil_current_a, max_gap_fraction,
     }
     Estimate {
-        tick, rel_pose, rel_vel, platform_acc, base_acc, abs_vel, abs_disp, valid,
-        rejected_channels,
+        tick, rel_pose, rel_vel, platform_acc, base_acc, abs_vel, abs_disp,
+        platform_acc_measured, accel_bias_diff, rel_pose_std, rel_vel_std, base_tilt_rad,
+        valid, rejected_channels,
     }
     Wrench { tick, filtered, unfiltered, centring, sliding }
-    Supervision { tick, mode, capture_weight, gap_fraction, max_gap_fraction, collision_ticks }
+    Supervision { tick, mode, capture_weight, centring_weight, gap_fraction, max_gap_fraction, collision_ticks }
     Coils { tick, current_cmd_a, requested, achieved, saturation_scale }
     Heartbeat { process, finished, seq, ticks_done, deadline_misses, overflows }
     Health { silent_mask, longest_silence_ms, seq, deadline_misses }

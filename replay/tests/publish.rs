@@ -130,6 +130,7 @@ fn write(path: &Path, ticks: u64, finish: bool) {
                 msgs::Mode::Isolate
             },
             capture_weight: f(k, 11),
+            centring_weight: f(k, 16),
             gap_fraction: fill(k, 12),
             max_gap_fraction: f(k, 13),
             collision_ticks: k / 3,

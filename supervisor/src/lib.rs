@@ -202,6 +202,7 @@ impl Node for Supervisor {
             tick: tick.index,
             mode: self.mode,
             capture_weight,
+            centring_weight: 0.0,
             gap_fraction: gaps.map(|g| if g.is_finite() { g } else { f64::MAX }),
             max_gap_fraction: if max_gap.is_finite() {
                 max_gap
