@@ -127,19 +127,26 @@ impl Allocator {
     }
 
     /// The blended wrench request of this tick (N, N·m), before allocation:
-    /// Levitate and Capture use the capture law alone; Isolate blends the
-    /// nominal pair (band-passed absolute + low-passed relative) with the
-    /// centring law by the supervisor's weight.
+    /// Levitate and Capture use the capture law alone; Isolate mixes the
+    /// isolation blend (band-passed absolute + low-passed relative) with the
+    /// centring blend (the same pair at the higher centring crossover) by the
+    /// supervisor's centring weight. Each blend is complementary, so any mix
+    /// of the two is too: the weight moves the crossover, it switches nothing.
     pub fn blend(input: &AllocatorInput) -> [f64; 6] {
         let sup = &input.supervision;
         let capture = matches!(sup.mode, Mode::Levitate | Mode::Capture);
-        let lambda = sup.capture_weight.clamp(0.0, 1.0);
+        let lambda = if sup.centring_weight.is_finite() {
+            sup.centring_weight.clamp(0.0, 1.0)
+        } else {
+            1.0
+        };
         std::array::from_fn(|i| {
-            let nominal = input.abs.filtered[i] + input.rel.filtered[i];
+            let isolation = input.abs.filtered[i] + input.rel.filtered[i];
+            let centring = input.abs.centring[i] + input.rel.centring[i];
             let w = if capture {
                 input.rel.unfiltered[i]
             } else {
-                (1.0 - lambda) * nominal + lambda * input.rel.centring[i]
+                (1.0 - lambda) * isolation + lambda * centring
             };
             if w.is_finite() {
                 w

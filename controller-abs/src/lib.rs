@@ -19,6 +19,11 @@
 //! (docs/control.md). This is why the loop reads the supervision of the same
 //! tick besides the estimate.
 //!
+//! The same law runs twice, through the isolation crossover and through the
+//! higher centring crossover (`Wrench::filtered`, `Wrench::centring`); the
+//! supervisor's centring weight mixes the two blends in the allocator, so the
+//! clearance is managed by a continuous change of crossover, never a switch.
+//!
 //! The base-acceleration terms of eq. (39), `−M_x R̈_d0 − F_w`, cancel exactly
 //! when F_w's base part is written consistently as `−M_x R̈_d0` (see
 //! `docs/control.md`): the loop needs no base accelerometer.
@@ -28,26 +33,95 @@
 use model::{Params, Vec6};
 use msgs::Wrench;
 use runtime::{Node, Tick};
-use smc::{finite6, model_terms, sliding_accel, ControlFile, CrossoverFilter6, SlidingGains};
+use smc::{
+    finite6, model_terms, sliding_accel, Blend, ControlFile, CrossoverFilter6, SlidingGains,
+};
 
 /// What the absolute loop reads on one tick.
 pub type AbsInput = smc::LoopInput;
 
-/// The absolute sliding-mode controller.
+/// One complementary blend's high-pass half: the loop's memory of where the
+/// platform was in inertial space.
 #[derive(Debug, Clone)]
-pub struct ControllerAbs {
-    params: Params,
-    gains: SlidingGains,
+struct HighPassedLoop {
     /// Crossover filters on the platform's 6-DOF acceleration.
-    acc_filter: CrossoverFilter6,
+    acc: CrossoverFilter6,
     /// Crossover filters on the cable-cancellation wrench.
-    model_filter: CrossoverFilter6,
+    model: CrossoverFilter6,
     /// Band-limited displacement (m, rad) at the last tick the capture law
     /// had authority: the inertial reference is re-anchored there.
     anchor: [f64; 6],
     /// Per-tick decay of the anchor, e^(−ω_c·dt): the band-pass forgets an old
     /// displacement on the crossover's time scale, so must the anchor.
     anchor_decay: [f64; 6],
+}
+
+impl HighPassedLoop {
+    fn new(control: &ControlFile, blend: Blend) -> Self {
+        let dt = 1.0 / control.rate_hz;
+        let (t_hz, r_hz) = match blend {
+            Blend::Isolation => (control.crossover_hz, control.rotation_crossover_hz),
+            Blend::Centring => (
+                control.centring_crossover_hz,
+                control.centring_rotation_crossover_hz,
+            ),
+        };
+        HighPassedLoop {
+            acc: CrossoverFilter6::for_blend(control, blend),
+            model: CrossoverFilter6::for_blend(control, blend),
+            anchor: [0.0; 6],
+            anchor_decay: std::array::from_fn(|i| {
+                let f = if i < 3 { t_hz } else { r_hz };
+                (-2.0 * std::f64::consts::PI * f * dt).exp()
+            }),
+        }
+    }
+
+    /// Commanded acceleration (eq. 38 in the band) and the high-passed cable
+    /// terms; `sliding` receives s per DOF.
+    #[inline]
+    fn update(
+        &mut self,
+        gains: &SlidingGains,
+        acc: &[f64; 6],
+        cancel: &[f64; 6],
+        captured: bool,
+        sliding: &mut [f64; 6],
+    ) -> (Vec6, [f64; 6]) {
+        let band = self.acc.update(acc);
+        for i in 0..6 {
+            if captured {
+                self.anchor[i] = band[i].high_over_s2;
+            } else {
+                self.anchor[i] *= self.anchor_decay[i];
+            }
+        }
+        let cancel_hp = self.model.update(cancel);
+        let mut a_band = Vec6::zeros();
+        for i in 0..6 {
+            // Eq. (31): e_a = X₀ᴰ − Xᴰ with the target X₀ᴰ = 0 in the band.
+            let (a, s) = sliding_accel(
+                gains,
+                self.anchor[i] - band[i].high_over_s2,
+                -band[i].high_over_s,
+                0.0,
+            );
+            a_band[i] = a;
+            sliding[i] = s;
+        }
+        (a_band, std::array::from_fn(|i| cancel_hp[i].high))
+    }
+}
+
+/// The absolute sliding-mode controller.
+#[derive(Debug, Clone)]
+pub struct ControllerAbs {
+    params: Params,
+    gains: SlidingGains,
+    /// The isolation blend's high-pass half.
+    isolation: HighPassedLoop,
+    /// The centring blend's high-pass half (higher crossover).
+    centring: HighPassedLoop,
 }
 
 impl ControllerAbs {
@@ -57,29 +131,11 @@ impl ControllerAbs {
     }
 
     pub fn new(params: Params, control: &ControlFile) -> Self {
-        let dt = 1.0 / control.rate_hz;
         ControllerAbs {
             params,
             gains: control.abs,
-            acc_filter: CrossoverFilter6::new(
-                control.crossover_hz,
-                control.rotation_crossover_hz,
-                dt,
-            ),
-            model_filter: CrossoverFilter6::new(
-                control.crossover_hz,
-                control.rotation_crossover_hz,
-                dt,
-            ),
-            anchor: [0.0; 6],
-            anchor_decay: std::array::from_fn(|i| {
-                let f = if i < 3 {
-                    control.crossover_hz
-                } else {
-                    control.rotation_crossover_hz
-                };
-                (-2.0 * std::f64::consts::PI * f * dt).exp()
-            }),
+            isolation: HighPassedLoop::new(control, Blend::Isolation),
+            centring: HighPassedLoop::new(control, Blend::Centring),
         }
     }
 }
@@ -95,38 +151,29 @@ impl Node for ControllerAbs {
         let rel_vel = finite6(&est.rel_vel);
         let acc = finite6(&est.platform_acc);
         let (mx, cancel) = model_terms(&self.params, &rel_pose, &rel_vel);
-        let band = self.acc_filter.update(&acc);
         let captured = !input.isolating();
-        for i in 0..6 {
-            if captured {
-                self.anchor[i] = band[i].high_over_s2;
-            } else {
-                self.anchor[i] *= self.anchor_decay[i];
-            }
-        }
         let cancel_arr: [f64; 6] = std::array::from_fn(|i| cancel[i]);
-        let cancel_hp = self.model_filter.update(&cancel_arr);
-        let mut a_band = Vec6::zeros();
         let mut sliding = [0.0; 6];
-        for i in 0..6 {
-            // Eq. (31): e_a = X₀ᴰ − Xᴰ with the target X₀ᴰ = 0 in the band.
-            let (a, s) = sliding_accel(
-                &self.gains,
-                self.anchor[i] - band[i].high_over_s2,
-                -band[i].high_over_s,
-                0.0,
-            );
-            a_band[i] = a;
-            sliding[i] = s;
-        }
-        let filtered = mx * a_band + Vec6::from_fn(|i, _| cancel_hp[i].high);
-        // Eq. (39) whole: the same command with the cable terms not high-passed.
-        let unfiltered = mx * a_band + cancel;
+        let mut sliding_centring = [0.0; 6];
+        let (a_iso, cancel_iso) =
+            self.isolation
+                .update(&self.gains, &acc, &cancel_arr, captured, &mut sliding);
+        let (a_cen, cancel_cen) = self.centring.update(
+            &self.gains,
+            &acc,
+            &cancel_arr,
+            captured,
+            &mut sliding_centring,
+        );
+        let filtered = mx * a_iso + Vec6::from_row_slice(&cancel_iso);
+        let centring = mx * a_cen + Vec6::from_row_slice(&cancel_cen);
+        // Eq. (39) whole: the isolation command with the cable terms not high-passed.
+        let unfiltered = mx * a_iso + cancel;
         Wrench {
             tick: tick.index,
             filtered: std::array::from_fn(|i| filtered[i]),
             unfiltered: std::array::from_fn(|i| unfiltered[i]),
-            centring: [0.0; 6],
+            centring: std::array::from_fn(|i| centring[i]),
             sliding,
         }
     }

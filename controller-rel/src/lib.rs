@@ -5,9 +5,11 @@
 //! nominal wrench goes through the low-pass half of the crossover pair
 //! (`smc::CrossoverFilter`), so it governs only below the crossover, where the
 //! platform must follow the base; with the band-passed absolute loop the two
-//! blend to one wrench (`docs/control.md`). A second set of gains gives the
-//! capture law, unfiltered, that the supervisor switches to near the gap limit
-//! and at start-up.
+//! blend to one wrench (`docs/control.md`). The same wrench also goes through
+//! the low-pass half of the centring blend (a higher crossover): the
+//! supervisor weighs that blend in, smoothly, as the gap use grows. A second
+//! set of gains gives the capture law, unfiltered, that the supervisor
+//! switches to at start-up and in an emergency at the hard gap limit.
 //!
 //! What it must never do: read the wall clock, do I/O, allocate in `step`.
 
@@ -15,9 +17,37 @@ use model::{Params, Vec6};
 use msgs::Wrench;
 use runtime::{Node, Tick};
 use smc::{
-    finite6, model_terms, sliding_accel, ControlFile, CrossoverFilter6, LoopInput, LowPass2,
+    finite6, model_terms, sliding_accel, Blend, ControlFile, CrossoverFilter6, LoopInput,
     SlidingGains,
 };
+
+/// One complementary blend's low-pass half: the loop's memory of where the
+/// platform was relative to the base.
+#[derive(Debug, Clone)]
+struct LowPassedLoop {
+    /// Low-pass on the feedback part of eq. (42), M_x·Ẍ_cmd: cleared while
+    /// the capture law acts (bumpless transfer).
+    feedback: CrossoverFilter6,
+    /// Low-pass on the model part, C_x Ẋ + K_x X: never cleared, so that with
+    /// the absolute loop's high-pass the cables stay cancelled exactly.
+    model: CrossoverFilter6,
+}
+
+impl LowPassedLoop {
+    fn new(control: &ControlFile, blend: Blend) -> Self {
+        LowPassedLoop {
+            feedback: CrossoverFilter6::for_blend(control, blend),
+            model: CrossoverFilter6::for_blend(control, blend),
+        }
+    }
+
+    #[inline]
+    fn update(&mut self, feedback: &[f64; 6], model: &[f64; 6]) -> [f64; 6] {
+        let fb = self.feedback.update(feedback);
+        let m = self.model.update(model);
+        std::array::from_fn(|i| fb[i].low + m[i].low)
+    }
+}
 
 /// The relative sliding-mode controller and the capture law.
 #[derive(Debug, Clone)]
@@ -25,17 +55,11 @@ pub struct ControllerRel {
     params: Params,
     gains: SlidingGains,
     capture: SlidingGains,
-    centring: SlidingGains,
     feedforward: bool,
-    /// Low-pass on the feedback part of eq. (42), M_x·Ẍ_cmd: the loop's memory,
-    /// cleared while the capture law acts (bumpless transfer).
-    feedback_filter: CrossoverFilter6,
-    /// Low-pass on the model part, C_x Ẋ + K_x X: never cleared, so that with
-    /// the absolute loop's high-pass the cables stay cancelled exactly.
-    model_filter: CrossoverFilter6,
-    /// Low-pass on the relative pose and velocity for the centring law.
-    centring_pose: [LowPass2; 6],
-    centring_vel: [LowPass2; 6],
+    /// The isolation blend's low-pass half.
+    isolation: LowPassedLoop,
+    /// The centring blend's low-pass half (higher crossover).
+    centring: LowPassedLoop,
 }
 
 impl ControllerRel {
@@ -49,20 +73,9 @@ impl ControllerRel {
             params,
             gains: control.rel,
             capture: control.capture,
-            centring: control.centring,
-            centring_pose: [LowPass2::new(control.centring_filter_hz, 1.0 / control.rate_hz); 6],
-            centring_vel: [LowPass2::new(control.centring_filter_hz, 1.0 / control.rate_hz); 6],
             feedforward: control.base_accel_feedforward,
-            feedback_filter: CrossoverFilter6::new(
-                control.crossover_hz,
-                control.rotation_crossover_hz,
-                1.0 / control.rate_hz,
-            ),
-            model_filter: CrossoverFilter6::new(
-                control.crossover_hz,
-                control.rotation_crossover_hz,
-                1.0 / control.rate_hz,
-            ),
+            isolation: LowPassedLoop::new(control, Blend::Isolation),
+            centring: LowPassedLoop::new(control, Blend::Centring),
         }
     }
 }
@@ -75,19 +88,16 @@ impl Node for ControllerRel {
     fn step(&mut self, tick: Tick, input: &LoopInput) -> Wrench {
         let est = &input.estimate;
         if !input.isolating() {
-            self.feedback_filter.reset();
+            self.isolation.feedback.reset();
+            self.centring.feedback.reset();
         }
         let rel_pose = finite6(&est.rel_pose);
         let rel_vel = finite6(&est.rel_vel);
         let (mx, model) = model_terms(&self.params, &rel_pose, &rel_vel);
         let mut a_nom = Vec6::zeros();
         let mut a_cap = Vec6::zeros();
-        let mut a_cen = Vec6::zeros();
         let mut sliding = [0.0; 6];
         for i in 0..6 {
-            let x_lp = self.centring_pose[i].update(rel_pose[i]);
-            let v_lp = self.centring_vel[i].update(rel_vel[i]);
-            a_cen[i] = sliding_accel(&self.centring, -x_lp, -v_lp, 0.0).0;
             // Eq. (40): e_p = X₀ − X, target X₀ = 0 (centred).
             let (a, s) = sliding_accel(&self.gains, -rel_pose[i], -rel_vel[i], 0.0);
             a_nom[i] = a;
@@ -101,16 +111,13 @@ impl Node for ControllerRel {
             feedback += mx * Vec6::from_row_slice(&base);
         }
         let unfiltered = mx * a_cap + model;
-        let centring = mx * a_cen + model;
-        let low_fb = self
-            .feedback_filter
-            .update(&std::array::from_fn(|i| feedback[i]));
-        let low_model = self.model_filter.update(&std::array::from_fn(|i| model[i]));
+        let feedback: [f64; 6] = std::array::from_fn(|i| feedback[i]);
+        let model: [f64; 6] = std::array::from_fn(|i| model[i]);
         Wrench {
             tick: tick.index,
-            filtered: std::array::from_fn(|i| low_fb[i].low + low_model[i].low),
+            filtered: self.isolation.update(&feedback, &model),
             unfiltered: std::array::from_fn(|i| unfiltered[i]),
-            centring: std::array::from_fn(|i| centring[i]),
+            centring: self.centring.update(&feedback, &model),
             sliding,
         }
     }

@@ -175,6 +175,7 @@ impl NodeSpecs {
                 params,
                 supervisor: c.supervisor.clone(),
                 control_on: opts.control_on,
+                rate_hz: rate,
             },
             allocator,
         })

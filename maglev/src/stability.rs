@@ -16,10 +16,11 @@ use model::linear::linearize;
 use model::{Mat6, Params, Vec6};
 use nalgebra::DMatrix;
 use serde::Serialize;
-use smc::{ControlFile, CrossoverFilter};
+use smc::{Blend, ControlFile, CrossoverFilter6};
 
 /// Number of states: plant q, q̇, wrench (18), observer (12), the absolute
-/// loop's acceleration filters and the relative loop's feedback filters (48).
+/// loop's acceleration filters and the relative loop's feedback filters, of
+/// the isolation blend and of the centring blend (4 × 24).
 ///
 /// The two cable-model filters (high-pass in `controller-abs`, low-pass in
 /// `controller-rel`) are left out: they have the same input and the same
@@ -28,7 +29,7 @@ use smc::{ControlFile, CrossoverFilter};
 /// crossover filter's own, e^(−ω_c·dt), stable by construction; kept in the
 /// matrix they would only be fourfold defective eigenvalues next to 1 that no
 /// eigen-solver resolves (≈ ε^(1/4) ≈ 1e-4 error against a 1.3e-5 margin).
-const N: usize = 18 + 12 + 2 * 24;
+const N: usize = 18 + 12 + 4 * 24;
 
 /// One pole of the closed loop.
 #[derive(Debug, Clone, Copy, Serialize, PartialEq)]
@@ -54,8 +55,12 @@ pub struct StabilityReport {
     /// Largest |λ|^N over the span (< 1: stable).
     pub spectral_radius_over_span: f64,
     pub stable: bool,
-    /// The ten slowest poles (largest |λ|).
+    /// The ten slowest poles (largest |λ|) at the worst centring weight.
     pub slowest: Vec<Pole>,
+    /// The centring weight with the largest |λ|^N.
+    pub worst_centring_weight: f64,
+    /// Every analysed centring weight.
+    pub by_centring_weight: Vec<WeightedStability>,
 }
 
 /// Exact zero-order-hold discretisation of `ẋ = A x + B u` over `dt`.
@@ -72,8 +77,15 @@ fn zoh(a: &DMatrix<f64>, b: &DMatrix<f64>, dt: f64) -> (DMatrix<f64>, DMatrix<f6
 }
 
 /// The closed loop's tick map as a matrix, from the parameters, the control
-/// gains and the estimator's observer crossover (Hz).
-pub fn tick_map(params: &Params, control: &ControlFile, observer_hz: f64) -> DMatrix<f64> {
+/// gains, the estimator's observer crossover (Hz) and the supervisor's
+/// centring weight (held constant: 0 is the isolation blend alone, 1 the
+/// centring blend alone).
+pub fn tick_map(
+    params: &Params,
+    control: &ControlFile,
+    observer_hz: f64,
+    centring_weight: f64,
+) -> DMatrix<f64> {
     let dt = 1.0 / control.rate_hz;
     let lin = linearize(params);
     let minv = lin.mass.try_inverse().expect("mass matrix is invertible");
@@ -110,16 +122,11 @@ pub fn tick_map(params: &Params, control: &ControlFile, observer_hz: f64) -> DMa
     let gains = |g: &smc::SlidingGains| (g.linear_stiffness(), g.linear_damping());
     let (kp_a, kv_a) = gains(&control.abs);
     let (kp_r, kv_r) = gains(&control.rel);
-    let filter = |i: usize| {
-        CrossoverFilter::new(
-            if i < 3 {
-                control.crossover_hz
-            } else {
-                control.rotation_crossover_hz
-            },
-            dt,
-        )
-    };
+    let banks = [
+        CrossoverFilter6::for_blend(control, Blend::Isolation),
+        CrossoverFilter6::for_blend(control, Blend::Centring),
+    ];
+    let weights = [1.0 - centring_weight, centring_weight];
 
     let step = |s: &[f64]| -> Vec<f64> {
         let q = Vec6::from_fn(|i, _| s[i]);
@@ -139,30 +146,34 @@ pub fn tick_map(params: &Params, control: &ControlFile, observer_hz: f64) -> DMa
         }
         let cancel: Vec6 = cx * rel_vel + kx * q;
         let bank = |k: usize, i: usize| 30 + 24 * k + 4 * i;
-        let mut a_abs = Vec6::zeros();
         let mut lp_fb_in = Vec6::zeros();
-        let mut low_fb = Vec6::zeros();
         for i in 0..6 {
-            let mut f = filter(i);
-            let o = bank(0, i);
-            f.set_state([s[o], s[o + 1], s[o + 2], s[o + 3]]);
-            let band = f.update(acc[i]);
-            out[o..o + 4].copy_from_slice(&f.state());
-            a_abs[i] = -(kp_a * band.high_over_s2 + kv_a * band.high_over_s);
-
             lp_fb_in[i] = -(kp_r * q[i] + kv_r * rel_vel[i]);
         }
         let fb: Vec6 = mx * lp_fb_in;
-        for i in 0..6 {
-            let mut f = filter(i);
-            let o = bank(1, i);
-            f.set_state([s[o], s[o + 1], s[o + 2], s[o + 3]]);
-            low_fb[i] = f.update(fb[i]).low;
-            out[o..o + 4].copy_from_slice(&f.state());
+        // Allocator: the mix of the two blends (Isolate), as a wrench about
+        // the origin. The model filters' outputs sum to `cancel` exactly in
+        // each blend (see N), so in any mix of them.
+        let mut wrench_cm: Vec6 = cancel;
+        for (b, bank_filters) in banks.iter().enumerate() {
+            let mut a_abs = Vec6::zeros();
+            let mut low_fb = Vec6::zeros();
+            for i in 0..6 {
+                let mut f = bank_filters.channels[i];
+                let o = bank(2 * b, i);
+                f.set_state([s[o], s[o + 1], s[o + 2], s[o + 3]]);
+                let band = f.update(acc[i]);
+                out[o..o + 4].copy_from_slice(&f.state());
+                a_abs[i] = -(kp_a * band.high_over_s2 + kv_a * band.high_over_s);
+
+                let mut f = bank_filters.channels[i];
+                let o = bank(2 * b + 1, i);
+                f.set_state([s[o], s[o + 1], s[o + 2], s[o + 3]]);
+                low_fb[i] = f.update(fb[i]).low;
+                out[o..o + 4].copy_from_slice(&f.state());
+            }
+            wrench_cm += weights[b] * (mx * a_abs + low_fb);
         }
-        // Allocator: the nominal blend (Isolate), as a wrench about the origin.
-        // The two model filters' outputs sum to `cancel` exactly (see N).
-        let wrench_cm: Vec6 = mx * a_abs + cancel + low_fb;
         let w_cmd: Vec6 = t * wrench_cm;
         // Plant over [k, k+1) with w_cmd held.
         let p: Vec<f64> = s[..18].to_vec();
@@ -245,11 +256,72 @@ pub fn analyse(
     observer_hz: f64,
 ) -> StabilityReport {
     let dt = 1.0 / control.rate_hz;
-    let mut m = balance(tick_map(params, control, observer_hz));
+    let ticks = f64::from(2u32.pow(POWER_OF_TWO));
+    let by_weight: Vec<WeightedStability> = CENTRING_WEIGHTS
+        .iter()
+        .map(|&w| {
+            let poles = poles_over_span(&tick_map(params, control, observer_hz, w), dt, ticks);
+            let rho_span = poles.first().map(|p| p.magnitude_over_span).unwrap_or(0.0);
+            WeightedStability {
+                centring_weight: w,
+                spectral_radius: poles.first().map(|p| p.magnitude).unwrap_or(0.0),
+                spectral_radius_over_span: rho_span,
+                stable: rho_span < 1.0,
+                slowest: poles.into_iter().take(10).collect(),
+            }
+        })
+        .collect();
+    let worst = by_weight
+        .iter()
+        .max_by(|a, b| {
+            a.spectral_radius_over_span
+                .total_cmp(&b.spectral_radius_over_span)
+        })
+        .cloned()
+        .unwrap_or(WeightedStability {
+            centring_weight: 0.0,
+            spectral_radius: 0.0,
+            spectral_radius_over_span: 0.0,
+            stable: true,
+            slowest: Vec::new(),
+        });
+    StabilityReport {
+        scenario: scenario.to_string(),
+        rate_hz: control.rate_hz,
+        states: N,
+        span_s: ticks * dt,
+        spectral_radius: worst.spectral_radius,
+        spectral_radius_over_span: worst.spectral_radius_over_span,
+        stable: by_weight.iter().all(|w| w.stable),
+        slowest: worst.slowest,
+        worst_centring_weight: worst.centring_weight,
+        by_centring_weight: by_weight,
+    }
+}
+
+/// The centring weights the loop is analysed at: the isolation blend alone
+/// (at rest), halfway (in the soft zone), the centring blend alone (at the
+/// soft zone's top, and after Levitate or Capture). The weight moves slowly
+/// (no faster than 0→1 in 2 s, its rate smoothed), so the loop is analysed
+/// frozen at each.
+pub const CENTRING_WEIGHTS: [f64; 3] = [0.0, 0.5, 1.0];
+
+/// The stability of the loop at one centring weight.
+#[derive(Debug, Clone, Serialize)]
+pub struct WeightedStability {
+    pub centring_weight: f64,
+    pub spectral_radius: f64,
+    pub spectral_radius_over_span: f64,
+    pub stable: bool,
+    pub slowest: Vec<Pole>,
+}
+
+/// Poles of a tick map, slowest first, from its power over `ticks`.
+fn poles_over_span(map: &DMatrix<f64>, dt: f64, ticks: f64) -> Vec<Pole> {
+    let mut m = balance(map.clone());
     for _ in 0..POWER_OF_TWO {
         m = &m * &m;
     }
-    let ticks = f64::from(2u32.pow(POWER_OF_TWO));
     let eig = m.complex_eigenvalues();
     let mut poles: Vec<Pole> = eig
         .iter()
@@ -273,16 +345,5 @@ pub fn analyse(
         })
         .collect();
     poles.sort_by(|a, b| b.magnitude_over_span.total_cmp(&a.magnitude_over_span));
-    let rho = poles.first().map(|p| p.magnitude).unwrap_or(0.0);
-    let rho_span = poles.first().map(|p| p.magnitude_over_span).unwrap_or(0.0);
-    StabilityReport {
-        scenario: scenario.to_string(),
-        rate_hz: control.rate_hz,
-        states: N,
-        span_s: ticks * dt,
-        spectral_radius: rho,
-        spectral_radius_over_span: rho_span,
-        stable: rho_span < 1.0,
-        slowest: poles.into_iter().take(10).collect(),
-    }
+    poles
 }

@@ -171,10 +171,20 @@ fn bad_recordings_are_one_line_errors_with_exit_code_2() {
         "absent.mcap",
     );
 
-    handmade(&d.0.join("v2.mcap"), &Topic::ALL, "2", "lockstep");
+    let current = msgs::SCHEMA_VERSION.to_string();
+    let other = msgs::SCHEMA_VERSION + 1;
+    handmade(
+        &d.0.join("other.mcap"),
+        &Topic::ALL,
+        &other.to_string(),
+        "lockstep",
+    );
     assert_usage_error(
-        &maglev_in(&d.0, &["replay", &p("v2.mcap"), "--all"]),
-        "schema version 2; this build reads version 1",
+        &maglev_in(&d.0, &["replay", &p("other.mcap"), "--all"]),
+        &format!(
+            "schema version {other}; this build reads version {}",
+            msgs::SCHEMA_VERSION
+        ),
     );
 
     let without_sensors: Vec<Topic> = Topic::ALL
@@ -184,7 +194,7 @@ fn bad_recordings_are_one_line_errors_with_exit_code_2() {
     handmade(
         &d.0.join("nosensors.mcap"),
         &without_sensors,
-        "1",
+        &current,
         "lockstep",
     );
     assert_usage_error(
@@ -194,7 +204,7 @@ fn bad_recordings_are_one_line_errors_with_exit_code_2() {
         ),
         "no channel /sensors, which the estimator reads",
     );
-    handmade(&d.0.join("empty.mcap"), &Topic::ALL, "1", "lockstep");
+    handmade(&d.0.join("empty.mcap"), &Topic::ALL, &current, "lockstep");
     assert_usage_error(
         &maglev_in(&d.0, &["replay", &p("empty.mcap"), "--node", "supervisor"]),
         "holds no message",
@@ -203,7 +213,7 @@ fn bad_recordings_are_one_line_errors_with_exit_code_2() {
         &maglev_in(&d.0, &["report", &p("empty.mcap")]),
         "which the report needs",
     );
-    handmade(&d.0.join("rt.mcap"), &Topic::ALL, "1", "realtime");
+    handmade(&d.0.join("rt.mcap"), &Topic::ALL, &current, "realtime");
     assert_usage_error(
         &maglev_in(&d.0, &["replay", &p("rt.mcap"), "--all"]),
         "real-time clock",
@@ -260,6 +270,7 @@ fn report_draws_the_run_plots_from_a_recording() {
         "acceleration",
         "relative",
         "spectrum",
+        "third_octave",
     ] {
         let p = d.0.join("plots").join(format!("table2-{f}.png"));
         let size = std::fs::metadata(&p).map(|m| m.len()).unwrap_or(0);

@@ -254,11 +254,14 @@ mod tests {
     }
 
     /// The CDR layout follows the alignment rules: Supervision has 4 bytes of
-    /// padding after `mode`, Estimate ends on two packed u32s.
+    /// padding after `mode` (then two weights), Estimate ends on two packed u32s.
     #[test]
     fn alignment_follows_cdr() {
-        assert_eq!(encoded_len::<Supervision>(), 4 + 8 + 4 + 4 + 8 + 64 + 8 + 8);
-        assert_eq!(encoded_len::<Estimate>(), 4 + 8 + 36 * 8 + 4 + 4);
+        assert_eq!(
+            encoded_len::<Supervision>(),
+            4 + 8 + 4 + 4 + 8 + 8 + 64 + 8 + 8
+        );
+        assert_eq!(encoded_len::<Estimate>(), 4 + 8 + 62 * 8 + 4 + 4);
         assert_eq!(encoded_len::<Heartbeat>(), 4 + 4 + 4 + 8 * 4);
     }
 

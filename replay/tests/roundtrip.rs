@@ -241,14 +241,20 @@ fn bad_files_are_clear_errors() {
     .unwrap();
     let (name, text) = replay::recorder::schema_of(Topic::Coils);
     let s = w.add_schema(&name, "ros2msg", text.as_bytes()).unwrap();
-    let meta =
-        std::collections::BTreeMap::from([("maglev_schema_version".to_string(), "2".to_string())]);
+    let meta = std::collections::BTreeMap::from([(
+        "maglev_schema_version".to_string(),
+        (msgs::SCHEMA_VERSION + 1).to_string(),
+    )]);
     w.add_channel(s, "/coils", "cdr", &meta).unwrap();
     w.finish().unwrap();
     drop(w);
     let e = replay::read(&path).unwrap_err();
     assert!(matches!(e, ReadError::SchemaVersion { .. }), "{e}");
-    assert!(e.to_string().contains("version 2"), "{e}");
+    assert!(
+        e.to_string()
+            .contains(&format!("version {}", msgs::SCHEMA_VERSION + 1)),
+        "{e}"
+    );
 
     // The right version with another layout.
     let mut w = mcap::Writer::new(std::io::BufWriter::new(

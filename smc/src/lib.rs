@@ -181,6 +181,17 @@ pub struct CrossoverFilter {
     last_input: f64,
 }
 
+/// The shape of a crossover pair's denominator `(s² + 2ζω₁s + ω₁²)(s + ω₂)²`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CrossoverShape {
+    /// ω₁/2π (Hz): the complex pair, which sets where the blend crosses over.
+    pub pair_hz: f64,
+    /// ζ of the pair.
+    pub damping: f64,
+    /// ω₂/ω₁: the double real pole, relative to the pair.
+    pub real_pole_ratio: f64,
+}
+
 /// What the filter reads out after one update.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct CrossoverOutput {
@@ -195,10 +206,35 @@ pub struct CrossoverOutput {
 }
 
 impl CrossoverFilter {
-    /// A filter with crossover `crossover_hz` for samples every `dt_s`.
+    /// The binomial pair `(s + ω_c)⁴` with crossover `crossover_hz`, for
+    /// samples every `dt_s`.
     pub fn new(crossover_hz: f64, dt_s: f64) -> Self {
-        let w = 2.0 * std::f64::consts::PI * crossover_hz;
-        let d = [w.powi(4), 4.0 * w.powi(3), 6.0 * w * w, 4.0 * w];
+        Self::shaped(
+            CrossoverShape {
+                pair_hz: crossover_hz,
+                damping: 1.0,
+                real_pole_ratio: 1.0,
+            },
+            dt_s,
+        )
+    }
+
+    /// The pair with denominator `(s² + 2ζω₁s + ω₁²)(s + ω₂)²` (the binomial
+    /// filter is ζ = 1, ω₂ = ω₁). Every monic quartic keeps the read-outs of
+    /// [`CrossoverFilter::read`]: `L = (d₂s² + d₁s + d₀)/D`,
+    /// `H = s³(s + d₃)/D`, so the pair stays complementary and H still rises
+    /// as s³ (no offset from a constant accelerometer bias).
+    pub fn shaped(shape: CrossoverShape, dt_s: f64) -> Self {
+        let w1 = 2.0 * std::f64::consts::PI * shape.pair_hz;
+        let w2 = w1 * shape.real_pole_ratio;
+        let (a, b) = (2.0 * shape.damping * w1, w1 * w1);
+        // (s² + a s + b)(s² + 2ω₂ s + ω₂²), coefficients d₀…d₃ of s⁰…s³.
+        let d = [
+            b * w2 * w2,
+            a * w2 * w2 + 2.0 * b * w2,
+            w2 * w2 + 2.0 * a * w2 + b,
+            2.0 * w2 + a,
+        ];
         let mut aug = SMatrix::<f64, 5, 5>::zeros();
         for i in 0..3 {
             aug[(i, i + 1)] = 1.0;
@@ -308,10 +344,31 @@ pub struct CrossoverFilter6 {
 }
 
 impl CrossoverFilter6 {
-    /// Translations (x, y, z) cross over at `translation_hz`, rotations at `rotation_hz`.
+    /// Translations (x, y, z) cross over at `translation_hz`, rotations at
+    /// `rotation_hz`, both binomial.
     pub fn new(translation_hz: f64, rotation_hz: f64, dt_s: f64) -> Self {
         let t = CrossoverFilter::new(translation_hz, dt_s);
         let r = CrossoverFilter::new(rotation_hz, dt_s);
+        CrossoverFilter6 {
+            channels: [t, t, t, r, r, r],
+        }
+    }
+
+    /// The isolation blend (`Blend::Isolation`: the shaped translation
+    /// crossover of `[control]`) or the centring blend (`Blend::Centring`:
+    /// binomial, at the centring crossovers) of a control table.
+    pub fn for_blend(control: &ControlFile, blend: Blend) -> Self {
+        let dt = 1.0 / control.rate_hz;
+        let (t, r) = match blend {
+            Blend::Isolation => (
+                CrossoverFilter::shaped(control.translation_shape(), dt),
+                CrossoverFilter::new(control.rotation_crossover_hz, dt),
+            ),
+            Blend::Centring => (
+                CrossoverFilter::new(control.centring_crossover_hz, dt),
+                CrossoverFilter::new(control.centring_rotation_crossover_hz, dt),
+            ),
+        };
         CrossoverFilter6 {
             channels: [t, t, t, r, r, r],
         }
@@ -452,12 +509,27 @@ pub struct ControlFile {
     pub rel: SlidingGains,
     /// Relative loop used alone when the supervisor captures the platform.
     pub capture: SlidingGains,
-    /// Relative loop on the low-passed relative motion, blended in between the
-    /// soft and the hard gap limit.
-    pub centring: SlidingGains,
-    /// Corner of the second-order low-pass on the relative pose and velocity that
-    /// the centring law acts on (Hz).
-    pub centring_filter_hz: f64,
+    /// ζ of the translation crossover's complex pair (1 with
+    /// `crossover_real_pole_ratio` = 1: the binomial `(s + ω_c)⁴`).
+    pub crossover_damping: f64,
+    /// The translation crossover's double real pole, as a fraction of
+    /// `crossover_hz` (docs/control.md, "Crossover shape").
+    pub crossover_real_pole_ratio: f64,
+    /// Crossover of the centring blend for the translations (Hz, binomial):
+    /// the same two loops, with the relative loop governing up to this higher
+    /// frequency. The supervisor weighs it in when the gap use grows.
+    pub centring_crossover_hz: f64,
+    /// Crossover of the centring blend for the rotations (Hz, binomial).
+    pub centring_rotation_crossover_hz: f64,
+}
+
+/// Which of the two complementary blends a filter bank belongs to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Blend {
+    /// The nominal blend at the isolation crossover.
+    Isolation,
+    /// The stiffer blend the supervisor weighs in to manage the clearance.
+    Centring,
 }
 
 /// What a controller process (absolute or relative loop) is built from: the
@@ -492,14 +564,25 @@ impl ControlFile {
         };
         ControlFile {
             rate_hz: 5000.0,
-            crossover_hz: 0.01,
+            crossover_hz: 0.0199,
             rotation_crossover_hz: 0.05,
             base_accel_feedforward: false,
             abs: SlidingGains::PAPER_EXPERIMENT,
             rel: SlidingGains::PAPER_EXPERIMENT,
             capture: pd(2.0),
-            centring: pd(0.2),
-            centring_filter_hz: 0.5,
+            crossover_damping: 0.51,
+            crossover_real_pole_ratio: 0.2513,
+            centring_crossover_hz: 0.025,
+            centring_rotation_crossover_hz: 0.1,
+        }
+    }
+
+    /// The translation crossover's shape.
+    pub fn translation_shape(&self) -> CrossoverShape {
+        CrossoverShape {
+            pair_hz: self.crossover_hz,
+            damping: self.crossover_damping,
+            real_pole_ratio: self.crossover_real_pole_ratio,
         }
     }
 
@@ -545,17 +628,45 @@ impl ControlFile {
         self.abs.validate().map_err(|e| prefix(e, "abs"))?;
         self.rel.validate().map_err(|e| prefix(e, "rel"))?;
         self.capture.validate().map_err(|e| prefix(e, "capture"))?;
-        self.centring.validate().map_err(|e| GainError {
-            key: "control.centring",
-            reason: e.reason,
-        })?;
-        if !(self.centring_filter_hz.is_finite()
-            && self.centring_filter_hz > 0.0
-            && self.centring_filter_hz < 0.1 * self.rate_hz)
+        if !(self.crossover_damping.is_finite()
+            && self.crossover_damping >= 0.2
+            && self.crossover_damping <= 2.0)
         {
             return Err(GainError {
-                key: "control.centring_filter_hz",
-                reason: "must be > 0 and below a tenth of the rate",
+                key: "control.crossover_damping",
+                reason: "must be between 0.2 and 2",
+            });
+        }
+        if !(self.crossover_real_pole_ratio.is_finite()
+            && self.crossover_real_pole_ratio >= 0.05
+            && self.crossover_real_pole_ratio <= 20.0)
+        {
+            return Err(GainError {
+                key: "control.crossover_real_pole_ratio",
+                reason: "must be between 0.05 and 20",
+            });
+        }
+        let below_rate = |v: f64| v.is_finite() && v > 0.0 && v < 0.01 * self.rate_hz;
+        if !(below_rate(self.rotation_crossover_hz)) {
+            return Err(GainError {
+                key: "control.rotation_crossover_hz",
+                reason: "must be > 0 and below a hundredth of the rate",
+            });
+        }
+        if !(below_rate(self.centring_crossover_hz)
+            && self.centring_crossover_hz >= self.crossover_hz)
+        {
+            return Err(GainError {
+                key: "control.centring_crossover_hz",
+                reason: "must be at least crossover_hz and below a hundredth of the rate",
+            });
+        }
+        if !(below_rate(self.centring_rotation_crossover_hz)
+            && self.centring_rotation_crossover_hz >= self.rotation_crossover_hz)
+        {
+            return Err(GainError {
+                key: "control.centring_rotation_crossover_hz",
+                reason: "must be at least rotation_crossover_hz and below a hundredth of the rate",
             });
         }
         Ok(())

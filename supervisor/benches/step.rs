@@ -32,13 +32,10 @@ fn step(c: &mut Criterion) {
     let inputs = inputs();
     // `[supervisor]` of config/paper.toml, without the start-up Levitate.
     let cfg = SupervisorFile {
-        soft_limit: 0.6,
-        hard_limit: 0.85,
-        release_limit: 0.2,
         levitate_s: 0.0,
-        invalid_ticks_to_safe: 25,
+        ..SupervisorFile::paper()
     };
-    let mut sup = Supervisor::new(Params::paper(), cfg, true).expect("builds");
+    let mut sup = Supervisor::new(Params::paper(), cfg, true, RATE_HZ).expect("builds");
     let clock = LockstepClock::new(RATE_HZ, 1.0);
     assert_eq!(sup.step(clock.tick(0), &inputs[0]).mode, Mode::Isolate);
     let mut k = 1u64;

@@ -1,18 +1,25 @@
-//! # supervisor — never let the platform hit the gap
+//! # supervisor — never let the platform hit the gap, and never jolt it
 //!
 //! From the estimated relative pose it computes the displacement of every coil
 //! in its magnet gap (`model::Params::coil_displacement_m`) and the gap use
 //! (largest |displacement|/clearance over the three axes). It decides the mode
-//! and how much authority the capture law takes from the nominal blend:
+//! and how the clearance is managed:
 //!
 //! * **Levitate** for the first `levitate_s`: capture law only, to centre the
 //!   platform before isolating;
-//! * **Isolate**: nominal blend; between the soft and the hard limit the weight
-//!   of the relative loop's centring law rises linearly from 0 to 1 (collision
-//!   avoidance shifts authority to the relative loop, gently: the centring law
-//!   acts on the low-passed relative motion, so the base vibration is not let in);
-//! * **Capture** once the hard limit is crossed: capture law only, until the gap
-//!   use falls below `release_limit` (hysteresis);
+//! * **Isolate**: the two loops, mixed between the isolation blend and the
+//!   stiffer centring blend by the **centring weight** (docs/control.md,
+//!   "Gap management"). The weight follows a smooth step of the gap-use
+//!   envelope (instant rise, decay over `gap_envelope_s`) between
+//!   `soft_limit` and `centring_full_limit`, and glides toward it no faster
+//!   than 1/`centring_rise_s` up (1/`centring_urgent_rise_s` once the
+//!   envelope is past `centring_full_limit`) and 1/`centring_fall_s` down per
+//!   second, its rate itself changing smoothly (`centring_smoothing_s`): the
+//!   crossover moves continuously, so the platform is never jolted. It starts
+//!   at 1 on entering Isolate (after Levitate or Capture) and falls from there;
+//! * **Capture** — an emergency only (a base shock on a collision course):
+//!   when the gap use crosses `hard_limit`, capture law only, until the gap
+//!   use falls below `release_limit`;
 //! * **Safe** when the estimate has been invalid for `invalid_ticks_to_safe`
 //!   ticks: coils off, until it has been valid as long again (then Levitate);
 //! * **Idle** when control is off.
@@ -33,12 +40,31 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct SupervisorFile {
-    /// Gap use where the capture law starts to take authority.
+    /// Gap use (of its envelope) where the centring weight starts to rise.
     pub soft_limit: f64,
-    /// Gap use where the supervisor switches to Capture.
+    /// Gap use (of its envelope) where the centring weight reaches 1.
+    pub centring_full_limit: f64,
+    /// Gap use where the supervisor switches to Capture (an emergency).
     pub hard_limit: f64,
     /// Gap use under which Capture returns to Isolate.
     pub release_limit: f64,
+    /// Decay time constant of the gap-use envelope (s): the envelope jumps up
+    /// with the gap use and falls back over this time, so the schedule sees
+    /// the amplitude of a vibration, not its phase.
+    pub gap_envelope_s: f64,
+    /// Shortest time for the centring weight to rise from 0 to 1 (s) while
+    /// the envelope is under `centring_full_limit`.
+    pub centring_rise_s: f64,
+    /// The same above `centring_full_limit` (s): the drift is then heading
+    /// for the hard limit and must be turned faster.
+    pub centring_urgent_rise_s: f64,
+    /// Shortest time for the centring weight to fall from 1 to 0 (s).
+    pub centring_fall_s: f64,
+    /// Time the weight takes to reach its rate (s): its rate of change is
+    /// itself limited, to (rate limit)/`centring_smoothing_s` per second, so
+    /// the weight has no kinks, which would be steps in the commanded
+    /// velocity (jolts).
+    pub centring_smoothing_s: f64,
     /// Duration of the start-up Levitate phase (s).
     pub levitate_s: f64,
     /// Consecutive invalid estimates before Safe.
@@ -53,6 +79,24 @@ pub struct SupervisorError {
 }
 
 impl SupervisorFile {
+    /// `[supervisor]` of `config/paper.toml` (reasons there and in
+    /// docs/control.md), for tests and benches; the program loads the file.
+    pub fn paper() -> SupervisorFile {
+        SupervisorFile {
+            soft_limit: 0.4,
+            centring_full_limit: 0.6,
+            hard_limit: 0.85,
+            release_limit: 0.3,
+            gap_envelope_s: 30.0,
+            centring_rise_s: 20.0,
+            centring_urgent_rise_s: 2.0,
+            centring_fall_s: 60.0,
+            centring_smoothing_s: 1.0,
+            levitate_s: 0.2,
+            invalid_ticks_to_safe: 25,
+        }
+    }
+
     pub fn validate(&self) -> Result<(), SupervisorError> {
         let ok = |v: f64| v.is_finite() && v > 0.0;
         if !ok(self.release_limit) || !ok(self.soft_limit) || !ok(self.hard_limit) {
@@ -61,14 +105,37 @@ impl SupervisorFile {
                 reason: "limits must be finite numbers > 0",
             });
         }
-        if !(self.release_limit <= self.soft_limit
+        if !(self.centring_full_limit.is_finite()
+            && self.soft_limit < self.centring_full_limit
+            && self.centring_full_limit <= self.hard_limit)
+        {
+            return Err(SupervisorError {
+                key: "centring_full_limit",
+                reason: "need soft_limit < centring_full_limit ≤ hard_limit",
+            });
+        }
+        if !(self.release_limit < self.hard_limit
             && self.soft_limit < self.hard_limit
             && self.hard_limit < 1.0)
         {
             return Err(SupervisorError {
                 key: "hard_limit",
-                reason: "need release_limit ≤ soft_limit < hard_limit < 1",
+                reason: "need release_limit < hard_limit, soft_limit < hard_limit, hard_limit < 1",
             });
+        }
+        for (key, v) in [
+            ("gap_envelope_s", self.gap_envelope_s),
+            ("centring_rise_s", self.centring_rise_s),
+            ("centring_urgent_rise_s", self.centring_urgent_rise_s),
+            ("centring_fall_s", self.centring_fall_s),
+            ("centring_smoothing_s", self.centring_smoothing_s),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(SupervisorError {
+                    key,
+                    reason: "must be a finite number > 0",
+                });
+            }
         }
         if !(self.levitate_s.is_finite() && self.levitate_s >= 0.0) {
             return Err(SupervisorError {
@@ -97,6 +164,59 @@ pub struct Supervisor {
     valid_run: u32,
     /// Time at which the current Levitate phase ends (s).
     levitate_until_s: f64,
+    /// Gap-use envelope: peak hold with exponential decay.
+    gap_envelope: f64,
+    /// Per-tick decay factor of the envelope.
+    envelope_decay: f64,
+    /// The centring weight's trajectory.
+    weight: Glide,
+    dt_s: f64,
+}
+
+/// A value moved toward a target with a bounded rate and a bounded rate of
+/// change of the rate: it arrives without overshoot and without a kink.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Glide {
+    value: f64,
+    /// d(value)/dt (1/s).
+    rate: f64,
+}
+
+impl Glide {
+    /// One tick toward `target`: the rate at most `rate_max` (1/s), sped up
+    /// by at most `rate_max / smoothing_s` per second and slowed down by at
+    /// most `brake` per second (1/s², the largest speed-up of any regime, so
+    /// that a drop of `rate_max` never leaves it arriving too fast).
+    #[inline]
+    fn step(&mut self, target: f64, rate_max: f64, smoothing_s: f64, brake: f64, dt: f64) {
+        let error = target - self.value;
+        // The rate that still stops at the target with this braking.
+        let wanted = error.signum() * rate_max.min((2.0 * brake * error.abs()).sqrt());
+        let slowing = wanted.abs() < self.rate.abs() || wanted * self.rate < 0.0;
+        let accel = if slowing {
+            brake
+        } else {
+            rate_max / smoothing_s
+        };
+        let dv = (wanted - self.rate).clamp(-accel * dt, accel * dt);
+        self.rate += dv;
+        self.value += self.rate * dt;
+        if self.value <= 0.0 {
+            self.value = 0.0;
+            self.rate = self.rate.max(0.0);
+        } else if self.value >= 1.0 {
+            self.value = 1.0;
+            self.rate = self.rate.min(0.0);
+        }
+    }
+}
+
+/// Smooth step 3u² − 2u³ of u clamped to [0, 1]: zero slope at both ends,
+/// so the schedule starts and ends without a kink.
+#[inline]
+fn smooth_step(u: f64) -> f64 {
+    let u = u.clamp(0.0, 1.0);
+    u * u * (3.0 - 2.0 * u)
 }
 
 /// Gap use (|displacement| / clearance, largest axis) at every coil for a
@@ -118,25 +238,51 @@ pub struct SupervisorSpec {
     pub supervisor: SupervisorFile,
     /// `--control on|off`: off keeps the supervisor in Idle.
     pub control_on: bool,
+    /// Control rate (Hz).
+    pub rate_hz: f64,
 }
 
 impl SupervisorSpec {
     pub fn build(&self) -> Result<Supervisor, String> {
         let params = self.params.to_si().map_err(|e| e.to_string())?;
-        Supervisor::new(params, self.supervisor.clone(), self.control_on).map_err(|e| e.to_string())
+        Supervisor::new(
+            params,
+            self.supervisor.clone(),
+            self.control_on,
+            self.rate_hz,
+        )
+        .map_err(|e| e.to_string())
     }
 }
 
 impl Supervisor {
+    /// `rate_hz`: the control rate (ticks per second).
     pub fn new(
         params: Params,
         cfg: SupervisorFile,
         control_on: bool,
+        rate_hz: f64,
     ) -> Result<Self, SupervisorError> {
+        if !(rate_hz.is_finite() && rate_hz > 0.0) {
+            return Err(SupervisorError {
+                key: "rate_hz",
+                reason: "must be a finite number > 0",
+            });
+        }
         cfg.validate()?;
+        // The supervisor's clock is the tick; its period comes from the
+        // parameters' control rate, passed in the spec as `rate_hz`.
+        let dt = 1.0 / rate_hz;
         Ok(Supervisor {
             params,
             levitate_until_s: cfg.levitate_s,
+            gap_envelope: 0.0,
+            envelope_decay: (-dt / cfg.gap_envelope_s).exp(),
+            weight: Glide {
+                value: 1.0,
+                rate: 0.0,
+            },
+            dt_s: dt,
             cfg,
             mode: if control_on {
                 Mode::Levitate
@@ -191,18 +337,44 @@ impl Node for Supervisor {
             _ if max_gap >= c.hard_limit => Mode::Capture,
             _ => Mode::Isolate,
         };
+        // The envelope rises with the gap use at once and decays slowly: the
+        // schedule follows the amplitude of the motion, not its phase.
+        let gap_for_envelope = if max_gap.is_finite() { max_gap } else { 1.0 };
+        self.gap_envelope = gap_for_envelope.max(self.gap_envelope * self.envelope_decay);
         let capture_weight = match self.mode {
             Mode::Levitate | Mode::Capture => 1.0,
-            Mode::Isolate => {
-                ((max_gap - c.soft_limit) / (c.hard_limit - c.soft_limit)).clamp(0.0, 1.0)
-            }
-            Mode::Idle | Mode::Safe => 0.0,
+            Mode::Isolate | Mode::Idle | Mode::Safe => 0.0,
+        };
+        let centring_weight = if self.mode == Mode::Isolate {
+            let target = smooth_step(
+                (self.gap_envelope - c.soft_limit) / (c.centring_full_limit - c.soft_limit),
+            );
+            let rate_max = if target <= self.weight.value {
+                1.0 / c.centring_fall_s
+            } else if self.gap_envelope >= c.centring_full_limit {
+                1.0 / c.centring_urgent_rise_s
+            } else {
+                1.0 / c.centring_rise_s
+            };
+            let brake =
+                1.0 / (c.centring_urgent_rise_s.min(c.centring_rise_s) * c.centring_smoothing_s);
+            self.weight
+                .step(target, rate_max, c.centring_smoothing_s, brake, self.dt_s);
+            self.weight.value
+        } else {
+            // Every entry into Isolate starts from the centring blend and
+            // lets the weight fall: bumpless, and centred first.
+            self.weight = Glide {
+                value: 1.0,
+                rate: 0.0,
+            };
+            0.0
         };
         Supervision {
             tick: tick.index,
             mode: self.mode,
             capture_weight,
-            centring_weight: 0.0,
+            centring_weight,
             gap_fraction: gaps.map(|g| if g.is_finite() { g } else { f64::MAX }),
             max_gap_fraction: if max_gap.is_finite() {
                 max_gap
@@ -218,13 +390,13 @@ impl Node for Supervisor {
 mod tests {
     use super::*;
 
+    const RATE_HZ: f64 = 5000.0;
+
     fn cfg() -> SupervisorFile {
         SupervisorFile {
-            soft_limit: 0.6,
-            hard_limit: 0.85,
-            release_limit: 0.2,
             levitate_s: 0.001,
             invalid_ticks_to_safe: 3,
+            ..SupervisorFile::paper()
         }
     }
 
@@ -247,69 +419,156 @@ mod tests {
         assert!((g[0] - 0.4026).abs() < 1e-3, "{}", g[0]);
     }
 
-    #[test]
-    fn modes_and_authority() {
-        let mut s = Supervisor::new(Params::paper(), cfg(), true).unwrap();
-        let mut k = 0u64;
-        let mut step = |s: &mut Supervisor, e: Estimate| {
-            let out = s.step(
+    struct Run {
+        sup: Supervisor,
+        k: u64,
+    }
+
+    impl Run {
+        fn new(control_on: bool) -> Self {
+            Run {
+                sup: Supervisor::new(Params::paper(), cfg(), control_on, RATE_HZ).unwrap(),
+                k: 0,
+            }
+        }
+        fn step(&mut self, e: Estimate) -> Supervision {
+            let out = self.sup.step(
                 Tick {
-                    index: k,
-                    dt_s: 2e-4,
+                    index: self.k,
+                    dt_s: 1.0 / RATE_HZ,
                 },
                 &e,
             );
-            k += 1;
+            self.k += 1;
             out
-        };
-        assert_eq!(step(&mut s, est(0.0, 1)).mode, Mode::Levitate);
-        for _ in 0..10 {
-            step(&mut s, est(0.0, 1));
         }
-        let out = step(&mut s, est(0.0, 1));
+        fn steps(&mut self, n: u64, e: Estimate) -> Supervision {
+            let mut out = Supervision::default();
+            for _ in 0..n {
+                out = self.step(e);
+            }
+            out
+        }
+    }
+
+    #[test]
+    fn centring_weight_is_scheduled_smoothly_and_rate_limited() {
+        let mut r = Run::new(true);
+        assert_eq!(r.step(est(0.0, 1)).mode, Mode::Levitate);
+        r.steps(10, est(0.0, 1));
+        // Isolate starts in the centring blend and falls from there, reaching
+        // 0 in the fall time (60 s) plus the smoothing (1 s), exactly.
+        let out = r.step(est(0.0, 1));
         assert_eq!(out.mode, Mode::Isolate);
         assert_eq!(out.capture_weight, 0.0);
-        // Halfway between soft (3 mm) and hard (4.25 mm).
-        let out = step(&mut s, est(3.625, 1));
-        assert_eq!(out.mode, Mode::Isolate);
-        assert!((out.capture_weight - 0.5).abs() < 1e-9);
-        assert_eq!(step(&mut s, est(4.5, 1)).mode, Mode::Capture);
-        assert_eq!(step(&mut s, est(1.1, 1)).mode, Mode::Capture, "hysteresis");
-        assert_eq!(step(&mut s, est(0.9, 1)).mode, Mode::Isolate);
-        let out = step(&mut s, est(5.0, 1));
-        assert_eq!(out.collision_ticks, 1);
-        for _ in 0..3 {
-            step(&mut s, est(0.0, 0));
+        assert!(out.centring_weight > 0.99, "{}", out.centring_weight);
+        let out = r.steps(30 * 5000, est(0.0, 1));
+        assert!(
+            (out.centring_weight - 0.5).abs() < 0.02,
+            "{}",
+            out.centring_weight
+        );
+        let out = r.steps(32 * 5000, est(0.0, 1));
+        assert_eq!(out.centring_weight, 0.0);
+        // Halfway between the soft (2 mm) and full (3 mm) limits the target is
+        // smooth_step(½) = ½, approached at the gentle rate (0→1 in 20 s).
+        let out = r.steps(5000, est(2.5, 1));
+        assert!(
+            out.centring_weight < 0.06,
+            "rises slowly: {}",
+            out.centring_weight
+        );
+        let out = r.steps(20 * 5000, est(2.5, 1));
+        assert!(
+            (out.centring_weight - 0.5).abs() < 1e-6,
+            "{}",
+            out.centring_weight
+        );
+        // Past the full limit it turns fast (0→1 in 2 s).
+        let out = r.steps(2 * 5000, est(3.5, 1));
+        assert!(out.centring_weight > 0.9, "urgent: {}", out.centring_weight);
+        // The envelope holds the gap use: back at the centre the weight falls
+        // only as the envelope decays (30 s).
+        let out = r.steps(5000, est(0.0, 1));
+        assert!(out.centring_weight > 0.95, "{}", out.centring_weight);
+        // Whatever the gap does, the weight's rate is bounded by the urgent
+        // rise and its rate of change by that over the smoothing time: no
+        // step in the commanded velocity.
+        let dt = 1.0 / RATE_HZ;
+        let (mut w1, mut w0) = (out.centring_weight, out.centring_weight);
+        for k in 0..200_000u64 {
+            let x = 4.0 * ((k as f64 * 1e-4).sin() * (k as f64 * 3e-3).cos()).abs();
+            let w = r.step(est(x, 1)).centring_weight;
+            assert!((w - w1).abs() <= dt / 2.0 + 1e-15, "rate at {k}");
+            if k > 0 {
+                let curvature = (w - 2.0 * w1 + w0).abs();
+                assert!(curvature <= dt * dt / 2.0 + 1e-15, "curvature at {k}");
+            }
+            (w0, w1) = (w1, w);
         }
-        assert_eq!(step(&mut s, est(0.0, 0)).mode, Mode::Safe);
+    }
+
+    #[test]
+    fn capture_is_for_the_hard_limit_only_and_releases_into_centring() {
+        let mut r = Run::new(true);
+        r.steps(20, est(0.0, 1));
+        assert_eq!(r.step(est(4.0, 1)).mode, Mode::Isolate, "0.8 < hard limit");
+        let out = r.step(est(4.5, 1));
+        assert_eq!(out.mode, Mode::Capture);
+        assert_eq!(out.capture_weight, 1.0);
+        assert_eq!(out.centring_weight, 0.0);
+        assert_eq!(r.step(est(1.6, 1)).mode, Mode::Capture, "hysteresis");
+        let out = r.step(est(1.4, 1));
+        assert_eq!(out.mode, Mode::Isolate);
+        assert!(
+            out.centring_weight > 0.99,
+            "released into the centring blend"
+        );
+        let out = r.step(est(5.0, 1));
+        assert_eq!(out.collision_ticks, 1);
+    }
+
+    #[test]
+    fn invalid_estimates_go_safe_and_nan_is_contained() {
+        let mut r = Run::new(true);
+        r.steps(20, est(0.0, 1));
+        r.steps(3, est(0.0, 0));
+        assert_eq!(r.step(est(0.0, 0)).mode, Mode::Safe);
         let mut nan = est(0.0, 1);
         nan.rel_pose[0] = f64::NAN;
-        let out = step(&mut s, nan);
+        let out = r.step(nan);
         assert_eq!(out.mode, Mode::Safe);
         assert!(out.max_gap_fraction.is_finite());
+        assert!(out.centring_weight.is_finite());
+        // Valid again for as long: Levitate, then Isolate.
+        assert_eq!(r.steps(3, est(0.0, 1)).mode, Mode::Levitate);
     }
 
     #[test]
     fn control_off_is_idle_and_limits_are_checked() {
-        let mut s = Supervisor::new(Params::paper(), cfg(), false).unwrap();
-        assert_eq!(
-            s.step(
-                Tick {
-                    index: 0,
-                    dt_s: 2e-4
-                },
-                &est(4.9, 1)
-            )
-            .mode,
-            Mode::Idle
-        );
+        let mut r = Run::new(false);
+        let out = r.step(est(4.9, 1));
+        assert_eq!(out.mode, Mode::Idle);
+        assert_eq!(out.centring_weight, 0.0);
         let bad = SupervisorFile {
             soft_limit: 0.9,
             ..cfg()
         };
         assert_eq!(
-            Supervisor::new(Params::paper(), bad, true).unwrap_err().key,
-            "hard_limit"
+            Supervisor::new(Params::paper(), bad, true, RATE_HZ)
+                .unwrap_err()
+                .key,
+            "centring_full_limit"
+        );
+        let bad = SupervisorFile {
+            centring_rise_s: 0.0,
+            ..cfg()
+        };
+        assert_eq!(
+            Supervisor::new(Params::paper(), bad, true, RATE_HZ)
+                .unwrap_err()
+                .key,
+            "centring_rise_s"
         );
     }
 }

@@ -60,16 +60,10 @@ fn estimate(k: u64) -> Estimate {
 #[test]
 fn supervisor_step_does_not_allocate() {
     // `[supervisor]` of config/paper.toml.
-    let cfg = SupervisorFile {
-        soft_limit: 0.6,
-        hard_limit: 0.85,
-        release_limit: 0.2,
-        levitate_s: 0.2,
-        invalid_ticks_to_safe: 25,
-    };
+    let cfg = SupervisorFile::paper();
     let clock = LockstepClock::new(RATE_HZ, 1.0);
     for control_on in [true, false] {
-        let mut sup = Supervisor::new(Params::paper(), cfg.clone(), control_on)
+        let mut sup = Supervisor::new(Params::paper(), cfg.clone(), control_on, RATE_HZ)
             .expect("the supervisor builds");
         for k in 0..WARM_UP {
             sup.step(clock.tick(k), &estimate(k));
@@ -88,7 +82,7 @@ fn supervisor_step_does_not_allocate() {
             }
             total += n;
             ticks_in[out.mode as usize] += 1;
-            soft_zone |= out.mode == Mode::Isolate && out.capture_weight > 0.0;
+            soft_zone |= out.mode == Mode::Isolate && out.centring_weight > 0.0;
             assert!(out.max_gap_fraction.is_finite());
             last = Some(out);
         }
