@@ -1,10 +1,19 @@
 //! What a run measured: peak-to-peak accelerations in the analysis window (the
 //! paper's Table 2), gap use and collisions, decimated time histories for the
 //! plots, full-rate window samples for spectra, and scenario metrics.
+//!
+//! Long runs (an hour is 18 M ticks at 5 kHz) are measured as they stream, in
+//! constant memory: the ⅓-octave band rms of the true platform acceleration
+//! over the window (`spectrum::third_octave`), the ticks and entries of each
+//! supervisor mode and law over the whole run, and the peak acceleration after
+//! the start-up Levitate phase — what shows whether the gap management jolts
+//! the platform over hours, which a 20 s window never sees.
 
+use msgs::{Mode, Supervision};
 use serde::Serialize;
 
 use crate::sim::TickRecord;
+use crate::spectrum::third_octave::ThirdOctaveBank;
 
 /// Unit of each DOF's acceleration.
 pub const ACC_UNITS: [&str; 6] = ["m/s²", "m/s²", "m/s²", "rad/s²", "rad/s²", "rad/s²"];
@@ -16,6 +25,75 @@ pub const PAPER_TABLE2_RATIO: [f64; 6] = [0.9492, 0.9638, 0.9548, 0.8566, 0.865,
 const MAX_POINTS: usize = 20_000;
 /// Longest window kept at full rate for spectra (s).
 const MAX_SPECTRUM_S: f64 = 60.0;
+
+/// What had authority on a tick: the supervisor's mode, with Isolate split by
+/// whether the centring law had some weight.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Law {
+    /// No control (`--control off`).
+    Idle,
+    /// Start-up: the capture law alone.
+    Levitate,
+    /// Isolation alone (centring weight 0).
+    Isolate,
+    /// Isolate with the centring law given some weight (> 0).
+    Centring,
+    /// Hard gap limit: the capture law alone.
+    Capture,
+    /// Coils off.
+    Safe,
+}
+
+impl Law {
+    /// Every law, in the order of [`ModeCounts`]'s arrays.
+    pub const ALL: [Law; 6] = [
+        Law::Idle,
+        Law::Levitate,
+        Law::Isolate,
+        Law::Centring,
+        Law::Capture,
+        Law::Safe,
+    ];
+
+    /// The name the summary JSON uses.
+    pub fn name(self) -> &'static str {
+        match self {
+            Law::Idle => "idle",
+            Law::Levitate => "levitate",
+            Law::Isolate => "isolate",
+            Law::Centring => "centring",
+            Law::Capture => "capture",
+            Law::Safe => "safe",
+        }
+    }
+
+    /// The law of a supervision message. Schema 2 gives the centring law its
+    /// weight in `centring_weight`; supervisors before that ramped
+    /// `capture_weight` between 0 and 1 in Isolate instead: both count as
+    /// centring.
+    pub fn of(s: &Supervision) -> Law {
+        match s.mode {
+            Mode::Idle => Law::Idle,
+            Mode::Levitate => Law::Levitate,
+            Mode::Capture => Law::Capture,
+            Mode::Safe => Law::Safe,
+            Mode::Isolate if s.centring_weight > 0.0 || s.capture_weight > 0.0 => Law::Centring,
+            Mode::Isolate => Law::Isolate,
+        }
+    }
+
+    fn index(self) -> usize {
+        self as usize
+    }
+}
+
+/// Ticks and episodes (entries from another law, the first tick counting as
+/// one) of each [`Law`], indexed as [`Law::ALL`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct ModeCounts {
+    pub ticks: [u64; 6],
+    pub episodes: [u64; 6],
+}
 
 /// Decimated histories for plots. Index i is sample i.
 #[derive(Debug, Clone, Default)]
@@ -53,8 +131,22 @@ pub struct Analysis {
     pub max_rel_in_window: [f64; 6],
     /// Largest |platform acceleration| per DOF inside the window.
     pub peak_platform_acc: [f64; 6],
+    /// Ticks on which the capture or the centring law had some authority
+    /// (Levitate, Capture, or Isolate with centring).
     pub capture_ticks: u64,
     pub saturated_ticks: u64,
+    /// ⅓-octave bank of the true platform acceleration (SI) over the window.
+    pub third_octave: ThirdOctaveBank<6>,
+    /// Ticks and entries of each law over the whole run.
+    pub modes: ModeCounts,
+    last_law: Option<Law>,
+    /// The first Levitate phase has ended (a tick of another law followed it).
+    pub after_levitate: bool,
+    /// Entries into Capture after the first Levitate phase ended.
+    pub capture_episodes_after_levitate: u64,
+    /// Largest |true platform acceleration| per DOF from the end of the first
+    /// Levitate phase to the end of the run (m/s², rad/s²).
+    pub peak_platform_acc_after_levitate: [f64; 6],
 }
 
 /// One DOF of the isolation table.
@@ -106,7 +198,18 @@ impl Analysis {
             peak_platform_acc: [0.0; 6],
             capture_ticks: 0,
             saturated_ticks: 0,
+            third_octave: ThirdOctaveBank::new(rate_hz),
+            modes: ModeCounts::default(),
+            last_law: None,
+            after_levitate: false,
+            capture_episodes_after_levitate: 0,
+            peak_platform_acc_after_levitate: [0.0; 6],
         }
+    }
+
+    /// The analysis window (s).
+    pub fn window_s(&self) -> [f64; 2] {
+        self.window
     }
 
     /// Sampling period (s) of the window buffers.
@@ -124,7 +227,29 @@ impl Analysis {
             self.collisions += 1;
         }
         self.in_contact = contact;
-        if r.supervision.capture_weight > 0.0 {
+        let law = Law::of(&r.supervision);
+        let i = law.index();
+        self.modes.ticks[i] += 1;
+        if self.last_law != Some(law) {
+            self.modes.episodes[i] += 1;
+            if self.last_law == Some(Law::Levitate) && !self.after_levitate {
+                self.after_levitate = true;
+            }
+            if law == Law::Capture && self.after_levitate {
+                self.capture_episodes_after_levitate += 1;
+            }
+        }
+        self.last_law = Some(law);
+        if self.after_levitate {
+            for (p, a) in self
+                .peak_platform_acc_after_levitate
+                .iter_mut()
+                .zip(tr.platform_acc)
+            {
+                *p = p.max(a.abs());
+            }
+        }
+        if matches!(law, Law::Levitate | Law::Capture | Law::Centring) {
             self.capture_ticks += 1;
         }
         if r.coils.saturation_scale < 1.0 {
@@ -139,6 +264,7 @@ impl Analysis {
                 self.plat_max[i] = self.plat_max[i].max(tr.platform_acc[i]);
                 self.max_rel_in_window[i] = self.max_rel_in_window[i].max(tr.rel_pose[i].abs());
             }
+            self.third_octave.push(tr.platform_acc);
             if self.window_base_acc.len() < self.window_cap {
                 self.window_base_acc.push(tr.base_acc);
                 self.window_platform_acc.push(tr.platform_acc);
@@ -190,5 +316,65 @@ impl Analysis {
             Some(j) => Some(h.t_s[j] - from_s),
             None => Some(0.0),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sup(mode: Mode, capture_weight: f64, centring_weight: f64) -> Supervision {
+        Supervision {
+            mode,
+            capture_weight,
+            centring_weight,
+            ..Default::default()
+        }
+    }
+
+    /// Schema 2 (centring weight) and the older ramped capture weight in
+    /// Isolate both count as centring.
+    #[test]
+    fn laws_of_both_supervisor_semantics() {
+        assert_eq!(Law::of(&sup(Mode::Isolate, 0.0, 0.0)), Law::Isolate);
+        assert_eq!(Law::of(&sup(Mode::Isolate, 0.0, 0.3)), Law::Centring);
+        assert_eq!(Law::of(&sup(Mode::Isolate, 0.4, 0.0)), Law::Centring);
+        assert_eq!(Law::of(&sup(Mode::Capture, 1.0, 0.0)), Law::Capture);
+        assert_eq!(Law::of(&sup(Mode::Levitate, 1.0, 0.0)), Law::Levitate);
+        assert_eq!(Law::of(&sup(Mode::Safe, 0.0, 0.0)), Law::Safe);
+        assert_eq!(Law::of(&sup(Mode::Idle, 0.0, 0.0)), Law::Idle);
+    }
+
+    /// Ticks and entries per law, captures after start-up, and the peak after
+    /// the first Levitate (not during it).
+    #[test]
+    fn mode_counts_and_after_levitate() {
+        let mut a = Analysis::new(1000.0, 10, [0.0, 0.01]);
+        let seq = [
+            (Mode::Levitate, 1.0, 0.0, 9.0),
+            (Mode::Levitate, 1.0, 0.0, 9.0),
+            (Mode::Isolate, 0.0, 0.0, 1.0),
+            (Mode::Isolate, 0.0, 0.5, -2.0),
+            (Mode::Capture, 1.0, 0.0, 0.5),
+            (Mode::Isolate, 0.0, 0.0, 0.0),
+            (Mode::Capture, 1.0, 0.0, 0.0),
+        ];
+        for (k, (mode, cw, zw, acc)) in seq.into_iter().enumerate() {
+            let mut r = TickRecord::default();
+            r.truth.tick = k as u64;
+            r.truth.platform_acc[0] = acc;
+            r.supervision = sup(mode, cw, zw);
+            a.observe(&r);
+        }
+        let t = |l: Law| (a.modes.ticks[l as usize], a.modes.episodes[l as usize]);
+        assert_eq!(t(Law::Levitate), (2, 1));
+        assert_eq!(t(Law::Isolate), (2, 2));
+        assert_eq!(t(Law::Centring), (1, 1));
+        assert_eq!(t(Law::Capture), (2, 2));
+        assert_eq!(a.modes.ticks.iter().sum::<u64>(), 7);
+        assert_eq!(a.capture_episodes_after_levitate, 2);
+        assert_eq!(a.capture_ticks, 5);
+        assert!(a.after_levitate);
+        assert_eq!(a.peak_platform_acc_after_levitate[0], 2.0);
     }
 }

@@ -38,6 +38,61 @@ fn progress_bar(ticks: u64, label: &str, show: bool) -> ProgressBar {
     bar
 }
 
+/// Ticks from which a run whose standard error is not a terminal (a log, CI)
+/// reports its progress as plain lines, every 10 %: 200 s at 5 kHz, about 4 s
+/// of wall time in one thread; shorter runs stay silent.
+const PLAIN_PROGRESS_TICKS: u64 = 1_000_000;
+
+/// A run's progress: the indicatif bar on a terminal; on anything else, for
+/// long runs, a plain line on standard error every 10 %.
+struct RunProgress {
+    bar: ProgressBar,
+    ticks: u64,
+    every: u64,
+    plain: bool,
+    next_tenth: u64,
+    label: String,
+    start: Instant,
+}
+
+impl RunProgress {
+    fn new(ticks: u64, label: &str, show: bool) -> Self {
+        let bar = progress_bar(ticks, label, show);
+        let plain = show && bar.is_hidden() && ticks >= PLAIN_PROGRESS_TICKS;
+        RunProgress {
+            bar,
+            ticks,
+            every: (ticks / 200).max(1),
+            plain,
+            next_tenth: 1,
+            label: label.to_string(),
+            start: Instant::now(),
+        }
+    }
+
+    #[inline]
+    fn tick(&mut self, k: u64) {
+        if !k.is_multiple_of(self.every) {
+            return;
+        }
+        self.bar.set_position(k);
+        if self.plain && self.next_tenth < 10 && k * 10 >= self.next_tenth * self.ticks {
+            eprintln!(
+                "{}: {}0 % ({k} of {} ticks, {:.0} s of wall time)",
+                self.label,
+                self.next_tenth,
+                self.ticks,
+                self.start.elapsed().as_secs_f64()
+            );
+            self.next_tenth += 1;
+        }
+    }
+
+    fn finish(&self) {
+        self.bar.finish_and_clear();
+    }
+}
+
 /// Run a loaded scenario on the in-process closed loop.
 pub fn run_loaded(
     cfg: &Loaded,
@@ -124,8 +179,7 @@ pub fn run_loaded_recorded(
         cfg.name,
         if opts.control_on { "on" } else { "off" }
     );
-    let bar = progress_bar(ticks, &label, show_progress);
-    let every = (ticks / 200).max(1);
+    let mut progress = RunProgress::new(ticks, &label, show_progress);
     let start = Instant::now();
     let mut observed = 0u64;
     let mut process_run = None;
@@ -142,9 +196,7 @@ pub fn run_loaded_recorded(
                 rec.record_tick(r);
             }
             observed += 1;
-            if r.truth.tick.is_multiple_of(every) {
-                bar.set_position(r.truth.tick);
-            }
+            progress.tick(r.truth.tick);
         };
         match transport {
             Transport::InProcess => {
@@ -169,7 +221,7 @@ pub fn run_loaded_recorded(
         }
     };
     let wall = start.elapsed().as_secs_f64();
-    bar.finish_and_clear();
+    progress.finish();
     let mut end = replay::info::RunEnd {
         wall_s: wall,
         ticks_observed: observed,
@@ -425,7 +477,59 @@ pub fn write_run_plots(
         1200,
     )?;
     written.push(path.display().to_string());
+
+    let path = dir.join(format!("{name}-third_octave.png"));
+    write_third_octave_plot(&path, name, &on.summary.metrics.third_octave)?;
+    written.push(path.display().to_string());
     Ok(written)
+}
+
+/// ⅓-octave band rms of x, y, z (µg) against the ISS limit, log-log; the
+/// unresolved bands are left out.
+pub fn write_third_octave_plot(
+    path: &Path,
+    name: &str,
+    t: &crate::report::ThirdOctave,
+) -> anyhow::Result<()> {
+    let resolved = |v: &[Option<f64>]| -> (Vec<f64>, Vec<f64>) {
+        t.centre_hz
+            .iter()
+            .zip(v)
+            .filter_map(|(f, r)| r.map(|r| (*f, r)))
+            .unzip()
+    };
+    let series = [
+        ("x", resolved(&t.band_rms.x)),
+        ("y", resolved(&t.band_rms.y)),
+        ("z", resolved(&t.band_rms.z)),
+    ];
+    let mut lines: Vec<Line> = series
+        .iter()
+        .map(|(label, (f, r))| Line { label, x: f, y: r })
+        .collect();
+    lines.push(Line {
+        label: "ISS limit",
+        x: &t.centre_hz,
+        y: &t.iss_limit_ug,
+    });
+    let title = match (t.worst_margin_db, t.worst_band_hz, &t.worst_axis) {
+        (Some(w), Some(f), Some(a)) => format!(
+            "{name}: 1/3-octave platform acceleration (worst margin {w:.1} dB at {f:.3} Hz, {a})"
+        ),
+        _ => format!("{name}: 1/3-octave platform acceleration (no band resolved)"),
+    };
+    plots::grid_png_loglog(
+        path,
+        &title,
+        "band centre frequency (Hz)",
+        &[Panel {
+            title: "x, y, z against the ISS limit",
+            y_label: "band rms (µg)",
+            lines,
+        }],
+        1200,
+        800,
+    )
 }
 
 /// `maglev linearize --json`.
@@ -472,13 +576,21 @@ pub fn linearize_json(cfg: &Loaded) -> LinearizeJson {
     }
 }
 
-/// One point of a transmissibility curve.
-#[derive(Debug, Clone, Copy, Serialize, PartialEq)]
+/// One point of a transmissibility curve, measured on one or more noise seeds.
+#[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct TransPoint {
     pub freq_hz: f64,
-    /// |platform acceleration| / |base acceleration| on the axis, at freq_hz.
+    /// |platform acceleration| / |base acceleration| on the axis, at freq_hz:
+    /// the median over the seeds (for an even count, the geometric mean of
+    /// the middle two).
     pub ratio: f64,
+    /// 20·log10(ratio) (dB): the median over the seeds.
     pub db: f64,
+    /// The worst (highest) dB of any seed, and that seed.
+    pub db_worst: f64,
+    pub worst_seed: u64,
+    /// dB per seed, in the order of `TransJson::seeds`.
+    pub db_by_seed: Vec<f64>,
     /// The passive plant's ratio from `maglev linearize`'s M, C, K.
     pub passive_linear_ratio: f64,
     pub passive_linear_db: f64,
@@ -490,28 +602,52 @@ pub struct TransJson {
     pub control: String,
     /// Sensor noise and bias were on during the measurement.
     pub noise: bool,
+    /// The noise seeds every point was measured on.
+    pub seeds: Vec<u64>,
     pub points: Vec<TransPoint>,
 }
+
+/// Cycles measured per point below 1 Hz when sensor noise is on.
+///
+/// The noise-bin arithmetic, at 0.1 Hz where the isolation band's −20 dB must
+/// be resolved: the base moves 1 mm, so its acceleration amplitude is
+/// (2π·0.1)²·1 mm = 3.95e-4 m/s² and −20 dB is 3.95e-5 m/s². In the isolation
+/// band the loop drives the measured acceleration to zero, so the platform's
+/// true acceleration carries the accelerometer noise, ≈ 5.6e-5 m/s²/√Hz per
+/// translation DOF (white). A Hann-windowed single bin over T seconds has a
+/// noise bandwidth ENBW = 1.5/T, and its amplitude estimate carries noise of
+/// rms density·√(2·ENBW) = 5.6e-5·√(3/T). For that to sit 20 dB under the
+/// −20 dB line (3.95e-6 m/s²: a worst-case error of 20·log10(1.1) = 0.8 dB
+/// on a −20 dB reading) T must be ≥ 3·(5.6e-5/3.95e-6)² = 603 s: 60 cycles
+/// at 0.1 Hz. Above 0.1 Hz the same 60 cycles do better (the base
+/// acceleration grows as f² while T shrinks as 1/f); below it the loop
+/// tracks the base (≈ 0 dB) and the relative loop, not the accelerometers,
+/// holds the platform, so no −20 dB needs resolving there.
+const NOISY_MEASURE_CYCLES: f64 = 60.0;
 
 /// Settling and measuring time of a stepped-sine point (s). With control on
 /// the blend's slow poles sit at the crossover: settle 10/ω_c first. Below 1 Hz
 /// the platform's own low-frequency walk (accelerometer noise, docs/control.md)
 /// is in the same band as the excitation, so measure over ten cycles: the Hann
-/// window's leakage then keeps the walk out of the excitation's bin.
-fn point_durations(freq_hz: f64, control_on: bool, crossover_hz: f64) -> (f64, f64) {
+/// window's leakage then keeps the walk out of the excitation's bin; with
+/// sensor noise on, [`NOISY_MEASURE_CYCLES`].
+fn point_durations(freq_hz: f64, control_on: bool, crossover_hz: f64, noise: bool) -> (f64, f64) {
     let period = 1.0 / freq_hz;
     let min_settle = if control_on {
         10.0 / (2.0 * std::f64::consts::PI * crossover_hz)
     } else {
         8.0
     };
-    let (settle_cycles, measure_cycles) = if freq_hz < 0.05 {
+    let (settle_cycles, mut measure_cycles) = if freq_hz < 0.05 {
         (2.0, 2.0)
     } else if freq_hz < 1.0 {
         (3.0, 10.0)
     } else {
         (3.0, 4.0)
     };
+    if noise && freq_hz < 1.0 {
+        measure_cycles = NOISY_MEASURE_CYCLES;
+    }
     let settle: f64 = (settle_cycles * period).max(min_settle);
     // Measure over a whole number of cycles, at least 4 s.
     let cycles: f64 = f64::max(measure_cycles, (4.0 / period).ceil());
@@ -584,8 +720,12 @@ pub fn transmissibility_point(
     opts: RunOptions,
     noise: bool,
 ) -> anyhow::Result<f64> {
-    let (settle, measure) =
-        point_durations(freq_hz, opts.control_on, base.config.control.crossover_hz);
+    let (settle, measure) = point_durations(
+        freq_hz,
+        opts.control_on,
+        base.config.control.crossover_hz,
+        noise,
+    );
     let mut cfg = base.clone();
     let sine = Component::Sine {
         amplitude: Some(excitation_amplitude(freq_hz)),
@@ -631,7 +771,8 @@ pub fn transmissibility_point(
     Ok(lock.ratio())
 }
 
-/// A stepped-sine transmissibility curve, points measured in parallel on all cores.
+/// A stepped-sine transmissibility curve on the seed of `opts`, points
+/// measured in parallel on all cores.
 pub fn transmissibility(
     base: &Loaded,
     axis: usize,
@@ -640,28 +781,81 @@ pub fn transmissibility(
     noise: bool,
     show_progress: bool,
 ) -> anyhow::Result<TransJson> {
+    transmissibility_seeds(base, axis, freqs, opts, &[opts.seed], noise, show_progress)
+}
+
+/// The median of ratios (geometric mean of the middle two for an even count).
+fn median_ratio(ratios: &[f64]) -> f64 {
+    let mut v = ratios.to_vec();
+    v.sort_by(f64::total_cmp);
+    match v.len() {
+        0 => 0.0,
+        n if n % 2 == 1 => v[n / 2],
+        n => (v[n / 2 - 1] * v[n / 2]).sqrt(),
+    }
+}
+
+fn to_db(ratio: f64) -> f64 {
+    20.0 * ratio.max(1e-300).log10()
+}
+
+/// A stepped-sine transmissibility curve, every point measured on every seed
+/// of `seeds` (the seed of `opts` is ignored); the points × seeds are spread
+/// over all cores, longest first.
+pub fn transmissibility_seeds(
+    base: &Loaded,
+    axis: usize,
+    freqs: &[f64],
+    opts: RunOptions,
+    seeds: &[u64],
+    noise: bool,
+    show_progress: bool,
+) -> anyhow::Result<TransJson> {
+    anyhow::ensure!(!seeds.is_empty(), "no seed to measure on");
     let lin = linearize(&base.params);
+    let mut jobs: Vec<(usize, usize)> = (0..freqs.len())
+        .flat_map(|i| (0..seeds.len()).map(move |j| (i, j)))
+        .collect();
+    let length = |i: usize| {
+        let (a, b) = point_durations(
+            freqs[i],
+            opts.control_on,
+            base.config.control.crossover_hz,
+            noise,
+        );
+        a + b
+    };
+    jobs.sort_by(|x, y| length(y.0).total_cmp(&length(x.0)));
     let bar = progress_bar(
-        freqs.len() as u64,
-        &format!("transmissibility {}", DOF_NAMES[axis]),
+        jobs.len() as u64,
+        &format!(
+            "transmissibility {} ({} points × {} seeds)",
+            DOF_NAMES[axis],
+            freqs.len(),
+            seeds.len()
+        ),
         show_progress,
     );
     let workers = std::thread::available_parallelism()
         .map(|n| n.get())
         .unwrap_or(1)
-        .min(freqs.len().max(1));
+        .min(jobs.len().max(1));
     let next = std::sync::atomic::AtomicUsize::new(0);
     let results: Vec<std::sync::Mutex<Option<anyhow::Result<f64>>>> =
-        freqs.iter().map(|_| std::sync::Mutex::new(None)).collect();
+        jobs.iter().map(|_| std::sync::Mutex::new(None)).collect();
     std::thread::scope(|s| {
         for _ in 0..workers {
             s.spawn(|| loop {
-                let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                if i >= freqs.len() {
+                let n = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                let Some(&(i, j)) = jobs.get(n) else {
                     break;
-                }
-                let r = transmissibility_point(base, axis, freqs[i], opts, noise);
-                if let Ok(mut slot) = results[i].lock() {
+                };
+                let o = RunOptions {
+                    seed: seeds[j],
+                    ..opts
+                };
+                let r = transmissibility_point(base, axis, freqs[i], o, noise);
+                if let Ok(mut slot) = results[n].lock() {
                     *slot = Some(r);
                 }
                 bar.inc(1);
@@ -669,26 +863,48 @@ pub fn transmissibility(
         }
     });
     bar.finish_and_clear();
-    let mut points = Vec::with_capacity(freqs.len());
-    for (i, f) in freqs.iter().enumerate() {
-        let r = results[i]
+    let mut by_point = vec![vec![0.0; seeds.len()]; freqs.len()];
+    for (n, &(i, j)) in jobs.iter().enumerate() {
+        by_point[i][j] = results[n]
             .lock()
             .map_err(|_| anyhow::anyhow!("a transmissibility worker panicked"))?
             .take()
-            .ok_or_else(|| anyhow::anyhow!("point {f} Hz was not measured"))??;
+            .ok_or_else(|| {
+                anyhow::anyhow!("point {} Hz, seed {} was not measured", freqs[i], seeds[j])
+            })??;
+    }
+    let mut points = Vec::with_capacity(freqs.len());
+    for (f, ratios) in freqs.iter().zip(&by_point) {
+        let ratio = median_ratio(ratios);
+        let db_by_seed: Vec<f64> = ratios.iter().map(|r| to_db(*r)).collect();
+        let (worst, db_worst) =
+            db_by_seed
+                .iter()
+                .enumerate()
+                .fold((0, f64::NEG_INFINITY), |(bi, bv), (i, v)| {
+                    if *v > bv {
+                        (i, *v)
+                    } else {
+                        (bi, bv)
+                    }
+                });
         let passive = lin.base_transmissibility(axis, *f)[axis].norm();
         points.push(TransPoint {
             freq_hz: *f,
-            ratio: r,
-            db: 20.0 * r.max(1e-300).log10(),
+            ratio,
+            db: to_db(ratio),
+            db_worst,
+            worst_seed: seeds[worst],
+            db_by_seed,
             passive_linear_ratio: passive,
-            passive_linear_db: 20.0 * passive.max(1e-300).log10(),
+            passive_linear_db: to_db(passive),
         });
     }
     Ok(TransJson {
         axis: DOF_NAMES[axis].to_string(),
         control: if opts.control_on { "on" } else { "off" }.into(),
         noise,
+        seeds: seeds.to_vec(),
         points,
     })
 }
@@ -715,28 +931,72 @@ pub fn write_trans_plot(path: &Path, t: &TransJson, params: &model::Params) -> a
         })
         .collect();
     let limit = vec![-20.0; fine.len()];
-    let label = format!("simulated, control {}", t.control);
+    let worst: Vec<f64> = t.points.iter().map(|p| p.db_worst).collect();
+    let several = t.seeds.len() > 1;
+    let label = if several {
+        format!(
+            "simulated, control {}, median of {} seeds",
+            t.control,
+            t.seeds.len()
+        )
+    } else {
+        format!("simulated, control {}", t.control)
+    };
+    let mut lines = vec![
+        Line {
+            label: &label,
+            x: &f,
+            y: &db,
+        },
+        Line {
+            label: "passive, linear model",
+            x: &fine,
+            y: &pass_db,
+        },
+        Line {
+            label: "-20 dB",
+            x: &fine,
+            y: &limit,
+        },
+    ];
+    if several {
+        lines.push(Line {
+            label: "worst seed",
+            x: &f,
+            y: &worst,
+        });
+    }
     plots::bode_png(
         path,
         &format!("transmissibility {} (platform / base acceleration)", t.axis),
-        &[
-            Line {
-                label: &label,
-                x: &f,
-                y: &db,
-            },
-            Line {
-                label: "passive, linear model",
-                x: &fine,
-                y: &pass_db,
-            },
-            Line {
-                label: "-20 dB",
-                x: &fine,
-                y: &limit,
-            },
-        ],
+        &lines,
         1200,
         800,
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn median_of_seeds() {
+        assert_eq!(median_ratio(&[0.3]), 0.3);
+        assert_eq!(median_ratio(&[0.5, 0.1, 0.2]), 0.2);
+        // Even count: the geometric mean of the middle two (their mean in dB).
+        let m = median_ratio(&[0.1, 0.4, 1.0, 0.01]);
+        assert!((m - 0.2).abs() < 1e-12, "{m}");
+    }
+
+    /// With noise on, every point below 1 Hz is measured over 60 cycles;
+    /// without it, as before.
+    #[test]
+    fn noisy_points_below_1_hz_measure_60_cycles() {
+        let (_, m) = point_durations(0.1, true, 0.01, true);
+        assert!((m - 600.0).abs() < 1e-9, "{m}");
+        let (_, m) = point_durations(0.1, true, 0.01, false);
+        assert!((m - 100.0).abs() < 1e-9, "{m}");
+        let (s, m) = point_durations(10.0, true, 0.01, true);
+        assert!((m - 4.0).abs() < 1e-9 && s > 150.0, "{s} {m}");
+    }
 }

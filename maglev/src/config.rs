@@ -6,6 +6,11 @@
 //! `ramp_s`, `analysis_window_s`, `initial_rel_pose_mm_mrad`, `noise`, `base`,
 //! `disturbance`) and may override any table of `config/paper.toml` (for
 //! example `[control.abs]`): the paper tuned its gains per scenario.
+//!
+//! The analysis window follows the run: `--set duration_s=T` without
+//! `--set analysis_window_s=…` analyses from the scenario's own window start
+//! (the end of its start-up) to T, so a longer run is measured whole rather
+//! than through the scenario's 20 s window.
 
 use std::fmt;
 
@@ -16,7 +21,7 @@ use serde::Deserialize;
 pub const PAPER_TOML: &str = include_str!("../../config/paper.toml");
 
 /// The built-in scenarios: name and text.
-pub const BUILTIN_SCENARIOS: [(&str, &str); 8] = [
+pub const BUILTIN_SCENARIOS: [(&str, &str); 9] = [
     ("table2", include_str!("../../config/scenarios/table2.toml")),
     ("sweep", include_str!("../../config/scenarios/sweep.toml")),
     ("step", include_str!("../../config/scenarios/step.toml")),
@@ -40,6 +45,7 @@ pub const BUILTIN_SCENARIOS: [(&str, &str); 8] = [
         "table2-50hz",
         include_str!("../../config/scenarios/table2-50hz.toml"),
     ),
+    ("quiet", include_str!("../../config/scenarios/quiet.toml")),
 ];
 
 /// A text and where it came from.
@@ -217,6 +223,9 @@ pub struct Loaded {
     pub config_source: Source,
     pub scenario_source: Source,
     pub sets: Vec<String>,
+    /// Set when `--set duration_s` moved the end of the analysis window
+    /// (`analysis_window_s` not set): what was done, for the user.
+    pub window_note: Option<String>,
 }
 
 /// Line (1-based) of a byte offset.
@@ -464,8 +473,34 @@ impl Loaded {
         }
         let both = [scenario, config];
         let config_file: ConfigFile = deserialize(cfg, &both, &config.name, &set_keys)?;
-        let scenario_file: ScenarioFile =
+        let mut scenario_file: ScenarioFile =
             deserialize(scen, &[scenario], &scenario.name, &set_keys)?;
+        // The window follows a changed duration unless it was given too.
+        let mut window_note = None;
+        let duration_set = set_keys.iter().any(|k| k == "duration_s");
+        let window_set = set_keys
+            .iter()
+            .any(|k| k == "analysis_window_s" || k.starts_with("analysis_window_s["));
+        if duration_set && !window_set {
+            let start = scenario_file.analysis_window_s[0];
+            let end = scenario_file.duration_s;
+            if end.is_finite() && start.is_finite() && end <= start {
+                return Err(ConfigError {
+                    file: "--set".into(),
+                    line: None,
+                    key: "duration_s".into(),
+                    message: format!(
+                        "{end} s ends before the scenario's analysis window starts ({start} s); \
+                         set analysis_window_s too"
+                    ),
+                });
+            }
+            scenario_file.analysis_window_s[1] = end;
+            window_note = Some(format!(
+                "analysis window {start}–{end} s: from the scenario's window start to the end \
+                 of the run (duration_s was set, analysis_window_s was not)"
+            ));
+        }
         let fail = |key: &str, message: String| {
             Err(locate(&both, &scenario.name, key, message, &set_keys))
         };
@@ -571,6 +606,7 @@ impl Loaded {
             config_source: config.clone(),
             scenario_source: scenario.clone(),
             sets: sets.to_vec(),
+            window_note,
         })
     }
 }
@@ -686,5 +722,43 @@ mod tests {
             "untouched keys keep paper.toml's values"
         );
         assert_eq!(l.scenario.duration_s, 0.5);
+        assert!(l.window_note.is_none(), "both were set");
+    }
+
+    /// `--set duration_s` alone: analyse from the scenario's window start to
+    /// the new end; both set: as given; a duration before the window start:
+    /// a one-line error naming duration_s.
+    #[test]
+    fn the_window_follows_a_changed_duration() {
+        let t2 = Source::scenario("table2").unwrap();
+        let load = |sets: &[&str]| {
+            let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+            Loaded::load(&Source::paper(), &t2, &sets)
+        };
+        let l = load(&[]).unwrap();
+        assert_eq!(l.scenario.analysis_window_s, [5.0, 20.0]);
+        assert!(l.window_note.is_none());
+        let l = load(&["duration_s=300"]).unwrap();
+        assert_eq!(l.scenario.analysis_window_s, [5.0, 300.0]);
+        assert!(l.window_note.as_deref().unwrap_or("").contains("5–300 s"));
+        let l = load(&["duration_s=10"]).unwrap();
+        assert_eq!(l.scenario.analysis_window_s, [5.0, 10.0]);
+        let l = load(&["duration_s=300", "analysis_window_s=[10.0, 20.0]"]).unwrap();
+        assert_eq!(l.scenario.analysis_window_s, [10.0, 20.0]);
+        let e = load(&["duration_s=4"]).unwrap_err();
+        assert_eq!(
+            (e.file.as_str(), e.key.as_str()),
+            ("--set", "duration_s"),
+            "{e}"
+        );
+        assert!(e.to_string().contains("analysis_window_s"), "{e}");
+        let q = Loaded::load(
+            &Source::paper(),
+            &Source::scenario("quiet").unwrap(),
+            &["duration_s=120".into()],
+        )
+        .unwrap();
+        assert_eq!(q.scenario.analysis_window_s, [1.0, 120.0]);
+        assert!(q.scenario.noise);
     }
 }

@@ -52,7 +52,7 @@ struct Common {
 enum Command {
     /// Run a scenario (default table2) and print the per-DOF isolation table.
     Run {
-        /// table2, sweep, step, sine-track, table2-{2,10,20,50}hz, or a scenario file.
+        /// table2, sweep, step, sine-track, table2-{2,10,20,50}hz, quiet, or a scenario file.
         #[arg(long, default_value = "table2")]
         scenario: String,
         #[command(flatten)]
@@ -183,8 +183,13 @@ enum Command {
         plot: Option<PathBuf>,
         /// Keep sensor noise and bias on during the measurement (default off:
         /// a transfer function; see docs/control.md for what noise does).
+        /// Below 1 Hz each point is then measured over 60 cycles.
         #[arg(long)]
         noise: bool,
+        /// With --noise: measure every point on N noise seeds (--seed, --seed
+        /// + 1, …); the JSON's `db` is then the median, `db_worst` the worst.
+        #[arg(long, default_value_t = 1, value_name = "N")]
+        seeds: u64,
     },
 }
 
@@ -286,6 +291,11 @@ fn say(text: &str) {
     let _ = out.write_all(text.as_bytes()).and_then(|_| out.flush());
 }
 
+/// Runs longer than this (s) are told how large their recording will be.
+const LONG_RECORDING_S: f64 = 600.0;
+/// Bytes of MCAP per recorded tick: 153.5 MB for table2's 100,000 ticks.
+const RECORDED_BYTES_PER_TICK: f64 = 1535.0;
+
 /// Errors that are the user's input: exit 2.
 struct Usage(String);
 
@@ -379,11 +389,24 @@ fn run(cli: Cli) -> Result<Result<(), anyhow::Error>, Usage> {
                 control_on: common.control == OnOff::On,
                 seed: common.seed,
             };
+            if let Some(note) = &cfg.window_note {
+                say(&format!("{note}\n"));
+            }
             let record_path = match (no_record, record) {
                 (true, _) => None,
                 (false, Some(p)) => Some(p),
                 (false, None) => Some(maglev::record::default_path(&cfg.name)),
             };
+            if record_path.is_some() && cfg.scenario.duration_s > LONG_RECORDING_S {
+                // 153.5 MB per 100,000 ticks of table2 (README, "What the output means").
+                let ticks = cfg.scenario.duration_s * cfg.config.control.rate_hz;
+                eprintln!(
+                    "note: recording {:.0} s at {:.0} Hz makes a file of about {:.1} GB (--no-record not to)",
+                    cfg.scenario.duration_s,
+                    cfg.config.control.rate_hz,
+                    ticks * RECORDED_BYTES_PER_TICK / 1e9
+                );
+            }
             let recorder = match &record_path {
                 Some(p) => Some(
                     maglev::record::RunRecorder::create(
@@ -633,6 +656,7 @@ fn run(cli: Cli) -> Result<Result<(), anyhow::Error>, Usage> {
             json,
             plot,
             noise,
+            seeds,
         } => {
             if !(from.is_finite()
                 && to.is_finite()
@@ -646,6 +670,23 @@ fn run(cli: Cli) -> Result<Result<(), anyhow::Error>, Usage> {
             if !(1..=1000).contains(&points) {
                 return Err(Usage(format!("--points {points}: need 1–1000")));
             }
+            if !(1..=1000).contains(&seeds) {
+                return Err(Usage(format!("--seeds {seeds}: need 1–1000")));
+            }
+            if seeds > 1 && !noise {
+                return Err(Usage(format!(
+                    "--seeds {seeds}: needs --noise (without sensor noise every seed gives the same run)"
+                )));
+            }
+            let Some(seed_list) = (0..seeds)
+                .map(|i| common.seed.checked_add(i))
+                .collect::<Option<Vec<u64>>>()
+            else {
+                return Err(Usage(format!(
+                    "--seed {} --seeds {seeds}: the seeds overflow",
+                    common.seed
+                )));
+            };
             let cfg = load(&common.config, "table2", &common.sets).map_err(usage)?;
             if to > 0.25 * cfg.config.control.rate_hz {
                 return Err(Usage(format!(
@@ -660,21 +701,50 @@ fn run(cli: Cli) -> Result<Result<(), anyhow::Error>, Usage> {
             };
             let axis = axis as usize;
             let freqs = commands::log_space(from, to, points);
-            let t = match commands::transmissibility(&cfg, axis, &freqs, opts, noise, !common.quiet)
-            {
+            let t = match commands::transmissibility_seeds(
+                &cfg,
+                axis,
+                &freqs,
+                opts,
+                &seed_list,
+                noise,
+                !common.quiet,
+            ) {
                 Ok(t) => t,
                 Err(e) => return Ok(Err(e)),
             };
+            let several = seed_list.len() > 1;
             let mut table = format!(
-                "transmissibility {} (control {}):\n",
-                DOF_NAMES[axis], t.control
+                "transmissibility {} (control {}, noise {}{}):\n",
+                DOF_NAMES[axis],
+                t.control,
+                if noise { "on" } else { "off" },
+                if several {
+                    format!(
+                        ", seeds {}–{}",
+                        seed_list[0],
+                        seed_list[seed_list.len() - 1]
+                    )
+                } else {
+                    String::new()
+                }
             );
-            table += "  freq (Hz)    ratio        dB    passive dB\n";
-            for p in &t.points {
-                table += &format!(
-                    "  {:>9.4} {:>9.3e} {:>9.2} {:>9.2}\n",
-                    p.freq_hz, p.ratio, p.db, p.passive_linear_db
-                );
+            if several {
+                table += "  freq (Hz)    ratio   median dB  worst dB (seed)  passive dB\n";
+                for p in &t.points {
+                    table += &format!(
+                        "  {:>9.4} {:>9.3e} {:>9.2} {:>9.2} ({:>4})  {:>9.2}\n",
+                        p.freq_hz, p.ratio, p.db, p.db_worst, p.worst_seed, p.passive_linear_db
+                    );
+                }
+            } else {
+                table += "  freq (Hz)    ratio        dB    passive dB\n";
+                for p in &t.points {
+                    table += &format!(
+                        "  {:>9.4} {:>9.3e} {:>9.2} {:>9.2}\n",
+                        p.freq_hz, p.ratio, p.db, p.passive_linear_db
+                    );
+                }
             }
             say(&table);
             if json.is_some() {

@@ -3,8 +3,14 @@
 
 use serde::Serialize;
 
-use crate::analysis::{Analysis, DofIsolation, PAPER_TABLE2_RATIO};
+use crate::analysis::{Analysis, DofIsolation, Law, PAPER_TABLE2_RATIO};
+use crate::spectrum::third_octave::{self, N_BANDS};
 use model::DOF_NAMES;
+
+/// 1 µg in m/s².
+pub const MICRO_G_M_PER_S2: f64 = 9.80665e-6;
+/// 1 mg in m/s².
+pub const MILLI_G_M_PER_S2: f64 = 9.80665e-3;
 
 /// Isolation per DOF, keyed x, y, z, rx, ry, rz.
 #[derive(Debug, Clone, Serialize, PartialEq)]
@@ -46,10 +52,221 @@ pub struct Metrics {
     pub settling_time_s: [Option<f64>; 3],
     /// Tolerance used for the settling time (m).
     pub settling_tolerance_m: f64,
-    /// Ticks on which the capture law had authority (> 0 weight).
+    /// Ticks on which the capture or the centring law had some authority:
+    /// `modes.levitate + modes.capture + modes.centring` ticks.
     pub capture_ticks: u64,
     /// Ticks on which the allocator scaled the wrench down to the current limit.
     pub saturated_ticks: u64,
+    /// ⅓-octave band rms of the true platform acceleration over the analysis
+    /// window, against the ISS limit.
+    pub third_octave: ThirdOctave,
+    /// Ticks and entries of each supervisor mode and law over the whole run.
+    pub modes: Modes,
+    /// Entries into Capture after the first Levitate phase ended.
+    pub capture_episodes_after_levitate: u64,
+    /// Largest |true platform acceleration| per DOF from the end of the first
+    /// Levitate phase to the end of the run (m/s², rad/s²); null if the run
+    /// never left Levitate (or never levitated: control off).
+    pub peak_platform_acc_after_levitate: Option<[f64; 6]>,
+}
+
+/// Ticks and entries (episodes) of one mode or law.
+#[derive(Debug, Clone, Copy, Serialize, PartialEq, Eq, Default)]
+pub struct ModeCount {
+    pub ticks: u64,
+    pub episodes: u64,
+}
+
+/// Every mode and law of the supervisor; the ticks sum to the run's ticks.
+#[derive(Debug, Clone, Copy, Serialize, PartialEq, Eq, Default)]
+pub struct Modes {
+    /// No control.
+    pub idle: ModeCount,
+    /// Start-up: capture law alone.
+    pub levitate: ModeCount,
+    /// Isolate with centring weight 0: isolation alone.
+    pub isolate: ModeCount,
+    /// Isolate with the centring law given some weight (> 0).
+    pub centring: ModeCount,
+    /// Hard gap limit: capture law alone.
+    pub capture: ModeCount,
+    /// Coils off.
+    pub safe: ModeCount,
+}
+
+impl Modes {
+    fn from_counts(c: &crate::analysis::ModeCounts) -> Modes {
+        let m = |l: Law| ModeCount {
+            ticks: c.ticks[l as usize],
+            episodes: c.episodes[l as usize],
+        };
+        Modes {
+            idle: m(Law::Idle),
+            levitate: m(Law::Levitate),
+            isolate: m(Law::Isolate),
+            centring: m(Law::Centring),
+            capture: m(Law::Capture),
+            safe: m(Law::Safe),
+        }
+    }
+
+    /// (name, count) in the order of [`Law::ALL`].
+    pub fn as_array(&self) -> [(&'static str, ModeCount); 6] {
+        [
+            ("idle", self.idle),
+            ("levitate", self.levitate),
+            ("isolate", self.isolate),
+            ("centring", self.centring),
+            ("capture", self.capture),
+            ("safe", self.safe),
+        ]
+    }
+}
+
+/// Per-DOF arrays of band values (one per band, null where unresolved).
+#[derive(Debug, Clone, Serialize, PartialEq, Default)]
+pub struct PerDof<T> {
+    pub x: T,
+    pub y: T,
+    pub z: T,
+    pub rx: T,
+    pub ry: T,
+    pub rz: T,
+}
+
+impl<T: Clone> PerDof<T> {
+    pub fn from_array(a: [T; 6]) -> Self {
+        let [x, y, z, rx, ry, rz] = a;
+        PerDof {
+            x,
+            y,
+            z,
+            rx,
+            ry,
+            rz,
+        }
+    }
+    pub fn as_array(&self) -> [&T; 6] {
+        [&self.x, &self.y, &self.z, &self.rx, &self.ry, &self.rz]
+    }
+}
+
+/// Per-translation arrays (the ISS limit is on x, y, z).
+#[derive(Debug, Clone, Serialize, PartialEq, Default)]
+pub struct PerAxis<T> {
+    pub x: T,
+    pub y: T,
+    pub z: T,
+}
+
+/// ⅓-octave band rms of the true platform acceleration over the analysis
+/// window (streamed, `spectrum::third_octave`): bands with nominal centres
+/// 10^(n/10) Hz, n = −20..=20, edges centre·10^(±1/20). A band is null when
+/// the window did not hold its settling plus ten periods of its centre
+/// frequency (or the rate is too low for it).
+#[derive(Debug, Clone, Serialize, PartialEq, Default)]
+pub struct ThirdOctave {
+    /// Band centres (Hz).
+    pub centre_hz: Vec<f64>,
+    /// Unit of each DOF's band rms: µg for x, y, z (1 µg = 9.80665e-6 m/s²),
+    /// µrad/s² for rx, ry, rz.
+    pub units: PerDof<String>,
+    /// Band rms per DOF, in `units`; null where unresolved.
+    pub band_rms: PerDof<Vec<Option<f64>>>,
+    /// ISS limit per band (µg rms): 1.6 from 0.01 to 0.1 Hz, f·16 above.
+    pub iss_limit_ug: Vec<f64>,
+    /// 20·log10(limit / rms) per band for x, y, z (dB; > 0 is under the
+    /// limit); null where unresolved.
+    pub margin_db: PerAxis<Vec<Option<f64>>>,
+    /// Bands resolved (the same for every DOF).
+    pub bands_resolved: usize,
+    /// The smallest margin over the resolved bands of x, y, z (dB), its band
+    /// centre (Hz) and axis; null if no band was resolved.
+    pub worst_margin_db: Option<f64>,
+    pub worst_band_hz: Option<f64>,
+    pub worst_axis: Option<String>,
+    /// Every resolved band of x, y, z under the ISS limit; null if no band
+    /// was resolved.
+    pub all_under: Option<bool>,
+}
+
+/// Rms floor for the margin (µg): a platform that does not move at all has a
+/// finite, very large margin rather than an infinite one.
+const RMS_FLOOR_UG: f64 = 1e-9;
+
+impl ThirdOctave {
+    /// From a bank fed with the platform's true acceleration in SI.
+    pub fn from_bank(bank: &third_octave::ThirdOctaveBank<6>) -> ThirdOctave {
+        let rms = bank.rms();
+        let centre_hz: Vec<f64> = (0..N_BANDS).map(third_octave::centre_hz).collect();
+        let iss_limit_ug: Vec<f64> = centre_hz
+            .iter()
+            .map(|f| third_octave::iss_limit_ug(*f))
+            .collect();
+        let to_unit = |dof: usize, v: f64| {
+            if dof < 3 {
+                v / MICRO_G_M_PER_S2
+            } else {
+                v * 1e6
+            }
+        };
+        let band_rms: [Vec<Option<f64>>; 6] = std::array::from_fn(|d| {
+            rms.iter()
+                .map(|b| b[d].filter(|v| v.is_finite()).map(|v| to_unit(d, v)))
+                .collect()
+        });
+        let margin: [Vec<Option<f64>>; 3] = std::array::from_fn(|d| {
+            band_rms[d]
+                .iter()
+                .zip(&iss_limit_ug)
+                .map(|(r, lim)| r.map(|r| 20.0 * (lim / r.max(RMS_FLOOR_UG)).log10()))
+                .collect()
+        });
+        let mut worst: Option<(f64, usize, usize)> = None;
+        for (d, m) in margin.iter().enumerate() {
+            for (i, v) in m.iter().enumerate() {
+                if let Some(v) = *v {
+                    if worst.is_none_or(|(w, _, _)| v < w) {
+                        worst = Some((v, i, d));
+                    }
+                }
+            }
+        }
+        let bands_resolved = (0..N_BANDS)
+            .filter(|i| band_rms.iter().all(|b| b[*i].is_some()))
+            .count();
+        let [mx, my, mz] = margin;
+        ThirdOctave {
+            centre_hz: centre_hz.clone(),
+            units: PerDof::from_array(std::array::from_fn(|d| {
+                if d < 3 { "µg" } else { "µrad/s²" }.to_string()
+            })),
+            band_rms: PerDof::from_array(band_rms),
+            iss_limit_ug,
+            margin_db: PerAxis {
+                x: mx,
+                y: my,
+                z: mz,
+            },
+            bands_resolved,
+            worst_margin_db: worst.map(|w| w.0),
+            worst_band_hz: worst.map(|w| centre_hz[w.1]),
+            worst_axis: worst.map(|w| DOF_NAMES[w.2].to_string()),
+            all_under: worst.map(|w| w.0 > 0.0),
+        }
+    }
+
+    /// The lowest and highest resolved band centres (Hz).
+    pub fn resolved_range_hz(&self) -> Option<(f64, f64)> {
+        let ok: Vec<f64> = self
+            .centre_hz
+            .iter()
+            .zip(&self.band_rms.x)
+            .filter(|(_, r)| r.is_some())
+            .map(|(f, _)| *f)
+            .collect();
+        Some((*ok.first()?, *ok.last()?))
+    }
 }
 
 /// The summary JSON.
@@ -140,6 +357,12 @@ impl Summary {
                 settling_tolerance_m: SETTLING_TOL_M,
                 capture_ticks: a.capture_ticks,
                 saturated_ticks: a.saturated_ticks,
+                third_octave: ThirdOctave::from_bank(&a.third_octave),
+                modes: Modes::from_counts(&a.modes),
+                capture_episodes_after_levitate: a.capture_episodes_after_levitate,
+                peak_platform_acc_after_levitate: a
+                    .after_levitate
+                    .then_some(a.peak_platform_acc_after_levitate),
             },
         }
     }
@@ -173,7 +396,7 @@ impl Summary {
             };
             let mg = |v: f64| {
                 if i < 3 {
-                    format!(" ({:.2} mg)", v / 9.80665e-3)
+                    format!(" ({:.2} mg)", v / MILLI_G_M_PER_S2)
                 } else {
                     String::new()
                 }
@@ -197,10 +420,78 @@ impl Summary {
             self.metrics.capture_ticks,
             self.metrics.saturated_ticks
         );
+        s += &self.long_run_lines();
         s += &format!(
             "wall {:.2} s, real-time factor {:.1}×\n",
             self.wall_s, self.real_time_factor
         );
+        s
+    }
+
+    /// Three lines: time in each mode and law, peak acceleration after
+    /// start-up, and the ⅓-octave levels against the ISS limit.
+    pub fn long_run_lines(&self) -> String {
+        let m = &self.metrics;
+        let mut s = String::from("modes (ticks/entries):");
+        for (name, c) in m.modes.as_array() {
+            if c.ticks > 0 || matches!(name, "isolate" | "centring" | "capture") {
+                s += &format!(" {name} {}/{}", c.ticks, c.episodes);
+            }
+        }
+        s += &format!(
+            "; captures after levitate {}\n",
+            m.capture_episodes_after_levitate
+        );
+        match &m.peak_platform_acc_after_levitate {
+            Some(p) => {
+                s += &format!(
+                    "peak after levitate: x {:.3} y {:.3} z {:.3} mg, rx {:.3e} ry {:.3e} rz {:.3e} rad/s²\n",
+                    p[0] / MILLI_G_M_PER_S2,
+                    p[1] / MILLI_G_M_PER_S2,
+                    p[2] / MILLI_G_M_PER_S2,
+                    p[3],
+                    p[4],
+                    p[5]
+                );
+            }
+            None => s += "peak after levitate: – (the run never left Levitate)\n",
+        }
+        let t = &m.third_octave;
+        match (
+            t.resolved_range_hz(),
+            t.worst_margin_db,
+            t.worst_band_hz,
+            &t.worst_axis,
+        ) {
+            (Some((lo, hi)), Some(w), Some(f), Some(axis)) => {
+                s += &format!(
+                    "1/3-octave vs ISS (x, y, z; {} bands, {}–{} Hz): worst margin {w:.1} dB at {} Hz on {axis}, {}\n",
+                    t.bands_resolved,
+                    fmt_hz(lo),
+                    fmt_hz(hi),
+                    fmt_hz(f),
+                    if w > 0.0 { "every band under" } else { "OVER the limit" }
+                );
+            }
+            _ => {
+                s += "1/3-octave vs ISS: no band resolved (the window is too short)\n";
+            }
+        }
+        s
+    }
+}
+
+/// A band centre for the terminal: 3 significant digits, no trailing zeros.
+fn fmt_hz(f: f64) -> String {
+    let decimals = if f > 0.0 && f.is_finite() {
+        (2 - f.log10().floor() as i32).clamp(0, 6) as usize
+    } else {
+        0
+    };
+    let s = format!("{f:.decimals$}");
+    if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
         s
     }
 }

@@ -4,6 +4,11 @@
 //! The scaling is chosen so that a pure sine of amplitude `A` that falls on a
 //! bin shows a peak of `A`, which makes the plots readable in the signal's own
 //! unit (e.g. m/s²) rather than in a power density.
+//!
+//! [`third_octave`] is the streaming counterpart for long runs: ⅓-octave band
+//! rms against the ISS limit, without storing the run.
+
+pub mod third_octave;
 
 use rustfft::{num_complex::Complex, FftPlanner};
 

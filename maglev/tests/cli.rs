@@ -189,6 +189,7 @@ fn run_plots_are_written() {
         "acceleration",
         "relative",
         "spectrum",
+        "third_octave",
     ] {
         let p = d.join(format!("table2-{f}.png"));
         assert!(
