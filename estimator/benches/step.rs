@@ -1,10 +1,11 @@
-//! One `Estimator::step` (PSD pose with two Gauss–Newton refinements,
-//! accelerometer solves, complementary observer, absolute integrators) on
+//! One `Estimator::step`, v1 and v2 side by side (PSD pose with two
+//! Gauss–Newton refinements, accelerometer solves, then v1's complementary
+//! observer or v2's six Kalman filters and fusion, absolute integrators) on
 //! sensor messages recorded from the plant under Table 2's six-DOF base
 //! vibration with noise on. `cargo bench -p estimator --bench step`.
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
-use estimator::{Estimator, EstimatorFile};
+use estimator::{Estimator, EstimatorFile, EstimatorKind, EstimatorNoise};
 use model::sensors::SensorGeometry;
 use model::Params;
 use msgs::{Coils, Sensors};
@@ -89,23 +90,36 @@ fn recorded_sensors() -> Vec<Sensors> {
 
 fn step(c: &mut Criterion) {
     let sensors = recorded_sensors();
-    // `[estimator]` of config/paper.toml.
-    let cfg = EstimatorFile {
-        rel_velocity_crossover_hz: 10.0,
-        abs_highpass_hz: 0.005,
-        psd_iterations: 2,
-    };
-    let mut est = Estimator::new(&cfg, geometry(), RATE_HZ, 0.0, 6e-3).expect("builds");
     let clock = LockstepClock::new(RATE_HZ, 1.0);
-    let mut k = 0u64;
-    c.bench_function("estimator/step", |b| {
-        b.iter(|| {
-            let s = &sensors[(k % sensors.len() as u64) as usize];
-            let out = est.step(black_box(clock.tick(k)), black_box(s));
-            k += 1;
-            black_box(out)
-        })
-    });
+    // `[estimator]` of config/paper.toml, once per kind, side by side.
+    for kind in [EstimatorKind::V1, EstimatorKind::V2] {
+        let cfg = EstimatorFile {
+            kind,
+            ..EstimatorFile::paper()
+        };
+        let mut est = Estimator::with_noise(
+            &cfg,
+            geometry(),
+            RATE_HZ,
+            0.0,
+            6e-3,
+            &EstimatorNoise::paper(),
+        )
+        .expect("builds");
+        let mut k = 0u64;
+        let name = match kind {
+            EstimatorKind::V1 => "estimator/step/v1",
+            EstimatorKind::V2 => "estimator/step/v2",
+        };
+        c.bench_function(name, |b| {
+            b.iter(|| {
+                let s = &sensors[(k % sensors.len() as u64) as usize];
+                let out = est.step(black_box(clock.tick(k)), black_box(s));
+                k += 1;
+                black_box(out)
+            })
+        });
+    }
 }
 
 criterion_group!(benches, step);

@@ -14,9 +14,11 @@
 //! starts, with faults injected on some ticks so that every branch runs: one or
 //! two rejected PSD channels (the weighted re-solve), three (no pose), and
 //! non-finite accelerometer channels. A second estimator with gravity on (a
-//! ground test) covers the gravity compensation.
+//! ground test) covers the gravity compensation. Both kinds, v1 (observer)
+//! and v2 (Kalman filters and fusion), built as `EstimatorSpec::build` does,
+//! with the sensor noise model.
 
-use estimator::{Estimator, EstimatorFile};
+use estimator::{Estimator, EstimatorFile, EstimatorKind, EstimatorNoise};
 use model::sensors::SensorGeometry;
 use model::Params;
 use msgs::{Coils, Sensors};
@@ -122,23 +124,35 @@ fn recorded_sensors(n: u64) -> Vec<Sensors> {
     out
 }
 
-fn estimator(gravity_m_per_s2: f64) -> Estimator {
-    // `[estimator]` of config/paper.toml.
+fn estimator(kind: EstimatorKind, gravity_m_per_s2: f64) -> Estimator {
+    // `[estimator]` and `[sensor_noise]` of config/paper.toml.
     let cfg = EstimatorFile {
-        rel_velocity_crossover_hz: 10.0,
-        abs_highpass_hz: 0.005,
-        psd_iterations: 2,
+        kind,
+        ..EstimatorFile::paper()
     };
-    Estimator::new(&cfg, geometry(), RATE_HZ, gravity_m_per_s2, 6e-3).expect("the estimator builds")
+    Estimator::with_noise(
+        &cfg,
+        geometry(),
+        RATE_HZ,
+        gravity_m_per_s2,
+        6e-3,
+        &EstimatorNoise::paper(),
+    )
+    .expect("the estimator builds")
 }
 
 #[test]
 fn estimator_step_does_not_allocate() {
     let sensors = recorded_sensors(WARM_UP + MEASURED);
     let clock = LockstepClock::new(RATE_HZ, 1.0);
-    // In orbit (the paper's configuration) and on the ground.
-    for gravity in [0.0, 9.80665] {
-        let mut est = estimator(gravity);
+    // Both kinds, in orbit (the paper's configuration) and on the ground.
+    for (kind, gravity) in [
+        (EstimatorKind::V1, 0.0),
+        (EstimatorKind::V1, 9.80665),
+        (EstimatorKind::V2, 0.0),
+        (EstimatorKind::V2, 9.80665),
+    ] {
+        let mut est = estimator(kind, gravity);
         for k in 0..WARM_UP {
             est.step(clock.tick(k), &sensors[k as usize]);
         }
@@ -159,6 +173,8 @@ fn estimator_step_does_not_allocate() {
                 .chain(&out.rel_vel)
                 .chain(&out.platform_acc)
                 .chain(&out.abs_disp)
+                .chain(&out.rel_pose_std)
+                .chain(&out.accel_bias_diff)
                 .all(|v| v.is_finite()));
             valid += u64::from(out.valid);
             no_pose += u64::from(out.rejected_channels.count_ones() >= 3);
@@ -166,7 +182,7 @@ fn estimator_step_does_not_allocate() {
         }
         assert_eq!(
             total, 0,
-            "Estimator::step (gravity {gravity}) allocated {total} times over {MEASURED} steps \
+            "Estimator::step ({kind:?}, gravity {gravity}) allocated {total} times over {MEASURED} steps \
              (first at tick {first_bad:?})"
         );
         // The faults were seen and most ticks were clean.

@@ -582,15 +582,13 @@ fn run(cli: Cli) -> Result<Result<(), anyhow::Error>, Usage> {
         } => {
             let cfg = load(&config, &scenario, &sets).map_err(usage)?;
             check_writable(&json)?;
-            let r = maglev::stability::analyse(
-                &cfg.name,
-                &cfg.params,
-                &cfg.config.control,
-                cfg.config.estimator.rel_velocity_crossover_hz,
-            );
+            let est = maglev::stability::EstimatorModel::from_config(&cfg)
+                .map_err(|e| usage(format!("{e:#}")))?;
+            let r = maglev::stability::analyse(&cfg.name, &cfg.params, &cfg.config.control, &est);
             let mut text = format!(
-                "stability of {} ({} states, linearised about rest): {}\n  largest |λ|^N over {:.0} s: {:.3e} (|λ| per tick {:.9})\n  slowest time constants (s):",
+                "stability of {} (estimator {}, {} states, linearised about rest): {}\n  largest |λ|^N over {:.0} s: {:.3e} (|λ| per tick {:.9})\n  slowest time constants (s):",
                 r.scenario,
+                r.estimator,
                 r.states,
                 if r.stable { "STABLE" } else { "UNSTABLE" },
                 r.span_s,

@@ -163,6 +163,19 @@ impl NodeSpecs {
             estimator: EstimatorSpec {
                 estimator: c.estimator.clone(),
                 sensor_geometry: c.sensor_geometry.clone(),
+                // v2's Kalman filter takes its noise model from the sensors'.
+                sensor_noise: {
+                    let n = &c.sensor_noise;
+                    estimator::EstimatorNoise {
+                        accel_noise_density_ug_per_rthz: n.accel_noise_density_ug_per_rthz,
+                        accel_bias_sigma_ug: n.accel_bias_sigma_ug,
+                        accel_lsb_ug: n.accel_lsb_ug,
+                        platform_accel_range_g: n.platform_accel_range_g,
+                        base_accel_range_g: n.base_accel_range_g,
+                        psd_noise_sigma_um: n.psd_noise_sigma_um,
+                        psd_lsb_um: n.psd_lsb_um,
+                    }
+                },
                 rate_hz: rate,
                 gravity_m_per_s2: cfg.params.gravity_m_per_s2,
                 psd_range_m: c.sensor_noise.psd_range_mm * 1e-3,

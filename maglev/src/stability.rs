@@ -1,8 +1,9 @@
 //! Stability of the whole loop, not of a short run: the closed loop linearised
 //! about rest — plant (M, C, K of `model::linear`), the amplifier lag, the
-//! one-tick hold of the coil command, the estimator's relative-velocity
-//! observer, both controllers' crossover filters and model terms — as one
-//! discrete-time state transition per control tick, and its eigenvalues.
+//! one-tick hold of the coil command, the estimator (v1's relative-velocity
+//! observer, or v2's per-DOF Kalman filter at its steady-state gain and its
+//! fusion low-pass), both controllers' crossover filters and model terms — as
+//! one discrete-time state transition per control tick, and its eigenvalues.
 //!
 //! The map is built from the real filters (`smc::CrossoverFilter`) and the same
 //! order of operations as `sim::ClosedLoop::step`, applied to each basis vector
@@ -18,9 +19,10 @@ use nalgebra::DMatrix;
 use serde::Serialize;
 use smc::{Blend, ControlFile, CrossoverFilter6};
 
-/// Number of states: plant q, q̇, wrench (18), observer (12), the absolute
-/// loop's acceleration filters and the relative loop's feedback filters, of
-/// the isolation blend and of the centring blend (4 × 24).
+/// Number of states: plant q, q̇, wrench (18), the estimator's
+/// ([`EstimatorModel::states`]), the absolute loop's acceleration filters and
+/// the relative loop's feedback filters, of the isolation blend and of the
+/// centring blend (4 × 24).
 ///
 /// The two cable-model filters (high-pass in `controller-abs`, low-pass in
 /// `controller-rel`) are left out: they have the same input and the same
@@ -29,7 +31,68 @@ use smc::{Blend, ControlFile, CrossoverFilter6};
 /// crossover filter's own, e^(−ω_c·dt), stable by construction; kept in the
 /// matrix they would only be fourfold defective eigenvalues next to 1 that no
 /// eigen-solver resolves (≈ ε^(1/4) ≈ 1e-4 error against a 1.3e-5 margin).
-const N: usize = 18 + 12 + 4 * 24;
+const PLANT: usize = 18;
+const FILTERS: usize = 4 * 24;
+
+/// The estimator as the linear analysis sees it.
+#[derive(Debug, Clone)]
+pub enum EstimatorModel {
+    /// Complementary observer at this crossover (Hz): per DOF x̂, v̂.
+    V1 { observer_hz: f64 },
+    /// Kalman filter per DOF at its steady-state gain
+    /// (`estimator::Estimator::steady_state`): per DOF z = [r, v, δ], the last
+    /// input u, and the fusion low-pass's two inputs and two outputs.
+    V2 {
+        steady: Box<[estimator::KfSteady; 6]>,
+    },
+}
+
+impl EstimatorModel {
+    /// The model of the estimator a configuration builds (its kind, its noise
+    /// model).
+    pub fn from_config(cfg: &crate::config::Loaded) -> anyhow::Result<EstimatorModel> {
+        let c = &cfg.config.estimator;
+        Ok(match c.kind {
+            estimator::EstimatorKind::V1 => EstimatorModel::V1 {
+                observer_hz: c.rel_velocity_crossover_hz,
+            },
+            estimator::EstimatorKind::V2 => {
+                let specs = crate::sim::NodeSpecs::new(
+                    cfg,
+                    crate::sim::RunOptions {
+                        control_on: true,
+                        seed: 0,
+                    },
+                )?;
+                let est = specs.estimator.build().map_err(anyhow::Error::msg)?;
+                EstimatorModel::V2 {
+                    steady: Box::new(est.steady_state()),
+                }
+            }
+        })
+    }
+
+    /// States per DOF.
+    fn per_dof(&self) -> usize {
+        match self {
+            EstimatorModel::V1 { .. } => 2,
+            EstimatorModel::V2 { .. } => 8,
+        }
+    }
+
+    /// Number of estimator states.
+    pub fn states(&self) -> usize {
+        6 * self.per_dof()
+    }
+
+    /// Which estimator: "v1" or "v2".
+    pub fn kind(&self) -> &'static str {
+        match self {
+            EstimatorModel::V1 { .. } => "v1",
+            EstimatorModel::V2 { .. } => "v2",
+        }
+    }
+}
 
 /// One pole of the closed loop.
 #[derive(Debug, Clone, Copy, Serialize, PartialEq)]
@@ -47,6 +110,8 @@ pub struct Pole {
 pub struct StabilityReport {
     pub scenario: String,
     pub rate_hz: f64,
+    /// `v1` or `v2`.
+    pub estimator: &'static str,
     pub states: usize,
     /// The span over which the map's eigenvalues are taken (s).
     pub span_s: f64,
@@ -77,15 +142,19 @@ fn zoh(a: &DMatrix<f64>, b: &DMatrix<f64>, dt: f64) -> (DMatrix<f64>, DMatrix<f6
 }
 
 /// The closed loop's tick map as a matrix, from the parameters, the control
-/// gains, the estimator's observer crossover (Hz) and the supervisor's
+/// gains, the estimator and the supervisor's
 /// centring weight (held constant: 0 is the isolation blend alone, 1 the
 /// centring blend alone).
 pub fn tick_map(
     params: &Params,
     control: &ControlFile,
-    observer_hz: f64,
+    estimator: &EstimatorModel,
     centring_weight: f64,
 ) -> DMatrix<f64> {
+    let n = PLANT + estimator.states() + FILTERS;
+    let est0 = PLANT;
+    let per_dof = estimator.per_dof();
+    let filt0 = PLANT + estimator.states();
     let dt = 1.0 / control.rate_hz;
     let lin = linearize(params);
     let minv = lin.mass.try_inverse().expect("mass matrix is invertible");
@@ -117,8 +186,6 @@ pub fn tick_map(
     }
     let (phi, gamma) = zoh(&a, &b, dt);
 
-    let w_o = 2.0 * std::f64::consts::PI * observer_hz;
-    let (l1, l2) = (std::f64::consts::SQRT_2 * w_o, w_o * w_o);
     let gains = |g: &smc::SlidingGains| (g.linear_stiffness(), g.linear_damping());
     let (kp_a, kv_a) = gains(&control.abs);
     let (kp_r, kv_r) = gains(&control.rel);
@@ -132,23 +199,63 @@ pub fn tick_map(
         let q = Vec6::from_fn(|i, _| s[i]);
         let qd = Vec6::from_fn(|i, _| s[6 + i]);
         let w = Vec6::from_fn(|i, _| s[12 + i]);
-        let mut out = vec![0.0; N];
-        // Sensors at t_k: the PSDs read q, the accelerometers q̈.
+        let mut out = vec![0.0; n];
+        // Sensors at t_k: the PSDs read q, the accelerometers q̈ (base at
+        // rest: a_b = 0, so a_p − a_b = q̈).
         let acc = minv * (w - lin.damping * qd - lin.stiffness * q);
-        // Estimator: the complementary observer (base at rest: a_rel = q̈).
+        let mut rel_pose = Vec6::zeros();
         let mut rel_vel = Vec6::zeros();
+        // The platform acceleration the absolute loop integrates.
+        let mut abs_acc = Vec6::zeros();
         for i in 0..6 {
-            let (xh, vh) = (s[18 + i], s[24 + i]);
-            let innov = q[i] - xh;
-            out[18 + i] = xh + dt * (vh + l1 * innov);
-            out[24 + i] = vh + dt * (acc[i] + l2 * innov);
-            rel_vel[i] = out[24 + i];
+            let o = est0 + per_dof * i;
+            match estimator {
+                EstimatorModel::V1 { observer_hz } => {
+                    // Complementary observer; the pose is the PSD solve.
+                    let w_o = 2.0 * std::f64::consts::PI * observer_hz;
+                    let (l1, l2) = (std::f64::consts::SQRT_2 * w_o, w_o * w_o);
+                    let (xh, vh) = (s[o], s[o + 1]);
+                    let innov = q[i] - xh;
+                    out[o] = xh + dt * (vh + l1 * innov);
+                    out[o + 1] = vh + dt * (acc[i] + l2 * innov);
+                    rel_pose[i] = q[i];
+                    rel_vel[i] = out[o + 1];
+                    abs_acc[i] = acc[i];
+                }
+                EstimatorModel::V2 { steady } => {
+                    // The order of `Estimator::step_v2`: predict with u_k,
+                    // update with the pose y_k, the velocity correction and
+                    // the half-tick term, the fusion low-pass (direct form I),
+                    // the fused read-out.
+                    let k = &steady[i];
+                    let u = acc[i];
+                    let z = [s[o], s[o + 1], s[o + 2]];
+                    let u_prev = s[o + 3];
+                    let (lp_u1, lp_u2, lp_y1, lp_y2) = (s[o + 4], s[o + 5], s[o + 6], s[o + 7]);
+                    let prior: [f64; 3] = std::array::from_fn(|r| {
+                        (0..3).map(|c| k.f[r][c] * z[c]).sum::<f64>() + k.b[r] * u
+                    });
+                    let nu = q[i] - prior[0];
+                    let post: [f64; 3] = std::array::from_fn(|r| prior[r] + k.gain[r] * nu);
+                    let c = k.gain[1] * nu / k.dt_s + 0.5 * (u - u_prev);
+                    let lp = &k.lowpass;
+                    let l = lp.b[0] * c + lp.b[1] * lp_u1 + lp.b[2] * lp_u2
+                        - lp.a[0] * lp_y1
+                        - lp.a[1] * lp_y2;
+                    out[o..o + 3].copy_from_slice(&post);
+                    out[o + 3] = u;
+                    out[o + 4..o + 8].copy_from_slice(&[c, lp_u1, l, lp_y1]);
+                    rel_pose[i] = post[0];
+                    rel_vel[i] = post[1];
+                    abs_acc[i] = acc[i] - k.fusion_weight * (post[2] - l);
+                }
+            }
         }
-        let cancel: Vec6 = cx * rel_vel + kx * q;
-        let bank = |k: usize, i: usize| 30 + 24 * k + 4 * i;
+        let cancel: Vec6 = cx * rel_vel + kx * rel_pose;
+        let bank = |k: usize, i: usize| filt0 + 24 * k + 4 * i;
         let mut lp_fb_in = Vec6::zeros();
         for i in 0..6 {
-            lp_fb_in[i] = -(kp_r * q[i] + kv_r * rel_vel[i]);
+            lp_fb_in[i] = -(kp_r * rel_pose[i] + kv_r * rel_vel[i]);
         }
         let fb: Vec6 = mx * lp_fb_in;
         // Allocator: the mix of the two blends (Isolate), as a wrench about
@@ -162,7 +269,7 @@ pub fn tick_map(
                 let mut f = bank_filters.channels[i];
                 let o = bank(2 * b, i);
                 f.set_state([s[o], s[o + 1], s[o + 2], s[o + 3]]);
-                let band = f.update(acc[i]);
+                let band = f.update(abs_acc[i]);
                 out[o..o + 4].copy_from_slice(&f.state());
                 a_abs[i] = -(kp_a * band.high_over_s2 + kv_a * band.high_over_s);
 
@@ -176,20 +283,20 @@ pub fn tick_map(
         }
         let w_cmd: Vec6 = t * wrench_cm;
         // Plant over [k, k+1) with w_cmd held.
-        let p: Vec<f64> = s[..18].to_vec();
+        let p: Vec<f64> = s[..PLANT].to_vec();
         let pv = nalgebra::DVector::from_vec(p);
         let uv = nalgebra::DVector::from_iterator(6, w_cmd.iter().copied());
         let next = &phi * pv + &gamma * uv;
-        out[..18].copy_from_slice(next.as_slice());
+        out[..PLANT].copy_from_slice(next.as_slice());
         out
     };
-    let mut m = DMatrix::<f64>::zeros(N, N);
-    let mut e = vec![0.0; N];
-    for j in 0..N {
+    let mut m = DMatrix::<f64>::zeros(n, n);
+    let mut e = vec![0.0; n];
+    for j in 0..n {
         e[j] = 1.0;
         let col = step(&e);
         e[j] = 0.0;
-        for i in 0..N {
+        for i in 0..n {
             m[(i, j)] = col[i];
         }
     }
@@ -253,14 +360,14 @@ pub fn analyse(
     scenario: &str,
     params: &Params,
     control: &ControlFile,
-    observer_hz: f64,
+    estimator: &EstimatorModel,
 ) -> StabilityReport {
     let dt = 1.0 / control.rate_hz;
     let ticks = f64::from(2u32.pow(POWER_OF_TWO));
     let by_weight: Vec<WeightedStability> = CENTRING_WEIGHTS
         .iter()
         .map(|&w| {
-            let poles = poles_over_span(&tick_map(params, control, observer_hz, w), dt, ticks);
+            let poles = poles_over_span(&tick_map(params, control, estimator, w), dt, ticks);
             let rho_span = poles.first().map(|p| p.magnitude_over_span).unwrap_or(0.0);
             WeightedStability {
                 centring_weight: w,
@@ -288,7 +395,8 @@ pub fn analyse(
     StabilityReport {
         scenario: scenario.to_string(),
         rate_hz: control.rate_hz,
-        states: N,
+        estimator: estimator.kind(),
+        states: PLANT + estimator.states() + FILTERS,
         span_s: ticks * dt,
         spectral_radius: worst.spectral_radius,
         spectral_radius_over_span: worst.spectral_radius_over_span,

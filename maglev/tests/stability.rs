@@ -2,24 +2,41 @@
 //! linear analysis is not vacuous: a loop made unstable on purpose is caught.
 
 use maglev::config::{Loaded, Source, BUILTIN_SCENARIOS};
-use maglev::stability::analyse;
+use maglev::stability::{analyse, EstimatorModel};
 
 #[test]
-fn every_builtin_gain_set_is_stable() {
+fn every_builtin_gain_set_is_stable_with_either_estimator() {
     for (name, _) in BUILTIN_SCENARIOS {
         let cfg = Loaded::load(&Source::paper(), &Source::scenario(name).unwrap(), &[]).unwrap();
-        let r = analyse(
-            name,
-            &cfg.params,
-            &cfg.config.control,
-            cfg.config.estimator.rel_velocity_crossover_hz,
-        );
-        println!(
-            "{name}: |λ|^N over {:.0} s {:.3e}, slowest time constant {:.2} s",
-            r.span_s, r.spectral_radius_over_span, r.slowest[0].time_constant_s
-        );
-        assert!(r.stable, "{name}: |λ|^N {}", r.spectral_radius_over_span);
+        let configured = EstimatorModel::from_config(&cfg).unwrap();
+        let v1 = EstimatorModel::V1 {
+            observer_hz: cfg.config.estimator.rel_velocity_crossover_hz,
+        };
+        for est in [configured, v1] {
+            let r = analyse(name, &cfg.params, &cfg.config.control, &est);
+            println!(
+                "{name} ({}, {} states): |λ|^N over {:.0} s {:.3e}, slowest time constant {:.2} s",
+                r.estimator,
+                r.states,
+                r.span_s,
+                r.spectral_radius_over_span,
+                r.slowest[0].time_constant_s
+            );
+            assert!(
+                r.stable,
+                "{name} ({}): |λ|^N {}",
+                r.estimator, r.spectral_radius_over_span
+            );
+        }
     }
+}
+
+#[test]
+fn the_paper_configuration_is_analysed_with_estimator_v2() {
+    let cfg = Loaded::load(&Source::paper(), &Source::scenario("table2").unwrap(), &[]).unwrap();
+    let est = EstimatorModel::from_config(&cfg).unwrap();
+    assert_eq!(est.kind(), "v2");
+    assert_eq!(est.states(), 48);
 }
 
 #[test]
@@ -40,7 +57,8 @@ fn an_unstable_loop_is_detected() {
     control.rel.c1 = 1.0;
     control.rel.c2 = 0.01;
     control.abs.k1 = 300.0;
-    let weak = analyse("weak-rel", &ok.params, &control, 10.0);
+    let v2 = EstimatorModel::from_config(&ok).unwrap();
+    let weak = analyse("weak-rel", &ok.params, &control, &v2);
     println!(
         "weak relative loop: |λ|^N {:.3e}",
         weak.spectral_radius_over_span
@@ -53,7 +71,7 @@ fn an_unstable_loop_is_detected() {
     );
     let mut amp = ok.config.control;
     amp.abs.k1 = 3.0e4; // K_p = 6e6 1/s²: far beyond what the 5 kHz loop can hold
-    let stiff = analyse("stiff", &ok.params, &amp, 10.0);
+    let stiff = analyse("stiff", &ok.params, &amp, &v2);
     println!(
         "over-stiff absolute loop: |λ|^N {:.3e}",
         stiff.spectral_radius_over_span
