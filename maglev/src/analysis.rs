@@ -6,8 +6,10 @@
 //! constant memory: the ⅓-octave band rms of the true platform acceleration
 //! over the window (`spectrum::third_octave`), the ticks and entries of each
 //! supervisor mode and law over the whole run, and the peak acceleration after
-//! the start-up Levitate phase — what shows whether the gap management jolts
-//! the platform over hours, which a 20 s window never sees.
+//! the start-up Levitate phase and when it happened, and every change of law
+//! with the peak acceleration in the [`JOLT_WINDOW_S`] after it — what shows
+//! whether the gap management jolts the platform over hours, which a 20 s
+//! window never sees.
 
 use msgs::{Mode, Supervision};
 use serde::Serialize;
@@ -25,6 +27,22 @@ pub const PAPER_TABLE2_RATIO: [f64; 6] = [0.9492, 0.9638, 0.9548, 0.8566, 0.865,
 const MAX_POINTS: usize = 20_000;
 /// Longest window kept at full rate for spectra (s).
 const MAX_SPECTRUM_S: f64 = 60.0;
+/// How long after a change of law its jolt is measured (s): the centring
+/// weight glides for ≥ 2 s, the loop's slowest fast mode is well inside it.
+pub const JOLT_WINDOW_S: f64 = 2.0;
+/// Most transitions kept one by one (the rest are counted, and still enter
+/// the worst jolt): a supervisor that chatters must not grow memory.
+pub const MAX_TRANSITIONS_KEPT: usize = 1000;
+
+/// One change of law, and the largest |true platform acceleration| per DOF
+/// in the [`JOLT_WINDOW_S`] after it (m/s², rad/s²).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Transition {
+    pub t_s: f64,
+    pub from: Law,
+    pub to: Law,
+    pub peak_acc: [f64; 6],
+}
 
 /// What had authority on a tick: the supervisor's mode, with Isolate split by
 /// whether the centring law had some weight.
@@ -147,6 +165,18 @@ pub struct Analysis {
     /// Largest |true platform acceleration| per DOF from the end of the first
     /// Levitate phase to the end of the run (m/s², rad/s²).
     pub peak_platform_acc_after_levitate: [f64; 6],
+    /// When each of those peaks happened (s).
+    pub peak_platform_acc_after_levitate_at_s: [f64; 6],
+    /// The first [`MAX_TRANSITIONS_KEPT`] changes of law.
+    pub transitions: Vec<Transition>,
+    /// Every change of law (the first tick is not one).
+    pub transition_count: u64,
+    /// The largest per-DOF jolt of any transition after the start-up began to
+    /// end (the exit from Levitate included), kept or not.
+    pub worst_transition_acc: [f64; 6],
+    /// The transition whose jolt is being measured: its first tick and its
+    /// index in `transitions` if kept.
+    open_transition: Option<(u64, Option<usize>)>,
 }
 
 /// One DOF of the isolation table.
@@ -204,6 +234,11 @@ impl Analysis {
             after_levitate: false,
             capture_episodes_after_levitate: 0,
             peak_platform_acc_after_levitate: [0.0; 6],
+            peak_platform_acc_after_levitate_at_s: [0.0; 6],
+            transitions: Vec::with_capacity(64),
+            transition_count: 0,
+            worst_transition_acc: [0.0; 6],
+            open_transition: None,
         }
     }
 
@@ -238,15 +273,44 @@ impl Analysis {
             if law == Law::Capture && self.after_levitate {
                 self.capture_episodes_after_levitate += 1;
             }
+            if let Some(from) = self.last_law {
+                self.transition_count += 1;
+                let kept = (self.transitions.len() < MAX_TRANSITIONS_KEPT).then(|| {
+                    self.transitions.push(Transition {
+                        t_s: t,
+                        from,
+                        to: law,
+                        peak_acc: [0.0; 6],
+                    });
+                    self.transitions.len() - 1
+                });
+                self.open_transition = Some((k, kept));
+            }
         }
         self.last_law = Some(law);
+        if let Some((start, kept)) = self.open_transition {
+            if (k - start) as f64 * self.dt_s < JOLT_WINDOW_S {
+                for i in 0..6 {
+                    let a = tr.platform_acc[i].abs();
+                    if let Some(j) = kept {
+                        let p = &mut self.transitions[j].peak_acc[i];
+                        *p = p.max(a);
+                    }
+                    if self.after_levitate {
+                        self.worst_transition_acc[i] = self.worst_transition_acc[i].max(a);
+                    }
+                }
+            } else {
+                self.open_transition = None;
+            }
+        }
         if self.after_levitate {
-            for (p, a) in self
-                .peak_platform_acc_after_levitate
-                .iter_mut()
-                .zip(tr.platform_acc)
-            {
-                *p = p.max(a.abs());
+            for i in 0..6 {
+                let a = tr.platform_acc[i].abs();
+                if a > self.peak_platform_acc_after_levitate[i] {
+                    self.peak_platform_acc_after_levitate[i] = a;
+                    self.peak_platform_acc_after_levitate_at_s[i] = t;
+                }
             }
         }
         if matches!(law, Law::Levitate | Law::Capture | Law::Centring) {
@@ -376,5 +440,51 @@ mod tests {
         assert_eq!(a.capture_ticks, 5);
         assert!(a.after_levitate);
         assert_eq!(a.peak_platform_acc_after_levitate[0], 2.0);
+        assert_eq!(a.peak_platform_acc_after_levitate_at_s[0], 0.003);
+    }
+
+    /// Each change of law is kept with the peak in the 2 s after it; a
+    /// transition cut short by the next one ends there; the worst jolt counts
+    /// from the exit of Levitate on.
+    #[test]
+    fn transitions_and_their_jolts() {
+        let rate = 10.0; // 2 s = 20 ticks
+        let mut a = Analysis::new(rate, 100, [0.0, 10.0]);
+        let feed = |a: &mut Analysis, k: u64, mode: Mode, zw: f64, acc: f64| {
+            let mut r = TickRecord::default();
+            r.truth.tick = k;
+            r.truth.platform_acc[1] = acc;
+            r.supervision = sup(mode, 0.0, zw);
+            a.observe(&r);
+        };
+        // Levitate 0–9, Isolate 10–49 (jolt 3.0 at tick 12, 5.0 at tick 31:
+        // outside the 2 s window), centring 50–52 (4.0 at 51), Isolate 53.. .
+        for k in 0..60 {
+            let (mode, zw) = match k {
+                0..=9 => (Mode::Levitate, 0.0),
+                50..=52 => (Mode::Isolate, 0.2),
+                _ => (Mode::Isolate, 0.0),
+            };
+            let acc = match k {
+                5 => 50.0,
+                12 => 3.0,
+                31 => 5.0,
+                51 => 4.0,
+                55 => 1.0,
+                _ => 0.0,
+            };
+            feed(&mut a, k, mode, zw, acc);
+        }
+        assert_eq!(a.transition_count, 3);
+        let tr = &a.transitions;
+        assert_eq!((tr[0].from, tr[0].to), (Law::Levitate, Law::Isolate));
+        assert!((tr[0].t_s - 1.0).abs() < 1e-12);
+        assert_eq!(tr[0].peak_acc[1], 3.0);
+        assert_eq!((tr[1].from, tr[1].to), (Law::Isolate, Law::Centring));
+        assert_eq!(tr[1].peak_acc[1], 4.0, "cut short at tick 53");
+        assert_eq!(tr[2].peak_acc[1], 1.0);
+        assert_eq!(a.worst_transition_acc[1], 4.0);
+        assert_eq!(a.peak_platform_acc_after_levitate[1], 5.0);
+        assert!((a.peak_platform_acc_after_levitate_at_s[1] - 3.1).abs() < 1e-12);
     }
 }

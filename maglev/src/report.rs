@@ -68,6 +68,66 @@ pub struct Metrics {
     /// Levitate phase to the end of the run (m/s², rad/s²); null if the run
     /// never left Levitate (or never levitated: control off).
     pub peak_platform_acc_after_levitate: Option<[f64; 6]>,
+    /// When each of those peaks happened (s from the start of the run).
+    pub peak_platform_acc_after_levitate_at_s: Option<[f64; 6]>,
+    /// Every change of law and the platform acceleration it caused.
+    pub transitions: Transitions,
+}
+
+/// The changes of law (mode, or the centring weight leaving or reaching 0)
+/// and the jolt of each: the largest |true platform acceleration| per DOF in
+/// the `jolt_window_s` after it.
+#[derive(Debug, Clone, Serialize, PartialEq, Default)]
+pub struct Transitions {
+    /// Every change of law in the run.
+    pub count: u64,
+    pub jolt_window_s: f64,
+    /// The largest jolt per DOF of any transition from the exit of Levitate
+    /// on (m/s², rad/s²); zeros when there was none.
+    pub worst_jolt_after_levitate: [f64; 6],
+    /// The first `analysis::MAX_TRANSITIONS_KEPT`, in order (`count` says if
+    /// some were not kept).
+    pub kept: Vec<TransitionJolt>,
+}
+
+/// One change of law.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct TransitionJolt {
+    /// Start of the new law (s from the start of the run).
+    pub t_s: f64,
+    /// Law names as in `modes`.
+    pub from: &'static str,
+    pub to: &'static str,
+    /// Largest |true platform acceleration| per DOF in the jolt window (m/s², rad/s²).
+    pub peak_acc: [f64; 6],
+}
+
+impl Transitions {
+    fn from_analysis(a: &crate::analysis::Analysis) -> Transitions {
+        Transitions {
+            count: a.transition_count,
+            jolt_window_s: crate::analysis::JOLT_WINDOW_S,
+            worst_jolt_after_levitate: a.worst_transition_acc,
+            kept: a
+                .transitions
+                .iter()
+                .map(|t| TransitionJolt {
+                    t_s: t.t_s,
+                    from: t.from.name(),
+                    to: t.to.name(),
+                    peak_acc: t.peak_acc,
+                })
+                .collect(),
+        }
+    }
+
+    /// The kept transition with the largest translational jolt.
+    pub fn worst_kept(&self) -> Option<&TransitionJolt> {
+        self.kept.iter().max_by(|a, b| {
+            let m = |t: &TransitionJolt| t.peak_acc[..3].iter().fold(0.0f64, |x, &y| x.max(y));
+            m(a).total_cmp(&m(b))
+        })
+    }
 }
 
 /// Ticks and entries (episodes) of one mode or law.
@@ -363,6 +423,10 @@ impl Summary {
                 peak_platform_acc_after_levitate: a
                     .after_levitate
                     .then_some(a.peak_platform_acc_after_levitate),
+                peak_platform_acc_after_levitate_at_s: a
+                    .after_levitate
+                    .then_some(a.peak_platform_acc_after_levitate_at_s),
+                transitions: Transitions::from_analysis(a),
             },
         }
     }
@@ -442,20 +506,40 @@ impl Summary {
             "; captures after levitate {}\n",
             m.capture_episodes_after_levitate
         );
-        match &m.peak_platform_acc_after_levitate {
-            Some(p) => {
+        match (
+            &m.peak_platform_acc_after_levitate,
+            &m.peak_platform_acc_after_levitate_at_s,
+        ) {
+            (Some(p), Some(at)) => {
                 s += &format!(
-                    "peak after levitate: x {:.3} y {:.3} z {:.3} mg, rx {:.3e} ry {:.3e} rz {:.3e} rad/s²\n",
+                    "peak after levitate: x {:.3} y {:.3} z {:.3} mg (at {:.1}, {:.1}, {:.1} s), rx {:.3e} ry {:.3e} rz {:.3e} rad/s²\n",
                     p[0] / MILLI_G_M_PER_S2,
                     p[1] / MILLI_G_M_PER_S2,
                     p[2] / MILLI_G_M_PER_S2,
+                    at[0],
+                    at[1],
+                    at[2],
                     p[3],
                     p[4],
                     p[5]
                 );
             }
-            None => s += "peak after levitate: – (the run never left Levitate)\n",
+            _ => s += "peak after levitate: – (the run never left Levitate)\n",
         }
+        let tr = &m.transitions;
+        let w = &tr.worst_jolt_after_levitate;
+        s += &format!(
+            "transitions {}: worst jolt in the {:.0} s after one: x {:.3} y {:.3} z {:.3} mg",
+            tr.count,
+            tr.jolt_window_s,
+            w[0] / MILLI_G_M_PER_S2,
+            w[1] / MILLI_G_M_PER_S2,
+            w[2] / MILLI_G_M_PER_S2,
+        );
+        if let Some(t) = tr.worst_kept() {
+            s += &format!(" ({} → {} at {:.1} s)", t.from, t.to, t.t_s);
+        }
+        s += "\n";
         let t = &m.third_octave;
         match (
             t.resolved_range_hz(),
