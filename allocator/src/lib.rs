@@ -132,21 +132,33 @@ impl Allocator {
     /// centring blend (the same pair at the higher centring crossover) by the
     /// supervisor's centring weight. Each blend is complementary, so any mix
     /// of the two is too: the weight moves the crossover, it switches nothing.
+    /// After Levitate or Capture the capture law hands over by the
+    /// supervisor's capture weight, which falls smoothly from 1 to 0.
     pub fn blend(input: &AllocatorInput) -> [f64; 6] {
         let sup = &input.supervision;
-        let capture = matches!(sup.mode, Mode::Levitate | Mode::Capture);
-        let lambda = if sup.centring_weight.is_finite() {
-            sup.centring_weight.clamp(0.0, 1.0)
-        } else {
-            1.0
+        let unit = |v: f64, otherwise: f64| {
+            if v.is_finite() {
+                v.clamp(0.0, 1.0)
+            } else {
+                otherwise
+            }
         };
+        let capture = if matches!(sup.mode, Mode::Levitate | Mode::Capture) {
+            1.0
+        } else {
+            unit(sup.capture_weight, 0.0)
+        };
+        let lambda = unit(sup.centring_weight, 1.0);
         std::array::from_fn(|i| {
             let isolation = input.abs.filtered[i] + input.rel.filtered[i];
             let centring = input.abs.centring[i] + input.rel.centring[i];
-            let w = if capture {
+            let mix = (1.0 - lambda) * isolation + lambda * centring;
+            let w = if capture == 1.0 {
                 input.rel.unfiltered[i]
+            } else if capture == 0.0 {
+                mix
             } else {
-                (1.0 - lambda) * isolation + lambda * centring
+                capture * input.rel.unfiltered[i] + (1.0 - capture) * mix
             };
             if w.is_finite() {
                 w
@@ -243,6 +255,29 @@ mod tests {
             index: 0,
             dt_s: 2e-4,
         }
+    }
+
+    /// The capture weight mixes the capture law with the blends in Isolate;
+    /// Levitate and Capture use the capture law whatever the weight says; a
+    /// non-finite weight counts as 0 (capture) or 1 (centring).
+    #[test]
+    fn capture_weight_mixes_the_capture_law_in() {
+        let mut i = input([0.0; 6]);
+        i.abs.filtered[0] = 1.0; // isolation blend
+        i.abs.centring[0] = 3.0; // centring blend
+        i.rel.unfiltered[0] = 10.0; // capture law
+        i.supervision.centring_weight = 0.5;
+        i.supervision.capture_weight = 0.25;
+        assert_eq!(Allocator::blend(&i)[0], 0.25 * 10.0 + 0.75 * 2.0);
+        i.supervision.capture_weight = 0.0;
+        assert_eq!(Allocator::blend(&i)[0], 2.0);
+        i.supervision.capture_weight = f64::NAN;
+        assert_eq!(Allocator::blend(&i)[0], 2.0);
+        i.supervision.centring_weight = f64::NAN;
+        assert_eq!(Allocator::blend(&i)[0], 3.0);
+        i.supervision.mode = Mode::Capture;
+        i.supervision.capture_weight = 0.0;
+        assert_eq!(Allocator::blend(&i)[0], 10.0);
     }
 
     #[test]

@@ -180,7 +180,9 @@ pub enum Mode {
 pub struct Supervision {
     pub tick: u64,
     pub mode: Mode,
-    /// 1 in Levitate and Capture, where the capture law acts alone; 0 otherwise.
+    /// Weight (0–1) of the capture law against the mix of the blends: 1 in
+    /// Levitate and Capture, where it acts alone; in Isolate it falls from 1 to
+    /// 0 over `supervisor.levitate_release_s` after Levitate, then stays 0.
     pub capture_weight: f64,
     /// Isolate only: weight (0–1) of the centring blend (both loops through the
     /// higher centring crossover, `Wrench::centring`) against the isolation

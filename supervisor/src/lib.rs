@@ -67,6 +67,16 @@ pub struct SupervisorFile {
     pub centring_smoothing_s: f64,
     /// Duration of the start-up Levitate phase (s).
     pub levitate_s: f64,
+    /// Time the capture law takes to hand over to the blends when the
+    /// start-up Levitate phase ends (s): its weight falls 1 → 0 on a raised
+    /// cosine while the loops already run, so the command changes slowly
+    /// enough for the absolute loop to absorb it. After an emergency Capture,
+    /// and after the Levitate that follows Safe, the hand-over stays
+    /// immediate (docs/control.md, "Gap management": a slow one there
+    /// worsened the recovery from a frozen estimator). Absent (recordings made
+    /// before it): 0, the hand-over in one tick.
+    #[serde(default)]
+    pub levitate_release_s: f64,
     /// Consecutive invalid estimates before Safe.
     pub invalid_ticks_to_safe: u32,
 }
@@ -93,6 +103,7 @@ impl SupervisorFile {
             centring_fall_s: 60.0,
             centring_smoothing_s: 1.0,
             levitate_s: 0.2,
+            levitate_release_s: 1.0,
             invalid_ticks_to_safe: 25,
         }
     }
@@ -143,6 +154,13 @@ impl SupervisorFile {
                 reason: "must be a finite number ≥ 0",
             });
         }
+        if !(self.levitate_release_s.is_finite() && (0.0..=60.0).contains(&self.levitate_release_s))
+        {
+            return Err(SupervisorError {
+                key: "levitate_release_s",
+                reason: "must be a finite number in [0, 60] s",
+            });
+        }
         if self.invalid_ticks_to_safe == 0 {
             return Err(SupervisorError {
                 key: "invalid_ticks_to_safe",
@@ -170,6 +188,10 @@ pub struct Supervisor {
     envelope_decay: f64,
     /// The centring weight's trajectory.
     weight: Glide,
+    /// Ticks since the capture law began to hand over (None: not handing over).
+    release_ticks: Option<u64>,
+    /// The start-up Levitate phase has ended.
+    started_up: bool,
     dt_s: f64,
 }
 
@@ -282,6 +304,8 @@ impl Supervisor {
                 value: 1.0,
                 rate: 0.0,
             },
+            release_ticks: None,
+            started_up: false,
             dt_s: dt,
             cfg,
             mode: if control_on {
@@ -342,9 +366,40 @@ impl Node for Supervisor {
         let gap_for_envelope = if max_gap.is_finite() { max_gap } else { 1.0 };
         self.gap_envelope = gap_for_envelope.max(self.gap_envelope * self.envelope_decay);
         let capture_weight = match self.mode {
-            Mode::Levitate | Mode::Capture => 1.0,
-            Mode::Isolate | Mode::Idle | Mode::Safe => 0.0,
+            Mode::Levitate => {
+                self.release_ticks = (!self.started_up).then_some(0);
+                1.0
+            }
+            Mode::Capture => {
+                self.started_up = true;
+                self.release_ticks = None;
+                1.0
+            }
+            Mode::Isolate => match self.release_ticks {
+                // Leaving Levitate: the capture law fades out on a raised
+                // cosine (zero slope at both ends) over `levitate_release_s`,
+                // the blends fade in.
+                Some(n) => {
+                    let u = (n + 1) as f64 * self.dt_s / c.levitate_release_s.max(self.dt_s);
+                    if u >= 1.0 {
+                        self.release_ticks = None;
+                        0.0
+                    } else {
+                        self.release_ticks = Some(n + 1);
+                        0.5 * (1.0 + (std::f64::consts::PI * u).cos())
+                    }
+                }
+                None => 0.0,
+            },
+            Mode::Idle | Mode::Safe => {
+                self.started_up = true;
+                self.release_ticks = None;
+                0.0
+            }
         };
+        if self.mode == Mode::Isolate {
+            self.started_up = true;
+        }
         let centring_weight = if self.mode == Mode::Isolate {
             let target = smooth_step(
                 (self.gap_envelope - c.soft_limit) / (c.centring_full_limit - c.soft_limit),
@@ -460,9 +515,10 @@ mod tests {
         // 0 in the fall time (60 s) plus the smoothing (1 s), exactly.
         let out = r.step(est(0.0, 1));
         assert_eq!(out.mode, Mode::Isolate);
-        assert_eq!(out.capture_weight, 0.0);
+        assert!(out.capture_weight > 0.99, "the capture law hands over");
         assert!(out.centring_weight > 0.99, "{}", out.centring_weight);
         let out = r.steps(30 * 5000, est(0.0, 1));
+        assert_eq!(out.capture_weight, 0.0);
         assert!(
             (out.centring_weight - 0.5).abs() < 0.02,
             "{}",
@@ -528,6 +584,58 @@ mod tests {
         assert_eq!(out.collision_ticks, 1);
     }
 
+    /// After Levitate the capture weight falls 1 → 0 on a raised cosine over
+    /// `levitate_release_s`: monotone, no step larger than
+    /// the cosine's steepest (π/2 per release time), 0 from then on.
+    #[test]
+    fn capture_law_hands_over_smoothly() {
+        let mut r = Run::new(true);
+        let release_ticks = (SupervisorFile::paper().levitate_release_s * RATE_HZ) as u64;
+        let levitate = r.steps(5, est(0.0, 1));
+        assert_eq!(
+            (levitate.mode, levitate.capture_weight),
+            (Mode::Levitate, 1.0)
+        );
+        let mut last = 1.0;
+        let max_step = std::f64::consts::FRAC_PI_2 / release_ticks as f64 * 1.0001;
+        let mut n = 0;
+        loop {
+            let out = r.step(est(0.0, 1));
+            n += 1;
+            assert_eq!(out.mode, Mode::Isolate);
+            assert!(out.capture_weight <= last, "monotone");
+            assert!(last - out.capture_weight <= max_step, "tick {n}: smooth");
+            last = out.capture_weight;
+            if last == 0.0 {
+                break;
+            }
+            assert!(n < 2 * release_ticks, "never released");
+        }
+        assert!(n.abs_diff(release_ticks) <= 1, "{n} ticks");
+        assert_eq!(r.steps(100, est(0.0, 1)).capture_weight, 0.0);
+        // After an emergency capture the hand-over is immediate.
+        assert_eq!(r.step(est(4.5, 1)).mode, Mode::Capture);
+        let out = r.step(est(1.0, 1));
+        assert_eq!((out.mode, out.capture_weight), (Mode::Isolate, 0.0));
+        // Configured to 0: the old one-tick hand-over.
+        let mut instant = Run {
+            sup: Supervisor::new(
+                Params::paper(),
+                SupervisorFile {
+                    levitate_release_s: 0.0,
+                    ..cfg()
+                },
+                true,
+                RATE_HZ,
+            )
+            .unwrap(),
+            k: 0,
+        };
+        instant.steps(5, est(0.0, 1));
+        let out = instant.step(est(0.0, 1));
+        assert_eq!((out.mode, out.capture_weight), (Mode::Isolate, 0.0));
+    }
+
     #[test]
     fn invalid_estimates_go_safe_and_nan_is_contained() {
         let mut r = Run::new(true);
@@ -540,8 +648,11 @@ mod tests {
         assert_eq!(out.mode, Mode::Safe);
         assert!(out.max_gap_fraction.is_finite());
         assert!(out.centring_weight.is_finite());
-        // Valid again for as long: Levitate, then Isolate.
+        // Valid again for as long: Levitate, then Isolate, handed over at
+        // once (a recovery, not the start-up).
         assert_eq!(r.steps(3, est(0.0, 1)).mode, Mode::Levitate);
+        let out = r.steps(10, est(0.0, 1));
+        assert_eq!((out.mode, out.capture_weight), (Mode::Isolate, 0.0));
     }
 
     #[test]
