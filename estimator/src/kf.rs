@@ -74,6 +74,13 @@ impl DofKf {
     /// Time update with this tick's input u = a_p − a_b.
     #[inline]
     pub fn predict(&mut self, u: f64) {
+        self.predict_with(u, self.q_accel);
+    }
+
+    /// Time update with an input of variance `q_accel` per sample (the
+    /// model's, or a larger one when the input is unknown).
+    #[inline]
+    pub fn predict_with(&mut self, u: f64, q_accel: f64) {
         let (dt, h) = (self.dt, self.h);
         let [r, v, d] = self.z;
         let a = u - d;
@@ -86,7 +93,7 @@ impl DofKf {
         let m11 = p11 - dt * p12;
         let m12 = p12 - dt * p22;
         // P⁻ = M Fᵀ + Q, upper triangle only (M Fᵀ is symmetric).
-        let q = self.q_accel;
+        let q = q_accel;
         self.p = [
             m00 + dt * m01 - h * m02 + h * h * q,
             m01 - dt * m02 + h * dt * q,
@@ -161,6 +168,14 @@ pub(crate) struct BiquadState {
 }
 
 impl BiquadState {
+    /// The state of a unit-DC-gain filter that has seen `x` forever.
+    pub fn at_rest(x: f64) -> Self {
+        BiquadState {
+            u: [x, x],
+            y: [x, x],
+        }
+    }
+
     #[inline]
     pub fn step(&mut self, c: &Biquad, u: f64) -> f64 {
         let y = c.b[0] * u + c.b[1] * self.u[0] + c.b[2] * self.u[1]

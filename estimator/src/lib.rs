@@ -284,6 +284,21 @@ const FUSION_SETTLE_S: f64 = 0.1;
 /// from its angular acceleration (Hz), for the rotating-frame terms.
 const BASE_RATE_CORNER_HZ: f64 = 0.005;
 
+/// v2, gravity on: corner of the low-pass on the base's specific force that
+/// gives its tilt (Hz), two cascaded second-order Butterworth sections. Only
+/// gravity is at DC: a base whose displacement stays within X cannot sustain
+/// a horizontal acceleration, (2πf)²X at f; at 0.01 Hz and 5 mm that is
+/// 2 µrad of apparent tilt, and table2's 1 m/s² at 5 Hz is cut by (0.01/5)⁴.
+/// The 7 µg/√Hz noise leaves ≈ 0.7 µrad rms (`docs/estimator.md`).
+pub const TILT_CORNER_HZ: f64 = 0.01;
+
+/// v2: 1σ of the relative acceleration assumed on a tick whose sensors never
+/// came (m/s², rad/s²; `Node::step_missed`): about twice table2's vibration.
+/// The filter predicts through such a tick with an input of 0 and this
+/// uncertainty, so that when the sensors return their first innovations go
+/// to r and v (whose variance has grown) and not to the bias difference.
+pub const MISSED_ACCEL_SIGMA: f64 = 2.0;
+
 /// Estimator v2's state.
 #[derive(Debug, Clone)]
 struct V2 {
@@ -295,8 +310,15 @@ struct V2 {
     base_rate: [Section; 3],
     /// The filter's input u of the previous tick.
     u_prev: [f64; 6],
+    /// The fusion correction is held at 0 until `ticks` passes this: after
+    /// the start, and again after missed ticks.
     settle_ticks: u64,
+    /// `FUSION_SETTLE_S` in ticks.
+    settle_len: u64,
     ticks: u64,
+    /// The tilt low-pass and its state per specific-force axis of the base.
+    tilt_lowpass: Biquad,
+    tilt: [[BiquadState; 2]; 3],
 }
 
 /// The estimator node.
@@ -467,7 +489,10 @@ impl Estimator {
             base_rate: [Section::leaky(2.0 * std::f64::consts::PI * BASE_RATE_CORNER_HZ, dt); 3],
             u_prev: [0.0; 6],
             settle_ticks: (FUSION_SETTLE_S * rate_hz).ceil() as u64,
+            settle_len: (FUSION_SETTLE_S * rate_hz).ceil() as u64,
             ticks: 0,
+            tilt_lowpass: Biquad::butterworth_lowpass(TILT_CORNER_HZ, dt),
+            tilt: [[BiquadState::default(); 2]; 3],
         };
         Ok(Estimator {
             kind: cfg.kind,
@@ -686,7 +711,25 @@ impl Estimator {
         let u_ang = ang_p - alpha_b + theta.cross(alpha_b) + w_rel.cross(w_b);
         let u = [u_lin.x, u_lin.y, u_lin.z, u_ang.x, u_ang.y, u_ang.z];
 
+        let gravity = self.gravity_m_per_s2;
         let v2 = &mut self.v2;
+        // Base tilt (ground mode): the low frequencies of the base's specific
+        // force f = a − g are gravity's direction in the base frame,
+        // f = g·(−sin θy, sin θx cos θy, cos θx cos θy) (`attitude_matrix`).
+        // `base_acc` had a level gravity put back (a = f − g ẑ).
+        let force = [base_acc[0], base_acc[1], base_acc[2] + gravity];
+        if !self.started {
+            v2.tilt = force.map(|f| [BiquadState::at_rest(f); 2]);
+        }
+        let lp: [f64; 3] = std::array::from_fn(|j| {
+            let [s1, s2] = &mut v2.tilt[j];
+            s2.step(&v2.tilt_lowpass, s1.step(&v2.tilt_lowpass, force[j]))
+        });
+        let base_tilt_rad = if gravity > 0.0 {
+            [lp[1].atan2(lp[2]), (-lp[0]).atan2(lp[1].hypot(lp[2]))]
+        } else {
+            [0.0; 2]
+        };
         let mut correction = [0.0; 6];
         if !self.started {
             // Start at the first pose (or at the centre without one), at rest
@@ -724,7 +767,7 @@ impl Estimator {
             tick: tick.index,
             base_acc,
             platform_acc_measured: platform_acc,
-            base_tilt_rad: [0.0; 2],
+            base_tilt_rad,
             valid,
             rejected_channels: rejected,
             ..Default::default()
@@ -752,6 +795,39 @@ impl Node for Estimator {
     type Input = Sensors;
     type Output = Estimate;
     const NAME: &'static str = "estimator";
+
+    /// v1: a step on the held sensors (as every node). v2: the held sensors
+    /// are not news — stepping the filter on them (the same pose, the same
+    /// acceleration, tick after tick) would read the acceleration the pose
+    /// does not show as a bias difference, which then decays over ten
+    /// minutes: after a 150 ms freeze at 1 kHz in table2 the platform reached
+    /// the gap (docs/estimator.md). So the filter predicts with an unknown
+    /// input (0, variance [`MISSED_ACCEL_SIGMA`]²) and no pose; the other
+    /// filters step on zero; the fusion correction is held at 0 for
+    /// `FUSION_SETTLE_S` after the last missed tick.
+    fn step_missed(&mut self, tick: Tick, held: &Sensors) {
+        if self.kind == EstimatorKind::V1 || !self.started {
+            let _ = self.step(tick, held);
+            return;
+        }
+        let v2 = &mut self.v2;
+        let q = MISSED_ACCEL_SIGMA * MISSED_ACCEL_SIGMA;
+        for i in 0..6 {
+            v2.kf[i].predict_with(0.0, q.max(v2.noise[i].q_accel));
+            v2.fusion[i].step(&v2.lowpass, 0.0);
+            self.abs[i].step(0.0);
+        }
+        for r in &mut v2.base_rate {
+            r.leaky_step(0.0);
+        }
+        v2.u_prev = [0.0; 6];
+        v2.ticks = v2.ticks.saturating_add(1);
+        // When the sensors return, the filter re-converges from a grown
+        // covariance: its velocity corrections are then the prediction's
+        // error, not the accelerometers', and must not reach the fused
+        // acceleration (as at the start).
+        v2.settle_ticks = v2.ticks.saturating_add(v2.settle_len);
+    }
 
     fn step(&mut self, tick: Tick, s: &Sensors) -> Estimate {
         let mut rejected = 0u32;

@@ -605,3 +605,57 @@ fn rotating_base_leaves_no_offset_in_the_fused_acceleration() {
         assert!(mean.abs() < limit, "DOF {i}: mean fused error {mean:e}");
     }
 }
+
+/// Ground mode: the base tilt (2 mrad about x, −1 mrad about y) from the base
+/// accelerometers' gravity, while the base shakes horizontally at 5 Hz with
+/// 1 m/s² (table2's level) and turns ±1.4 mrad at 5 Hz, with the paper's
+/// noise: the estimate settles to the static tilt within a few µrad. In orbit
+/// (gravity 0) it stays 0.
+#[test]
+fn base_tilt_from_gravity_in_ground_mode() {
+    let g = 9.80665;
+    let geo = geometry();
+    let noise = noise(0.1);
+    let cfg = EstimatorFile::paper();
+    let mut ground = Estimator::with_noise(&cfg, geometry(), RATE_HZ, g, 6e-3, &noise).unwrap();
+    let mut orbit = Estimator::with_noise(&cfg, geometry(), RATE_HZ, 0.0, 6e-3, &noise).unwrap();
+    let tilt = [2e-3, -1e-3];
+    let mut rng = Rng::new(7);
+    let sigma = noise.accel_noise_density_ug_per_rthz * G0 * 1e-6 * (0.5 * RATE_HZ).sqrt();
+    let centre = geo.psd_channels(DVec3::ZERO, attitude_matrix(DVec3::ZERO));
+    let w = 2.0 * std::f64::consts::PI * 5.0;
+    let ticks = (300.0 * RATE_HZ) as u64;
+    let (mut last_g, mut last_o) = (Estimate::default(), Estimate::default());
+    for k in 0..ticks {
+        let t = k as f64 * DT;
+        let wobble = 1.4e-3 * (w * t).sin();
+        let att = attitude_matrix(DVec3::new(tilt[0] + wobble, tilt[1], 0.0));
+        let alpha = DVec3::new(-w * w * 1.4e-3 * (w * t).sin(), 0.0, 0.0);
+        let acc = DVec3::new((w * t).sin(), (w * t + 1.0).cos(), 0.0);
+        // Platform riding with the base (no relative motion): same readings.
+        let ch = geo.accel_channels(att, acc, DVec3::ZERO, alpha, DVec3::new(0.0, 0.0, -g));
+        let mut s = Sensors {
+            tick: k,
+            psd_m: centre,
+            ..Default::default()
+        };
+        for c in 0..6 {
+            s.base_accel_mps2[c] = ch[c] + sigma * rng.normal();
+            s.platform_accel_mps2[c] = ch[c] + sigma * rng.normal();
+        }
+        last_g = step(&mut ground, k, &s);
+        // An estimator configured for orbit never reports a tilt.
+        last_o = step(&mut orbit, k, &s);
+    }
+    for j in 0..2 {
+        let err = last_g.base_tilt_rad[j] - tilt[j];
+        println!("tilt axis {j}: error {err:.3e} rad");
+        assert!(
+            err.abs() < 5e-6,
+            "axis {j}: estimated {} rad, true {}",
+            last_g.base_tilt_rad[j],
+            tilt[j]
+        );
+    }
+    assert_eq!(last_o.base_tilt_rad, [0.0; 2]);
+}

@@ -353,7 +353,7 @@ where
     for tr in steps(rec, kind) {
         if let Some(h) = &held {
             for j in next..tr.tick {
-                node.step(tick_of(rec, j), h);
+                node.step_missed(tick_of(rec, j), h);
             }
         }
         let input = match input_of(&tr) {

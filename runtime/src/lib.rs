@@ -58,6 +58,16 @@ pub trait Node {
     /// The node's name, as used for processes, topics and replay.
     const NAME: &'static str;
     fn step(&mut self, tick: Tick, input: &Self::Input) -> Self::Output;
+
+    /// A tick the node never saw (real time, after a stall; the replay of
+    /// such a run): `held` is the last input it did see, its output is
+    /// unused. It lets the node's filters keep time with the clock. The
+    /// default steps on the held input; a node whose state would take stale
+    /// inputs for new information (a Kalman filter) says what it knows
+    /// instead. Same contract as `step`.
+    fn step_missed(&mut self, tick: Tick, held: &Self::Input) {
+        let _ = self.step(tick, held);
+    }
 }
 
 /// A delivery that broke lockstep.

@@ -526,9 +526,9 @@ impl Process {
         }
     }
 
-    /// Real time: step `node` on its last inputs `held` for every tick from
-    /// `from` up to (not including) `to` that it never saw, its outputs
-    /// unused, so that its filters and integrators keep time with the wall
+    /// Real time: step `node` (`Node::step_missed`) on its last inputs `held`
+    /// for every tick from `from` up to (not including) `to` that it never
+    /// saw, its outputs unused, so that its filters and integrators keep time with the wall
     /// clock. Each skipped tick is a deadline miss. Nothing to do in lockstep,
     /// where no tick is ever skipped.
     pub fn catch_up<N: crate::Node>(
@@ -541,7 +541,7 @@ impl Process {
         let Some(input) = held else { return };
         let clock = self.clock();
         for j in from..to {
-            node.step(clock.tick(j), input);
+            node.step_missed(clock.tick(j), input);
             self.miss(j);
         }
     }
