@@ -3,10 +3,18 @@
 //! that follows `--set duration_s`, the quiet scenario, and transmissibility
 //! over several noise seeds. Short runs: about three simulated minutes in all.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output};
 
 use serde_json::Value;
+
+/// A scratch directory, removed with everything in it when dropped.
+fn scratch(tag: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("maglev-long-{tag}-"))
+        .tempdir()
+        .expect("a scratch directory")
+}
 
 fn maglev(args: &[&str]) -> Output {
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_maglev"));
@@ -15,26 +23,6 @@ fn maglev(args: &[&str]) -> Output {
         cmd.arg("--no-record");
     }
     cmd.output().expect("maglev runs")
-}
-
-struct Scratch(PathBuf);
-
-impl Scratch {
-    fn new(name: &str) -> Scratch {
-        let d = std::env::temp_dir().join(format!("maglev-long-{}-{name}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&d);
-        std::fs::create_dir_all(&d).unwrap();
-        Scratch(d)
-    }
-    fn file(&self, name: &str) -> PathBuf {
-        self.0.join(name)
-    }
-}
-
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
 }
 
 fn text(b: &[u8]) -> String {
@@ -72,8 +60,8 @@ const DOFS: [&str; 6] = ["x", "y", "z", "rx", "ry", "rz"];
 /// with the others.
 #[test]
 fn quiet_scenario_summary_has_consistent_long_run_metrics() {
-    let d = Scratch::new("quiet");
-    let f = d.file("q.json");
+    let d = scratch("quiet");
+    let f = d.path().join("q.json");
     let out = maglev(&[
         "run",
         "--scenario",
@@ -186,8 +174,8 @@ fn quiet_scenario_summary_has_consistent_long_run_metrics() {
 /// the window start is a one-line error.
 #[test]
 fn the_analysis_window_follows_a_changed_duration() {
-    let d = Scratch::new("window");
-    let f = d.file("w.json");
+    let d = scratch("window");
+    let f = d.path().join("w.json");
     let out = maglev(&[
         "run",
         "--set",
@@ -228,8 +216,12 @@ fn the_analysis_window_follows_a_changed_duration() {
 /// plots include the ⅓-octave one.
 #[test]
 fn report_gives_the_live_long_run_metrics_and_the_third_octave_plot() {
-    let d = Scratch::new("report");
-    let (rec, live, rep) = (d.file("r.mcap"), d.file("live.json"), d.file("rep.json"));
+    let d = scratch("report");
+    let (rec, live, rep) = (
+        d.path().join("r.mcap"),
+        d.path().join("live.json"),
+        d.path().join("rep.json"),
+    );
     let out = maglev(&[
         "run",
         "--set",
@@ -243,7 +235,7 @@ fn report_gives_the_live_long_run_metrics_and_the_third_octave_plot() {
         "--quiet",
     ]);
     assert!(out.status.success(), "{}", text(&out.stderr));
-    let plots = d.file("plots");
+    let plots = d.path().join("plots");
     let out = maglev(&[
         "report",
         rec.to_str().unwrap(),
@@ -279,8 +271,8 @@ fn report_gives_the_live_long_run_metrics_and_the_third_octave_plot() {
 /// noise does not reach a passive platform.
 #[test]
 fn transmissibility_over_seeds_reports_median_and_worst() {
-    let d = Scratch::new("trans");
-    let f = d.file("t.json");
+    let d = scratch("trans");
+    let f = d.path().join("t.json");
     let out = maglev(&[
         "transmissibility",
         "--axis",

@@ -16,24 +16,12 @@ use msgs::Digest;
 use replay::Topic;
 
 /// A scratch directory, removed when the test ends (pass or fail).
-struct Scratch(PathBuf);
-
-impl Scratch {
-    fn new(tag: &str) -> Scratch {
-        let d = std::env::temp_dir().join(format!("maglev-rec-{}-{tag}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&d);
-        std::fs::create_dir_all(&d).unwrap();
-        Scratch(d)
-    }
-    fn file(&self, name: &str) -> PathBuf {
-        self.0.join(name)
-    }
-}
-
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
+/// A scratch directory, removed with everything in it when dropped.
+fn scratch(tag: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("maglev-rec-{tag}-"))
+        .tempdir()
+        .expect("a scratch directory")
 }
 
 fn maglev(args: &[&str]) -> Output {
@@ -78,10 +66,10 @@ fn first_live_difference(set: &str) -> (u64, &'static str) {
 
 #[test]
 fn a_recorded_run_of_processes_replays_bit_for_bit_and_reports_its_summary() {
-    let d = Scratch::new("table2");
-    let file = d.file("table2.mcap");
+    let d = scratch("table2");
+    let file = d.path().join("table2.mcap");
     let f = file.to_str().unwrap();
-    let live = d.file("live.json");
+    let live = d.path().join("live.json");
     let out = maglev(&[
         "run",
         "--scenario",
@@ -113,7 +101,7 @@ fn a_recorded_run_of_processes_replays_bit_for_bit_and_reports_its_summary() {
     }
 
     // The report's summary is the live run's, field for field.
-    let rep = d.file("report.json");
+    let rep = d.path().join("report.json");
     let out = maglev(&["report", f, "--summary", rep.to_str().unwrap()]);
     assert!(out.status.success(), "{}", text(&out.stderr));
     assert_eq!(json(&rep), json(&live));
@@ -186,8 +174,8 @@ fn python_digests(file: &Path) -> serde_json::Value {
 
 #[test]
 fn the_official_python_reader_decodes_a_recording_of_processes_to_the_same_bits() {
-    let d = Scratch::new("python");
-    let file = d.file("short.mcap");
+    let d = scratch("python");
+    let file = d.path().join("short.mcap");
     let out = maglev(&[
         "run",
         "--transport",
@@ -253,9 +241,9 @@ fn run_id_under(tmp: &Path) -> Option<runtime::ipc::RunId> {
 
 #[test]
 fn a_run_killed_with_sigkill_leaves_a_recording_readable_up_to_the_last_flush() {
-    let d = Scratch::new("killed");
-    let file = d.file("killed.mcap");
-    let tmp = d.file("tmp");
+    let d = scratch("killed");
+    let file = d.path().join("killed.mcap");
+    let tmp = d.path().join("tmp");
     std::fs::create_dir_all(&tmp).unwrap();
     let mut child = Command::new(maglev_exe())
         .args([
@@ -287,7 +275,7 @@ fn a_run_killed_with_sigkill_leaves_a_recording_readable_up_to_the_last_flush() 
     child.wait().unwrap();
 
     // The file reads up to the cut; the report says so and still reports.
-    let summary = d.file("killed.json");
+    let summary = d.path().join("killed.json");
     let out = maglev(&[
         "report",
         file.to_str().unwrap(),
@@ -353,8 +341,8 @@ fn a_run_killed_with_sigkill_leaves_a_recording_readable_up_to_the_last_flush() 
 
 #[test]
 fn a_recording_published_onto_iceoryx2_reaches_a_process_under_development() {
-    let d = Scratch::new("publish");
-    let file = d.file("short.mcap");
+    let d = scratch("publish");
+    let file = d.path().join("short.mcap");
     let out = maglev(&[
         "run",
         "--set",
@@ -441,9 +429,9 @@ fn a_recording_published_onto_iceoryx2_reaches_a_process_under_development() {
 
 #[test]
 fn a_real_time_recording_with_a_stalled_node_replays_bit_for_bit_from_its_traces() {
-    let d = Scratch::new("realtime");
-    let file = d.file("rt.mcap");
-    let tmp = d.file("tmp");
+    let d = scratch("realtime");
+    let file = d.path().join("rt.mcap");
+    let tmp = d.path().join("tmp");
     std::fs::create_dir_all(&tmp).unwrap();
     let child = Command::new(maglev_exe())
         .args([
@@ -461,7 +449,7 @@ fn a_real_time_recording_with_a_stalled_node_replays_bit_for_bit_from_its_traces
             "--record",
             file.to_str().unwrap(),
             "--summary",
-            d.file("rt.json").to_str().unwrap(),
+            d.path().join("rt.json").to_str().unwrap(),
             "--quiet",
         ])
         .env("TMPDIR", &tmp)
@@ -495,7 +483,7 @@ fn a_real_time_recording_with_a_stalled_node_replays_bit_for_bit_from_its_traces
     unsafe { libc::kill(estimator, libc::SIGCONT) };
     let out = child.wait_with_output().unwrap();
     assert!(out.status.success(), "{}", text(&out.stderr));
-    let s = json(&d.file("rt.json"));
+    let s = json(&d.path().join("rt.json"));
     let estimator_misses = s["deadline_misses_by_process"]["estimator"]
         .as_u64()
         .unwrap();
