@@ -356,7 +356,9 @@ impl CrossoverFilter6 {
 
     /// The isolation blend (`Blend::Isolation`: the shaped translation
     /// crossover of `[control]`) or the centring blend (`Blend::Centring`:
-    /// binomial, at the centring crossovers) of a control table.
+    /// the same shape at `centring_crossover_hz` for the translations,
+    /// binomial at `centring_rotation_crossover_hz` for the rotations) of a
+    /// control table.
     pub fn for_blend(control: &ControlFile, blend: Blend) -> Self {
         let dt = 1.0 / control.rate_hz;
         let (t, r) = match blend {
@@ -365,7 +367,13 @@ impl CrossoverFilter6 {
                 CrossoverFilter::new(control.rotation_crossover_hz, dt),
             ),
             Blend::Centring => (
-                CrossoverFilter::new(control.centring_crossover_hz, dt),
+                CrossoverFilter::shaped(
+                    CrossoverShape {
+                        pair_hz: control.centring_crossover_hz,
+                        ..control.translation_shape()
+                    },
+                    dt,
+                ),
                 CrossoverFilter::new(control.centring_rotation_crossover_hz, dt),
             ),
         };
@@ -515,9 +523,10 @@ pub struct ControlFile {
     /// The translation crossover's double real pole, as a fraction of
     /// `crossover_hz` (docs/control.md, "Crossover shape").
     pub crossover_real_pole_ratio: f64,
-    /// Crossover of the centring blend for the translations (Hz, binomial):
-    /// the same two loops, with the relative loop governing up to this higher
-    /// frequency. The supervisor weighs it in when the gap use grows.
+    /// Crossover of the centring blend for the translations (Hz; the pair of
+    /// the translation crossover's shape): the same two loops, with the
+    /// relative loop governing up to this higher frequency. The supervisor
+    /// weighs it in when the gap use grows.
     pub centring_crossover_hz: f64,
     /// Crossover of the centring blend for the rotations (Hz, binomial).
     pub centring_rotation_crossover_hz: f64,
