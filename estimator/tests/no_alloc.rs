@@ -22,7 +22,7 @@ use estimator::{Estimator, EstimatorFile, EstimatorKind, EstimatorNoise};
 use model::sensors::SensorGeometry;
 use model::Params;
 use msgs::{Coils, Sensors};
-use plant::{Component, Excitation, Plant, PlantSetup, SensorNoiseFile, Signal};
+use plant::{Excitation, Plant, PlantSetup, SensorNoiseFile};
 use runtime::alloc_check::{counting, CountingAllocator};
 use runtime::{LockstepClock, Node};
 
@@ -37,17 +37,6 @@ fn geometry() -> SensorGeometry {
     SensorGeometry::new(0.2, std::f64::consts::FRAC_PI_2, 0.22)
 }
 
-fn sine(accel_pp: f64, phase_deg: f64) -> Signal {
-    Signal {
-        components: vec![Component::Sine {
-            amplitude: None,
-            accel_pp: Some(accel_pp),
-            freq_hz: 5.0,
-            phase_deg,
-        }],
-    }
-}
-
 /// Sensor messages of ticks 0…n of a plant under Table 2's base vibration
 /// (faded in over 0.1 s), noise on, tens of mA moving in the coils.
 fn recorded_sensors(n: u64) -> Vec<Sensors> {
@@ -55,31 +44,10 @@ fn recorded_sensors(n: u64) -> Vec<Sensors> {
         params: Params::paper(),
         geometry: geometry(),
         // `[sensor_noise]` of config/paper.toml.
-        noise: SensorNoiseFile {
-            accel_noise_density_ug_per_rthz: 7.0,
-            accel_bias_sigma_ug: 0.1,
-            accel_lsb_ug: 0.1,
-            platform_accel_range_g: 2.0,
-            base_accel_range_g: 50.0,
-            psd_noise_sigma_um: 1.5,
-            psd_bias_sigma_um: 2.0,
-            psd_lsb_um: 0.2,
-            psd_range_mm: 6.0,
-        },
+        noise: SensorNoiseFile::paper(),
         rate_hz: RATE_HZ,
         substeps: 1,
-        excitation: Excitation {
-            base: [
-                sine(1.06069, 0.0),
-                sine(1.56210, 60.0),
-                sine(1.11178, 120.0),
-                sine(2.684, 180.0),
-                sine(3.051, 240.0),
-                sine(2.906, 300.0),
-            ],
-            force: Default::default(),
-            ramp_s: 0.1,
-        },
+        excitation: Excitation::table2(0.1),
         initial_rel_pose: [0.5e-3, -0.3e-3, 0.2e-3, 1e-3, -0.5e-3, 0.8e-3],
         initial_current_a: [0.0; model::N_COILS],
         seed: 3,

@@ -519,43 +519,18 @@ fn bad_channels_never_reach_outputs_and_inflate_the_std() {
 fn rotating_base_leaves_no_offset_in_the_fused_acceleration() {
     use model::Params;
     use msgs::Coils;
-    use plant::{Component, Excitation, Plant, PlantSetup, SensorNoiseFile, Signal};
-    let sine = |accel_pp: f64, phase_deg: f64| Signal {
-        components: vec![Component::Sine {
-            amplitude: None,
-            accel_pp: Some(accel_pp),
-            freq_hz: 5.0,
-            phase_deg,
-        }],
-    };
+    use plant::{Excitation, Plant, PlantSetup, SensorNoiseFile};
     let mut plant = Plant::new(PlantSetup {
         params: Params::paper(),
         geometry: geometry(),
         noise: SensorNoiseFile {
-            accel_noise_density_ug_per_rthz: 7.0,
-            accel_bias_sigma_ug: 0.1,
             accel_lsb_ug: 0.0,
-            platform_accel_range_g: 2.0,
-            base_accel_range_g: 50.0,
-            psd_noise_sigma_um: 1.5,
-            psd_bias_sigma_um: 2.0,
             psd_lsb_um: 0.0,
-            psd_range_mm: 6.0,
+            ..SensorNoiseFile::paper()
         },
         rate_hz: RATE_HZ,
         substeps: 1,
-        excitation: Excitation {
-            base: [
-                sine(1.06069, 0.0),
-                sine(1.56210, 60.0),
-                sine(1.11178, 120.0),
-                sine(2.684, 180.0),
-                sine(3.051, 240.0),
-                sine(2.906, 300.0),
-            ],
-            force: Default::default(),
-            ramp_s: 0.5,
-        },
+        excitation: Excitation::table2(0.5),
         initial_rel_pose: [0.0; 6],
         initial_current_a: [0.0; model::N_COILS],
         seed: 1,

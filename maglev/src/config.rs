@@ -636,6 +636,16 @@ mod tests {
 
     const OK: &str = "duration_s = 1.0\nanalysis_window_s = [0.0, 1.0]\n";
 
+    /// The `paper()` constructors the crates' tests and benches build from
+    /// are `config/paper.toml`'s sections.
+    #[test]
+    fn the_crates_paper_defaults_are_the_config_file() {
+        let l = Loaded::load(&Source::paper(), &Source::scenario("table2").unwrap(), &[]).unwrap();
+        assert_eq!(l.config.sensor_noise, plant::SensorNoiseFile::paper());
+        assert_eq!(l.config.estimator, estimator::EstimatorFile::paper());
+        assert_eq!(l.config.supervisor, supervisor::SupervisorFile::paper());
+    }
+
     #[test]
     fn every_builtin_scenario_loads() {
         for (name, _) in BUILTIN_SCENARIOS {

@@ -54,6 +54,34 @@ pub struct Excitation {
     pub ramp_s: f64,
 }
 
+impl Excitation {
+    /// Section 5's base vibration (`config/scenarios/table2.toml`): Table 2's
+    /// peak-to-peak accelerations at 5 Hz in all six DOF, phases 60° apart,
+    /// faded in over `ramp_s`; no direct force. For tests and benches.
+    pub fn table2(ramp_s: f64) -> Excitation {
+        let sine = |accel_pp: f64, phase_deg: f64| Signal {
+            components: vec![Component::Sine {
+                amplitude: None,
+                accel_pp: Some(accel_pp),
+                freq_hz: 5.0,
+                phase_deg,
+            }],
+        };
+        Excitation {
+            base: [
+                sine(1.06069, 0.0),
+                sine(1.56210, 60.0),
+                sine(1.11178, 120.0),
+                sine(2.684, 180.0),
+                sine(3.051, 240.0),
+                sine(2.906, 300.0),
+            ],
+            force: Default::default(),
+            ramp_s,
+        }
+    }
+}
+
 /// Everything the plant is built from.
 #[derive(Debug, Clone)]
 pub struct PlantSetup {

@@ -34,6 +34,24 @@ pub struct SensorNoiseFile {
     pub psd_range_mm: f64,
 }
 
+impl SensorNoiseFile {
+    /// `[sensor_noise]` of `config/paper.toml`, for tests and benches (the
+    /// program loads the file; `maglev`'s config tests check they agree).
+    pub fn paper() -> SensorNoiseFile {
+        SensorNoiseFile {
+            accel_noise_density_ug_per_rthz: 7.0,
+            accel_bias_sigma_ug: 0.1,
+            accel_lsb_ug: 0.1,
+            platform_accel_range_g: 2.0,
+            base_accel_range_g: 50.0,
+            psd_noise_sigma_um: 1.5,
+            psd_bias_sigma_um: 2.0,
+            psd_lsb_um: 0.2,
+            psd_range_mm: 6.0,
+        }
+    }
+}
+
 /// One channel's error model in SI.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ChannelModel {

@@ -41,17 +41,7 @@ fn sine(accel_pp: f64, phase_deg: f64) -> Signal {
 
 /// `[sensor_noise]` of `config/paper.toml`.
 fn paper_noise() -> SensorNoiseFile {
-    SensorNoiseFile {
-        accel_noise_density_ug_per_rthz: 7.0,
-        accel_bias_sigma_ug: 0.1,
-        accel_lsb_ug: 0.1,
-        platform_accel_range_g: 2.0,
-        base_accel_range_g: 50.0,
-        psd_noise_sigma_um: 1.5,
-        psd_bias_sigma_um: 2.0,
-        psd_lsb_um: 0.2,
-        psd_range_mm: 6.0,
-    }
+    SensorNoiseFile::paper()
 }
 
 fn plant() -> Plant {

@@ -10,15 +10,10 @@ use runtime::{Node, Tick};
 
 fn noise_file() -> SensorNoiseFile {
     SensorNoiseFile {
-        accel_noise_density_ug_per_rthz: 7.0,
         accel_bias_sigma_ug: 1.0,
         accel_lsb_ug: 0.0,
-        platform_accel_range_g: 2.0,
-        base_accel_range_g: 50.0,
-        psd_noise_sigma_um: 1.5,
-        psd_bias_sigma_um: 2.0,
         psd_lsb_um: 0.0,
-        psd_range_mm: 6.0,
+        ..SensorNoiseFile::paper()
     }
 }
 
