@@ -153,6 +153,8 @@ impl Allocator {
             let isolation = input.abs.filtered[i] + input.rel.filtered[i];
             let centring = input.abs.centring[i] + input.rel.centring[i];
             let mix = (1.0 - lambda) * isolation + lambda * centring;
+            // The pure cases are computed as before the capture weight was
+            // mixed in, so recordings from then replay bit for bit.
             let w = if capture == 1.0 {
                 input.rel.unfiltered[i]
             } else if capture == 0.0 {

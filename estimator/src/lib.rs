@@ -717,15 +717,16 @@ impl Estimator {
         // force f = a − g are gravity's direction in the base frame,
         // f = g·(−sin θy, sin θx cos θy, cos θx cos θy) (`attitude_matrix`).
         // `base_acc` had a level gravity put back (a = f − g ẑ).
-        let force = [base_acc[0], base_acc[1], base_acc[2] + gravity];
-        if !self.started {
-            v2.tilt = force.map(|f| [BiquadState::at_rest(f); 2]);
-        }
-        let lp: [f64; 3] = std::array::from_fn(|j| {
-            let [s1, s2] = &mut v2.tilt[j];
-            s2.step(&v2.tilt_lowpass, s1.step(&v2.tilt_lowpass, force[j]))
-        });
+        // In orbit (no gravity) there is no tilt to see: nothing to run.
         let base_tilt_rad = if gravity > 0.0 {
+            let force = [base_acc[0], base_acc[1], base_acc[2] + gravity];
+            if !self.started {
+                v2.tilt = force.map(|f| [BiquadState::at_rest(f); 2]);
+            }
+            let lp: [f64; 3] = std::array::from_fn(|j| {
+                let [s1, s2] = &mut v2.tilt[j];
+                s2.step(&v2.tilt_lowpass, s1.step(&v2.tilt_lowpass, force[j]))
+            });
             [lp[1].atan2(lp[2]), (-lp[0]).atan2(lp[1].hypot(lp[2]))]
         } else {
             [0.0; 2]

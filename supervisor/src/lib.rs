@@ -365,13 +365,15 @@ impl Node for Supervisor {
         // schedule follows the amplitude of the motion, not its phase.
         let gap_for_envelope = if max_gap.is_finite() { max_gap } else { 1.0 };
         self.gap_envelope = gap_for_envelope.max(self.gap_envelope * self.envelope_decay);
+        if self.mode != Mode::Levitate {
+            self.started_up = true;
+        }
         let capture_weight = match self.mode {
             Mode::Levitate => {
                 self.release_ticks = (!self.started_up).then_some(0);
                 1.0
             }
             Mode::Capture => {
-                self.started_up = true;
                 self.release_ticks = None;
                 1.0
             }
@@ -392,14 +394,10 @@ impl Node for Supervisor {
                 None => 0.0,
             },
             Mode::Idle | Mode::Safe => {
-                self.started_up = true;
                 self.release_ticks = None;
                 0.0
             }
         };
-        if self.mode == Mode::Isolate {
-            self.started_up = true;
-        }
         let centring_weight = if self.mode == Mode::Isolate {
             let target = smooth_step(
                 (self.gap_envelope - c.soft_limit) / (c.centring_full_limit - c.soft_limit),
