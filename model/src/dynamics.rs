@@ -5,7 +5,7 @@
 use glam::{DMat3, DVec3};
 
 use crate::cables::deformation_jacobian;
-use crate::kinematics::{attitude_matrix, rate_matrix_body, skew};
+use crate::kinematics::{attitude_matrix, skew, EulerTrig};
 use crate::{Mat6, Params};
 
 /// Absolute state of the platform (inertial frame unless named otherwise).
@@ -83,8 +83,13 @@ fn to_glam(m: &nalgebra::SMatrix<f64, 3, 6>, col: usize) -> DMat3 {
 /// replaced by E = Cᵀ·D (see `kinematics`). Torsion K_r, C_r enter on the moment
 /// rows (eq. 25).
 pub fn paper_matrices(p: &Params, theta_rad: DVec3, omega_body: DVec3) -> (Mat6, Mat6, Mat6) {
-    let c = attitude_matrix(theta_rad);
-    let e = rate_matrix_body(theta_rad);
+    paper_matrices_trig(p, &EulerTrig::new(theta_rad), omega_body)
+}
+
+/// [`paper_matrices`] at the attitude whose sines and cosines are `trig`.
+pub fn paper_matrices_trig(p: &Params, trig: &EulerTrig, omega_body: DVec3) -> (Mat6, Mat6, Mat6) {
+    let c = trig.attitude_matrix();
+    let e = trig.rate_matrix_body();
     let m = p.mass_kg;
     let rc = p.com_offset_m;
     let j = p.inertia_kg_m2;

@@ -9,55 +9,112 @@
 
 use glam::{DMat3, DVec3};
 
+/// sin and cos of the three Euler angles `[θx, θy, θz]` (rad), computed once
+/// for every matrix of one attitude: `sin_cos` is the costliest call of a
+/// plant stage, and C, D and E of one attitude share it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EulerTrig {
+    pub sx: f64,
+    pub cx: f64,
+    pub sy: f64,
+    pub cy: f64,
+    pub sz: f64,
+    pub cz: f64,
+}
+
+impl EulerTrig {
+    #[inline]
+    pub fn new(theta_rad: DVec3) -> Self {
+        let (sx, cx) = theta_rad.x.sin_cos();
+        let (sy, cy) = theta_rad.y.sin_cos();
+        let (sz, cz) = theta_rad.z.sin_cos();
+        EulerTrig {
+            sx,
+            cx,
+            sy,
+            cy,
+            sz,
+            cz,
+        }
+    }
+
+    /// Attitude matrix C of eq. (1): platform frame → inertial frame.
+    #[inline]
+    pub fn attitude_matrix(&self) -> DMat3 {
+        let EulerTrig {
+            sx,
+            cx,
+            sy,
+            cy,
+            sz,
+            cz,
+        } = *self;
+        // glam matrices are built from columns.
+        DMat3::from_cols(
+            DVec3::new(cy * cz, sx * sy * cz + sz * cx, sz * sx - cx * sy * cz),
+            DVec3::new(-cy * sz, cx * cz - sx * sy * sz, cx * sy * sz + cz * sx),
+            DVec3::new(sy, -sx * cy, cx * cy),
+        )
+    }
+
+    /// D of eq. (2): Euler-angle rates → angular velocity in the inertial frame.
+    #[inline]
+    pub fn rate_matrix_inertial(&self) -> DMat3 {
+        let EulerTrig { sx, cx, sy, cy, .. } = *self;
+        DMat3::from_cols(
+            DVec3::new(1.0, 0.0, 0.0),
+            DVec3::new(0.0, cx, sx),
+            DVec3::new(sy, -cy * sx, cx * cy),
+        )
+    }
+
+    /// E = Cᵀ·D: Euler-angle rates → angular velocity in the platform (body) frame.
+    #[inline]
+    pub fn rate_matrix_body(&self) -> DMat3 {
+        let EulerTrig { sy, cy, sz, cz, .. } = *self;
+        DMat3::from_cols(
+            DVec3::new(cy * cz, -cy * sz, sy),
+            DVec3::new(sz, cz, 0.0),
+            DVec3::new(0.0, 0.0, 1.0),
+        )
+    }
+
+    /// Inverse of [`Self::rate_matrix_body`]: body rate ω_b (rad/s) → Euler-angle
+    /// rates θ̇ (rad/s). Singular at θy = ±90°, far outside the ±5 mm / few-mrad
+    /// envelope of the platform.
+    #[inline]
+    pub fn euler_rates_from_body_rate(&self, omega_body: DVec3) -> DVec3 {
+        let EulerTrig { sy, cy, sz, cz, .. } = *self;
+        let thx = (cz * omega_body.x - sz * omega_body.y) / cy;
+        let thy = sz * omega_body.x + cz * omega_body.y;
+        let thz = omega_body.z - sy * thx;
+        DVec3::new(thx, thy, thz)
+    }
+}
+
 /// Attitude matrix C of eq. (1): platform frame → inertial frame,
 /// for Euler angles `theta_rad = [θx, θy, θz]`.
 #[inline]
 pub fn attitude_matrix(theta_rad: DVec3) -> DMat3 {
-    let (sx, cx) = theta_rad.x.sin_cos();
-    let (sy, cy) = theta_rad.y.sin_cos();
-    let (sz, cz) = theta_rad.z.sin_cos();
-    // glam matrices are built from columns.
-    DMat3::from_cols(
-        DVec3::new(cy * cz, sx * sy * cz + sz * cx, sz * sx - cx * sy * cz),
-        DVec3::new(-cy * sz, cx * cz - sx * sy * sz, cx * sy * sz + cz * sx),
-        DVec3::new(sy, -sx * cy, cx * cy),
-    )
+    EulerTrig::new(theta_rad).attitude_matrix()
 }
 
 /// D of eq. (2): Euler-angle rates → angular velocity in the inertial frame.
 #[inline]
 pub fn rate_matrix_inertial(theta_rad: DVec3) -> DMat3 {
-    let (sx, cx) = theta_rad.x.sin_cos();
-    let (sy, cy) = theta_rad.y.sin_cos();
-    DMat3::from_cols(
-        DVec3::new(1.0, 0.0, 0.0),
-        DVec3::new(0.0, cx, sx),
-        DVec3::new(sy, -cy * sx, cx * cy),
-    )
+    EulerTrig::new(theta_rad).rate_matrix_inertial()
 }
 
 /// E = Cᵀ·D: Euler-angle rates → angular velocity in the platform (body) frame.
 #[inline]
 pub fn rate_matrix_body(theta_rad: DVec3) -> DMat3 {
-    let (sy, cy) = theta_rad.y.sin_cos();
-    let (sz, cz) = theta_rad.z.sin_cos();
-    DMat3::from_cols(
-        DVec3::new(cy * cz, -cy * sz, sy),
-        DVec3::new(sz, cz, 0.0),
-        DVec3::new(0.0, 0.0, 1.0),
-    )
+    EulerTrig::new(theta_rad).rate_matrix_body()
 }
 
 /// Inverse of [`rate_matrix_body`]: body rate ω_b (rad/s) → Euler-angle rates θ̇ (rad/s).
-/// Singular at θy = ±90°, far outside the ±5 mm / few-mrad envelope of the platform.
 #[inline]
 pub fn euler_rates_from_body_rate(theta_rad: DVec3, omega_body: DVec3) -> DVec3 {
-    let (sy, cy) = theta_rad.y.sin_cos();
-    let (sz, cz) = theta_rad.z.sin_cos();
-    let thx = (cz * omega_body.x - sz * omega_body.y) / cy;
-    let thy = sz * omega_body.x + cz * omega_body.y;
-    let thz = omega_body.z - sy * thx;
-    DVec3::new(thx, thy, thz)
+    EulerTrig::new(theta_rad).euler_rates_from_body_rate(omega_body)
 }
 
 /// Euler angles [θx, θy, θz] (rad) of an attitude matrix built as in eq. (1).

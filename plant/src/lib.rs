@@ -23,7 +23,7 @@ use glam::{DMat3, DVec3};
 use model::cables::{cable_load, BaseMotion};
 use model::dynamics::{rigid_body_accelerations, Loads, PlatformState};
 use model::kinematics::{
-    attitude_matrix, euler_from_matrix, euler_rates_from_body_rate, rate_matrix_inertial,
+    attitude_matrix, euler_from_matrix, euler_rates_from_body_rate, EulerTrig,
 };
 use model::sensors::SensorGeometry;
 use model::{Params, N_COILS};
@@ -55,6 +55,11 @@ pub struct Excitation {
 }
 
 impl Excitation {
+    /// No base motion and no direct force at any time.
+    pub fn is_still(&self) -> bool {
+        self.base.iter().chain(&self.force).all(Signal::is_zero)
+    }
+
     /// Section 5's base vibration (`config/scenarios/table2.toml`): Table 2's
     /// peak-to-peak accelerations at 5 Hz in all six DOF, phases 60° apart,
     /// faded in over `ramp_s`; no direct force. For tests and benches.
@@ -160,6 +165,17 @@ struct Surroundings {
     force_n: DVec3,
 }
 
+/// The platform's attitude in one evaluation of the equations of motion.
+#[derive(Debug, Clone, Copy)]
+struct Frame {
+    /// Platform attitude matrix C.
+    c: DMat3,
+    /// Platform attitude relative to the base, C_bᵀ·C.
+    c_rel: DMat3,
+    /// Euler angles of `c_rel` (rad).
+    theta_rel: DVec3,
+}
+
 #[derive(Debug, Clone, Copy, Default)]
 struct Deriv {
     pos: DVec3,
@@ -182,6 +198,15 @@ pub struct Plant {
     dt_s: f64,
     substeps: u32,
     gravity: DVec3,
+    /// The surroundings of a base that never moves and no direct force: the
+    /// same at every instant, so they are evaluated once.
+    still: Option<Surroundings>,
+    /// (time in s, surroundings) at the end of the last tick: those at the
+    /// start of the next.
+    env_end: Option<(f64, Surroundings)>,
+    /// The derivative the last sampling computed, at the state, currents and
+    /// surroundings that start the next tick: its first Runge–Kutta stage.
+    sampled_deriv: Option<Deriv>,
 }
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -216,7 +241,13 @@ impl Plant {
             current_a: setup.initial_current_a,
             dt_s: 1.0 / setup.rate_hz,
             substeps: setup.substeps,
+            still: None,
+            env_end: None,
+            sampled_deriv: None,
         };
+        if plant.excitation.is_still() {
+            plant.still = Some(plant.surroundings(0.0));
+        }
         let base = plant.base_motion(0.0);
         let r = setup.initial_rel_pose;
         let c_b = attitude_matrix(base.theta_rad);
@@ -248,21 +279,29 @@ impl Plant {
     /// The outputs of tick 0, before any coil command.
     pub fn initial_output(&mut self) -> PlantOutput {
         let env = self.surroundings(0.0);
+        self.env_end = Some((0.0, env));
         self.sample(0, &env)
     }
 
     /// Base pose, rates and accelerations at `t` (s), inertial frame.
     #[inline]
     pub fn base_motion(&self, t: f64) -> BaseMotion {
+        self.base_motion_and_attitude(t).0
+    }
+
+    /// [`Self::base_motion`] and the base attitude matrix, from one set of
+    /// sines and cosines.
+    #[inline]
+    fn base_motion_and_attitude(&self, t: f64) -> (BaseMotion, DMat3) {
         let ramp = self.excitation.ramp_s;
         let s: [Sample; 6] = std::array::from_fn(|i| self.excitation.base[i].eval(t, ramp));
         let theta = DVec3::new(s[3].x, s[4].x, s[5].x);
         let thd = DVec3::new(s[3].v, s[4].v, s[5].v);
         let thdd = DVec3::new(s[3].a, s[4].a, s[5].a);
-        let d = rate_matrix_inertial(theta);
+        let trig = EulerTrig::new(theta);
+        let d = trig.rate_matrix_inertial();
         // Ḋ θ̇ of eq. (2), for the angular acceleration.
-        let (sx, cx) = theta.x.sin_cos();
-        let (sy, cy) = theta.y.sin_cos();
+        let EulerTrig { sx, cx, sy, cy, .. } = trig;
         let d_dot = DMat3::from_cols(
             DVec3::ZERO,
             DVec3::new(0.0, -sx * thd.x, cx * thd.x),
@@ -272,25 +311,29 @@ impl Plant {
                 -sx * cy * thd.x - cx * sy * thd.y,
             ),
         );
-        BaseMotion {
+        let base = BaseMotion {
             pos_m: DVec3::new(s[0].x, s[1].x, s[2].x),
             theta_rad: theta,
             vel_mps: DVec3::new(s[0].v, s[1].v, s[2].v),
             omega_radps: d * thd,
             acc_mps2: DVec3::new(s[0].a, s[1].a, s[2].a),
             alpha_radps2: d * thdd + d_dot * thd,
-        }
+        };
+        (base, trig.attitude_matrix())
     }
 
     /// The base motion, its attitude matrix and the direct force at `t` (s):
     /// everything outside the platform, evaluated once per stage time.
     #[inline]
     fn surroundings(&self, t: f64) -> Surroundings {
-        let base = self.base_motion(t);
+        if let Some(env) = self.still {
+            return env;
+        }
+        let (base, c_base) = self.base_motion_and_attitude(t);
         let ramp = self.excitation.ramp_s;
         let f = &self.excitation.force;
         Surroundings {
-            c_base: attitude_matrix(base.theta_rad),
+            c_base,
             base,
             force_n: DVec3::new(
                 f[0].eval(t, ramp).x,
@@ -304,9 +347,22 @@ impl Plant {
     /// coil currents `current_a`.
     #[inline]
     fn deriv(&self, env: &Surroundings, s: &PlatformState, current_a: &[f64; N_COILS]) -> Deriv {
+        self.deriv_framed(env, s, current_a).0
+    }
+
+    /// [`Self::deriv`] and the platform's attitude with which it was computed,
+    /// which the sampling needs too.
+    #[inline]
+    fn deriv_framed(
+        &self,
+        env: &Surroundings,
+        s: &PlatformState,
+        current_a: &[f64; N_COILS],
+    ) -> (Deriv, Frame) {
         let p = &self.params;
         let base = &env.base;
-        let c = attitude_matrix(s.theta_rad);
+        let trig = EulerTrig::new(s.theta_rad);
+        let c = trig.attitude_matrix();
         let c_b = env.c_base;
         let c_rel = c_b.transpose() * c;
         let theta_rel = euler_from_matrix(c_rel);
@@ -340,12 +396,20 @@ impl Plant {
             moment_body_n_m: m_act_body + cab.moment_body_n_m + m_d,
         };
         let (acc, omega_dot) = rigid_body_accelerations(p, c, s.omega_body_radps, &loads);
-        Deriv {
+        let d = Deriv {
             pos: s.vel_mps,
-            theta: euler_rates_from_body_rate(s.theta_rad, s.omega_body_radps),
+            theta: trig.euler_rates_from_body_rate(s.omega_body_radps),
             vel: acc,
             omega: omega_dot,
-        }
+        };
+        (
+            d,
+            Frame {
+                c,
+                c_rel,
+                theta_rel,
+            },
+        )
     }
 
     #[inline]
@@ -362,8 +426,10 @@ impl Plant {
     /// `i(u) = i_c + (i_0 − i_c) e^{−u/τ}` toward the limited command `i_c`.
     #[inline]
     fn currents_at(&self, i0: &[f64; N_COILS], ic: &[f64; N_COILS], u: f64) -> [f64; N_COILS] {
-        let decay = (-u / self.params.amplifier_time_constant_s).exp();
-        std::array::from_fn(|a| ic[a] + (i0[a] - ic[a]) * decay)
+        // 1 − e^{−u/τ}, exactly 0 at u = 0 so that i(0) is i₀ to the bit: the
+        // first stage of a tick is then the derivative the sampling computed.
+        let rise = -(-u / self.params.amplifier_time_constant_s).exp_m1();
+        std::array::from_fn(|a| i0[a] + (ic[a] - i0[a]) * rise)
     }
 
     /// Integrate over one tick from `t0` to `t_end` with commanded currents
@@ -384,7 +450,11 @@ impl Plant {
         let mut s = self.state;
         // The end of one sub-step is the start of the next: evaluate the
         // surroundings once per stage time (2n + 1 per tick, not 4n).
-        let mut env_start = self.surroundings(t0);
+        let sampled = self.sampled_deriv.take();
+        let (mut env_start, mut first_stage) = match self.env_end {
+            Some((t, env)) if t == t0 => (env, sampled),
+            _ => (self.surroundings(t0), None),
+        };
         for j in 0..self.substeps {
             let u0 = j as f64 * h;
             let t = t0 + u0;
@@ -397,7 +467,10 @@ impl Plant {
             } else {
                 self.surroundings(t + h)
             };
-            let k1 = self.deriv(&env_start, &s, &ia);
+            let k1 = match first_stage.take() {
+                Some(d) => d,
+                None => self.deriv(&env_start, &s, &ia),
+            };
             let k2 = self.deriv(&env_mid, &Self::advance(&s, &k1, 0.5 * h), &im);
             let k3 = self.deriv(&env_mid, &Self::advance(&s, &k2, 0.5 * h), &im);
             let k4 = self.deriv(&env_end, &Self::advance(&s, &k3, h), &ib);
@@ -413,6 +486,7 @@ impl Plant {
         }
         self.state = s;
         self.current_a = self.currents_at(&i0, &ic, self.dt_s);
+        self.env_end = Some((t_end, env_start));
         env_start
     }
 
@@ -421,12 +495,17 @@ impl Plant {
     fn sample(&mut self, k: u64, env: &Surroundings) -> PlantOutput {
         let s = self.state;
         let currents = self.current_a;
-        let d = self.deriv(env, &s, &currents);
+        let (
+            d,
+            Frame {
+                c,
+                c_rel,
+                theta_rel,
+            },
+        ) = self.deriv_framed(env, &s, &currents);
+        self.sampled_deriv = Some(d);
         let base = env.base;
-        let c = attitude_matrix(s.theta_rad);
         let c_b = env.c_base;
-        let c_rel = c_b.transpose() * c;
-        let theta_rel = euler_from_matrix(c_rel);
         let r_rel = c_b.transpose() * (s.pos_m - base.pos_m);
 
         let p_ideal =
@@ -551,4 +630,63 @@ pub fn passive_acceleration(
     // exact inverse for the first term.
     let thdd = euler_rates_from_body_rate(s.theta_rad, omega_dot);
     [acc.x, acc.y, acc.z, thdd.x, thdd.y, thdd.z]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn plant(excitation: Excitation, substeps: u32) -> Plant {
+        Plant::new(PlantSetup {
+            params: Params::paper(),
+            geometry: SensorGeometry::new(0.2, std::f64::consts::FRAC_PI_2, 0.22),
+            noise: SensorNoiseFile::paper(),
+            rate_hz: 5000.0,
+            substeps,
+            excitation,
+            initial_rel_pose: [0.5e-3, -0.3e-3, 0.2e-3, 1e-3, -0.5e-3, 0.8e-3],
+            initial_current_a: [0.0; N_COILS],
+            seed: 3,
+            noise_on: true,
+        })
+        .expect("the plant builds")
+    }
+
+    /// The reuses (surroundings of a still base, those at the end of a tick,
+    /// the sampling's derivative as the next first stage) are exact: a plant
+    /// that forgets them before every tick gives the same bits.
+    #[test]
+    fn reused_evaluations_give_the_same_bits_as_fresh_ones() {
+        for (excitation, substeps) in [
+            (Excitation::table2(0.1), 1),
+            (Excitation::table2(0.0), 3),
+            (Excitation::default(), 1),
+        ] {
+            let still = excitation.is_still();
+            let mut reusing = plant(excitation.clone(), substeps);
+            let mut fresh = plant(excitation, substeps);
+            assert_eq!(reusing.still.is_some(), still);
+            assert_eq!(reusing.initial_output(), fresh.initial_output());
+            let clock = runtime::LockstepClock::new(5000.0, 1.0);
+            for k in 0..400u64 {
+                fresh.still = None;
+                fresh.env_end = None;
+                fresh.sampled_deriv = None;
+                let mut coils = Coils {
+                    tick: k,
+                    saturation_scale: 1.0,
+                    ..Default::default()
+                };
+                for (a, i) in coils.current_cmd_a.iter_mut().enumerate() {
+                    *i = 0.05 * ((k as f64) * 0.01 * (1.0 + a as f64)).sin();
+                }
+                let tick = clock.tick(k);
+                assert_eq!(
+                    reusing.step(tick, &coils),
+                    fresh.step(tick, &coils),
+                    "tick {k}"
+                );
+            }
+        }
+    }
 }

@@ -13,8 +13,8 @@
 //! they use. This crate must never do I/O or allocate in `step`-path functions.
 
 use glam::DVec3;
-use model::dynamics::paper_matrices;
-use model::kinematics::rate_matrix_body;
+use model::dynamics::paper_matrices_trig;
+use model::kinematics::EulerTrig;
 use model::{Params, Vec6};
 use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
@@ -150,9 +150,9 @@ pub fn model_terms(
     rel_pose: &[f64; 6],
     rel_vel: &[f64; 6],
 ) -> (model::Mat6, Vec6) {
-    let theta = DVec3::new(rel_pose[3], rel_pose[4], rel_pose[5]);
-    let omega = rate_matrix_body(theta) * DVec3::new(rel_vel[3], rel_vel[4], rel_vel[5]);
-    let (mx, cx, kx) = paper_matrices(params, theta, omega);
+    let trig = EulerTrig::new(DVec3::new(rel_pose[3], rel_pose[4], rel_pose[5]));
+    let omega = trig.rate_matrix_body() * DVec3::new(rel_vel[3], rel_vel[4], rel_vel[5]);
+    let (mx, cx, kx) = paper_matrices_trig(params, &trig, omega);
     let x = Vec6::from_row_slice(rel_pose);
     let xd = Vec6::from_row_slice(rel_vel);
     (mx, cx * xd + kx * x)
