@@ -32,6 +32,7 @@ fn cos_factors(theta_rel_rad: DVec3) -> [f64; 3] {
 /// rows 3–5: `C·[R_1C_1 … R_8C_8]·U` (moment about the centre of mass, inertial frame).
 /// `c` is the platform attitude matrix C, `theta_rel_rad` the attitude relative to
 /// the base that the cos factors of C_a use.
+#[inline]
 pub fn effectiveness(p: &Params, c: DMat3, theta_rel_rad: DVec3) -> Mat6x8 {
     let mut b = Mat6x8::zeros();
     let cos = cos_factors(theta_rel_rad);

@@ -90,6 +90,7 @@ pub fn cable_load(
 }
 
 /// `[I, −(r)~]` of eq. (21) as a 3×6 matrix (rows) for an attachment point `r_m`.
+#[inline]
 pub fn deformation_jacobian(r_m: DVec3) -> nalgebra::SMatrix<f64, 3, 6> {
     let s = skew(r_m);
     let mut j = nalgebra::SMatrix::<f64, 3, 6>::zeros();

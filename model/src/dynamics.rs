@@ -57,14 +57,20 @@ pub fn kinetic_energy(p: &Params, s: &PlatformState) -> f64 {
         + 0.5 * s.omega_body_radps.dot(p.inertia_kg_m2 * s.omega_body_radps)
 }
 
+/// Write the 3×3 block at (`row`, `col`) of `m`. Both are 0 or 3, so the
+/// inlined loops index the column-major storage at constant offsets.
+#[inline(always)]
 fn put3(m: &mut Mat6, row: usize, col: usize, b: DMat3) {
-    for i in 0..3 {
-        for k in 0..3 {
-            m[(row + i, col + k)] = b.col(k)[i];
+    let s = m.as_mut_slice();
+    for k in 0..3 {
+        let bk = b.col(k);
+        for i in 0..3 {
+            s[(col + k) * 6 + row + i] = bk[i];
         }
     }
 }
 
+#[inline(always)]
 fn to_glam(m: &nalgebra::SMatrix<f64, 3, 6>, col: usize) -> DMat3 {
     DMat3::from_cols(
         DVec3::new(m[(0, col)], m[(1, col)], m[(2, col)]),
@@ -87,6 +93,7 @@ pub fn paper_matrices(p: &Params, theta_rad: DVec3, omega_body: DVec3) -> (Mat6,
 }
 
 /// [`paper_matrices`] at the attitude whose sines and cosines are `trig`.
+#[inline]
 pub fn paper_matrices_trig(p: &Params, trig: &EulerTrig, omega_body: DVec3) -> (Mat6, Mat6, Mat6) {
     let c = trig.attitude_matrix();
     let e = trig.rate_matrix_body();
@@ -134,10 +141,14 @@ pub fn paper_matrices_trig(p: &Params, trig: &EulerTrig, omega_body: DVec3) -> (
     (mx, cx, kx)
 }
 
+/// Add `b` to the 3×3 block at (`row`, `col`) of `m` (as [`put3`]).
+#[inline(always)]
 fn put3_add(m: &mut Mat6, row: usize, col: usize, b: DMat3) {
-    for i in 0..3 {
-        for k in 0..3 {
-            m[(row + i, col + k)] += b.col(k)[i];
+    let s = m.as_mut_slice();
+    for k in 0..3 {
+        let bk = b.col(k);
+        for i in 0..3 {
+            s[(col + k) * 6 + row + i] += bk[i];
         }
     }
 }

@@ -91,6 +91,7 @@ pub struct Actuator {
 
 impl Actuator {
     /// Unit pushing direction in the platform frame at zero attitude.
+    #[inline]
     pub fn direction(&self) -> DVec3 {
         let mut d = DVec3::ZERO;
         d[self.axis] = self.sign;
@@ -333,6 +334,7 @@ impl Params {
     /// Position of coil `a` relative to the base at a relative pose: the gap use
     /// is this displacement over the clearance. `rel_pos_m` is the platform origin
     /// in the base frame, `c_rel` the platform attitude relative to the base.
+    #[inline]
     pub fn coil_displacement_m(&self, a: usize, rel_pos_m: DVec3, c_rel: DMat3) -> DVec3 {
         let p = self.actuators[a].position_m;
         rel_pos_m + c_rel * p - p

@@ -243,6 +243,7 @@ fn smooth_step(u: f64) -> f64 {
 
 /// Gap use (|displacement| / clearance, largest axis) at every coil for a
 /// relative pose (m, rad).
+#[inline]
 pub fn gap_fractions(params: &Params, rel_pose: &[f64; 6]) -> [f64; N_COILS] {
     let r = DVec3::new(rel_pose[0], rel_pose[1], rel_pose[2]);
     let c = attitude_matrix(DVec3::new(rel_pose[3], rel_pose[4], rel_pose[5]));
