@@ -53,21 +53,55 @@ impl Digests {
         self.coils.add(&r.coils);
     }
 
+    /// The digests as kept in a fixture: the tick count and each topic's
+    /// digest in hex.
+    pub fn to_json(&self) -> serde_json::Value {
+        let mut m = serde_json::Map::new();
+        m.insert("ticks".into(), self.ticks.into());
+        for (name, d) in self.named() {
+            m.insert(name.into(), format!("{:016x}", d.0).into());
+        }
+        serde_json::Value::Object(m)
+    }
+
+    /// Read what [`Self::to_json`] wrote; `None` if a field is missing or
+    /// not a number.
+    pub fn from_json(v: &serde_json::Value) -> Option<Digests> {
+        let topic = |name: &str| {
+            let hex = v.get(name)?.as_str()?;
+            u64::from_str_radix(hex, 16).ok().map(Digest)
+        };
+        Some(Digests {
+            ticks: v.get("ticks")?.as_u64()?,
+            sensors: topic("sensors")?,
+            truth: topic("truth")?,
+            estimate: topic("estimate")?,
+            wrench_abs: topic("wrench/abs")?,
+            wrench_rel: topic("wrench/rel")?,
+            supervision: topic("supervision")?,
+            coils: topic("coils")?,
+        })
+    }
+
+    fn named(&self) -> [(&'static str, Digest); 7] {
+        [
+            ("sensors", self.sensors),
+            ("truth", self.truth),
+            ("estimate", self.estimate),
+            ("wrench/abs", self.wrench_abs),
+            ("wrench/rel", self.wrench_rel),
+            ("supervision", self.supervision),
+            ("coils", self.coils),
+        ]
+    }
+
     /// The topics whose digests differ.
     pub fn differing_topics(&self, other: &Digests) -> Vec<&'static str> {
-        let pairs = [
-            ("sensors", self.sensors, other.sensors),
-            ("truth", self.truth, other.truth),
-            ("estimate", self.estimate, other.estimate),
-            ("wrench/abs", self.wrench_abs, other.wrench_abs),
-            ("wrench/rel", self.wrench_rel, other.wrench_rel),
-            ("supervision", self.supervision, other.supervision),
-            ("coils", self.coils, other.coils),
-        ];
-        pairs
+        self.named()
             .iter()
-            .filter(|(_, a, b)| a != b)
-            .map(|(n, _, _)| *n)
+            .zip(other.named())
+            .filter(|((_, a), (_, b))| a != b)
+            .map(|((n, _), _)| *n)
             .collect()
     }
 }
@@ -93,6 +127,23 @@ pub fn digests_and_summary(
     summary.transport = String::new();
     summary.deadline_misses_by_process.clear();
     Ok((d, serde_json::to_string(&summary)?))
+}
+
+/// The directory of the fixtures kept in the repository.
+pub fn fixtures_dir() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures")
+}
+
+/// The digests of `case` in `tests/fixtures/digests.json`: those of the
+/// commit named there, before the graph was declared once (issue 10), which
+/// every transport must still give bit for bit.
+pub fn fixture_digests(case: &str) -> Digests {
+    let path = fixtures_dir().join("digests.json");
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let v: serde_json::Value =
+        serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    Digests::from_json(&v["cases"][case])
+        .unwrap_or_else(|| panic!("{}: no complete case {case}", path.display()))
 }
 
 /// A process of a run, found in `/proc`.

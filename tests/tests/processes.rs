@@ -8,7 +8,9 @@ use std::time::{Duration, Instant};
 
 use maglev::processes::{run_processes, ProcessOptions};
 use maglev::sim::{RunOptions, Transport};
-use maglev_tests::{digests_and_summary, load, processes_of_run, test_run_id, Digests};
+use maglev_tests::{
+    digests_and_summary, fixture_digests, load, processes_of_run, test_run_id, Digests,
+};
 use runtime::ipc::{leftover_files, Wait};
 
 /// One run of processes at a time (except where a test runs two on purpose):
@@ -27,12 +29,21 @@ fn assert_nothing_left(run: &runtime::ipc::RunId) {
     assert!(files.is_empty(), "iceoryx2 files left behind: {files:?}");
 }
 
-fn same_bits_on_every_transport(scenario: &str, sets: &[&str], waits: &[Wait]) {
+/// `fixture`: the case of `tests/fixtures/digests.json` that this run must
+/// equal, on every transport, bit for bit.
+fn same_bits_on_every_transport(scenario: &str, sets: &[&str], waits: &[Wait], fixture: &str) {
     let _serial = serial();
     let cfg = load(scenario, sets);
     let seed = 7;
     let (one, one_summary) = digests_and_summary(&cfg, seed, Transport::InProcess).unwrap();
     assert!(one.ticks > 0);
+    let kept = fixture_digests(fixture);
+    assert_eq!(
+        one.differing_topics(&kept),
+        Vec::<&str>::new(),
+        "one thread against tests/fixtures/digests.json, case {fixture}"
+    );
+    assert_eq!(one, kept);
     let (threads, threads_summary) = digests_and_summary(&cfg, seed, Transport::Threads).unwrap();
     assert_eq!(
         threads.differing_topics(&one),
@@ -67,7 +78,7 @@ fn same_bits_on_every_transport(scenario: &str, sets: &[&str], waits: &[Wait]) {
 
 #[test]
 fn table2_gives_the_same_bits_as_processes_threads_and_one_thread() {
-    same_bits_on_every_transport("table2", &[], &[Wait::Block]);
+    same_bits_on_every_transport("table2", &[], &[Wait::Block], "table2");
 }
 
 /// The step scenario's first 20 s (of 400): the step, the capture it causes
@@ -78,6 +89,7 @@ fn step_gives_the_same_bits_as_processes_threads_and_one_thread() {
         "step",
         &["duration_s=20", "analysis_window_s=[0.0, 20.0]"],
         &[Wait::Block, Wait::Hybrid],
+        "step-20s",
     );
 }
 

@@ -11,12 +11,12 @@ use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 use maglev::sim::{RunOptions, Transport};
-use maglev_tests::{load, maglev_exe, processes_mentioning};
+use maglev_tests::{fixtures_dir, load, maglev_exe, processes_mentioning};
 use msgs::Digest;
 use replay::Topic;
 
-/// A scratch directory, removed when the test ends (pass or fail).
-/// A scratch directory, removed with everything in it when dropped.
+/// A scratch directory, removed with everything in it when the test ends
+/// (pass or fail).
 fn scratch(tag: &str) -> tempfile::TempDir {
     tempfile::Builder::new()
         .prefix(&format!("maglev-rec-{tag}-"))
@@ -524,4 +524,37 @@ fn a_real_time_recording_with_a_stalled_node_replays_bit_for_bit_from_its_traces
     ]);
     assert_eq!(out.status.code(), Some(1));
     assert!(text(&out.stdout).contains("controller-rel: MISMATCH at tick"));
+}
+
+/// Recordings made at commit 29e959c, before the graph was declared once
+/// (issue 10; `tests/fixtures/README.md`): every node of each still replays
+/// identical on every step it took, so the rewiring kept both the bits and
+/// the order in which each node reads its inputs (real time's traces index
+/// them).
+#[test]
+fn recordings_made_before_the_graph_was_declared_once_replay_identical() {
+    let cases: [(&str, [u64; 6]); 2] = [
+        ("table2-0.3s-lockstep.mcap", [1500; 6]),
+        (
+            "table2-1.5s-realtime-1khz-stalled.mcap",
+            [1500, 1362, 1352, 1343, 1347, 1338],
+        ),
+    ];
+    for (name, steps) in cases {
+        let file = fixtures_dir().join(name);
+        let out = maglev(&["replay", file.to_str().unwrap(), "--all", "--quiet"]);
+        let stdout = text(&out.stdout);
+        assert!(
+            out.status.success(),
+            "{name}: {stdout}\n{}",
+            text(&out.stderr)
+        );
+        for (node, n) in replay::rerun::NodeKind::ALL.into_iter().zip(steps) {
+            let line = format!("{}: identical: {n} ticks", node.name());
+            assert!(
+                stdout.lines().any(|l| l == line),
+                "{name}: expected `{line}` in\n{stdout}"
+            );
+        }
+    }
 }
