@@ -153,7 +153,7 @@ pub fn summary_of(
     summary.dropped_messages = end
         .dropped
         .iter()
-        .filter(|(t, _)| replay::Topic::from_channel(t).is_some_and(|t| t.is_per_tick()))
+        .filter(|(t, _)| msgs::Topic::from_channel(t).is_some_and(|t| t.is_per_tick()))
         .map(|(_, n)| n)
         .sum();
     summary

@@ -533,7 +533,7 @@ fn run(cli: Cli) -> Result<Result<(), anyhow::Error>, Usage> {
         } => {
             check_writable(&summary)?;
             let rec = read_recording(&file, false)?;
-            for t in [replay::Topic::Truth, replay::Topic::Coils] {
+            for t in [msgs::Topic::Truth, msgs::Topic::Coils] {
                 if rec.messages.count(t) == 0 {
                     return Err(Usage(format!(
                         "{}: no messages on {}, which the report needs",
@@ -809,8 +809,8 @@ fn publish_recording(
     let skip = skip
         .iter()
         .map(|t| {
-            replay::Topic::from_channel(t).ok_or_else(|| {
-                let names: Vec<&str> = replay::Topic::ALL.iter().map(|t| t.name()).collect();
+            msgs::Topic::from_channel(t).ok_or_else(|| {
+                let names: Vec<&str> = msgs::Topic::ALL.iter().map(|t| t.name()).collect();
                 Usage(format!("--skip {t}: no such topic ({})", names.join(", ")))
             })
         })

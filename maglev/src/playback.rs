@@ -134,20 +134,20 @@ pub fn whole_ticks(rec: &Recording) -> impl Iterator<Item = TickRecord> + '_ {
 fn end_of_cut_run(rec: &Recording) -> RunEnd {
     let mut end = RunEnd::default();
     let stamps = rec.order.first().zip(rec.order.last());
-    let publish = |(t, i): &(replay::Topic, u32)| -> u64 {
+    let publish = |(t, i): &(msgs::Topic, u32)| -> u64 {
         let m = &rec.messages;
         let i = *i as usize;
         match t {
-            replay::Topic::Sensors => m.sensors.entries[i].publish_time_ns,
-            replay::Topic::Truth => m.truth.entries[i].publish_time_ns,
-            replay::Topic::Estimate => m.estimate.entries[i].publish_time_ns,
-            replay::Topic::WrenchAbs => m.wrench_abs.entries[i].publish_time_ns,
-            replay::Topic::WrenchRel => m.wrench_rel.entries[i].publish_time_ns,
-            replay::Topic::Supervision => m.supervision.entries[i].publish_time_ns,
-            replay::Topic::Coils => m.coils.entries[i].publish_time_ns,
-            replay::Topic::Heartbeat => m.heartbeat.entries[i].publish_time_ns,
-            replay::Topic::Health => m.health.entries[i].publish_time_ns,
-            replay::Topic::Trace => m.trace.entries[i].publish_time_ns,
+            msgs::Topic::Sensors => m.sensors.entries[i].publish_time_ns,
+            msgs::Topic::Truth => m.truth.entries[i].publish_time_ns,
+            msgs::Topic::Estimate => m.estimate.entries[i].publish_time_ns,
+            msgs::Topic::WrenchAbs => m.wrench_abs.entries[i].publish_time_ns,
+            msgs::Topic::WrenchRel => m.wrench_rel.entries[i].publish_time_ns,
+            msgs::Topic::Supervision => m.supervision.entries[i].publish_time_ns,
+            msgs::Topic::Coils => m.coils.entries[i].publish_time_ns,
+            msgs::Topic::Heartbeat => m.heartbeat.entries[i].publish_time_ns,
+            msgs::Topic::Health => m.health.entries[i].publish_time_ns,
+            msgs::Topic::Trace => m.trace.entries[i].publish_time_ns,
         }
     };
     if let Some((a, b)) = stamps {
@@ -161,13 +161,13 @@ fn end_of_cut_run(rec: &Recording) -> RunEnd {
     }
     let m = &rec.messages;
     for (t, n) in [
-        (replay::Topic::Sensors, gaps(&m.sensors)),
-        (replay::Topic::Truth, gaps(&m.truth)),
-        (replay::Topic::Estimate, gaps(&m.estimate)),
-        (replay::Topic::WrenchAbs, gaps(&m.wrench_abs)),
-        (replay::Topic::WrenchRel, gaps(&m.wrench_rel)),
-        (replay::Topic::Supervision, gaps(&m.supervision)),
-        (replay::Topic::Coils, gaps(&m.coils)),
+        (msgs::Topic::Sensors, gaps(&m.sensors)),
+        (msgs::Topic::Truth, gaps(&m.truth)),
+        (msgs::Topic::Estimate, gaps(&m.estimate)),
+        (msgs::Topic::WrenchAbs, gaps(&m.wrench_abs)),
+        (msgs::Topic::WrenchRel, gaps(&m.wrench_rel)),
+        (msgs::Topic::Supervision, gaps(&m.supervision)),
+        (msgs::Topic::Coils, gaps(&m.coils)),
     ] {
         end.dropped.insert(t.name().to_string(), n);
         end.recorded

@@ -21,7 +21,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Context};
 use msgs::{
-    topic, Coils, Estimate, Health, Heartbeat, Sensors, Supervision, Truth, Wrench, PROCESSES,
+    port, Coils, Estimate, Health, Heartbeat, Sensors, Supervision, Truth, Wrench, PROCESSES,
 };
 use runtime::ipc::{self, In, Ipc, IpcError, RunId, Wait};
 use runtime::process::{ChildArgs, Clock};
@@ -29,8 +29,8 @@ use runtime::process::{ChildArgs, Clock};
 use crate::config::Loaded;
 use crate::record::RunRecorder;
 use crate::sim::{NodeSpecs, RunOptions, TickRecord};
+use msgs::Topic;
 use replay::background::IntoAny;
-use replay::Topic;
 
 /// How the processes transport runs.
 #[derive(Debug, Clone, PartialEq)]
@@ -386,17 +386,17 @@ pub fn run_processes_recorded(
     let stop = Arc::new(AtomicBool::new(false));
     let observer_ipc = Ipc::new(&run, "launcher", Wait::Block, stop)?;
     let mut obs = Observer {
-        sensors: observer_ipc.subscriber_with_buffer(topic::SENSORS, ipc::OBSERVER_BUFFER)?,
-        truth: observer_ipc.subscriber_with_buffer(topic::TRUTH, ipc::OBSERVER_BUFFER)?,
-        estimate: observer_ipc.subscriber_with_buffer(topic::ESTIMATE, ipc::OBSERVER_BUFFER)?,
-        abs: observer_ipc.subscriber_with_buffer(topic::WRENCH_ABS, ipc::OBSERVER_BUFFER)?,
-        rel: observer_ipc.subscriber_with_buffer(topic::WRENCH_REL, ipc::OBSERVER_BUFFER)?,
+        sensors: observer_ipc.subscriber_with_buffer(port::SENSORS, ipc::OBSERVER_BUFFER)?,
+        truth: observer_ipc.subscriber_with_buffer(port::TRUTH, ipc::OBSERVER_BUFFER)?,
+        estimate: observer_ipc.subscriber_with_buffer(port::ESTIMATE, ipc::OBSERVER_BUFFER)?,
+        abs: observer_ipc.subscriber_with_buffer(port::WRENCH_ABS, ipc::OBSERVER_BUFFER)?,
+        rel: observer_ipc.subscriber_with_buffer(port::WRENCH_REL, ipc::OBSERVER_BUFFER)?,
         supervision: observer_ipc
-            .subscriber_with_buffer(topic::SUPERVISION, ipc::OBSERVER_BUFFER)?,
-        coils: observer_ipc.subscriber_with_buffer(topic::COILS, ipc::OBSERVER_BUFFER)?,
-        trace: observer_ipc.subscriber_with_buffer(topic::TRACE, ipc::OBSERVER_BUFFER)?,
-        health: observer_ipc.lossy_subscriber(topic::HEALTH)?,
-        heartbeats: observer_ipc.lossy_subscriber(topic::HEARTBEAT)?,
+            .subscriber_with_buffer(port::SUPERVISION, ipc::OBSERVER_BUFFER)?,
+        coils: observer_ipc.subscriber_with_buffer(port::COILS, ipc::OBSERVER_BUFFER)?,
+        trace: observer_ipc.subscriber_with_buffer(port::TRACE, ipc::OBSERVER_BUFFER)?,
+        health: observer_ipc.lossy_subscriber(port::HEALTH)?,
+        heartbeats: observer_ipc.lossy_subscriber(port::HEARTBEAT)?,
     };
     if recorder.is_some() {
         obs.tap_all();

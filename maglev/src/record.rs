@@ -10,10 +10,10 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
+use msgs::Topic;
 use replay::background::{BackgroundRecorder, IntoAny};
 use replay::info::{self, RunEnd, RunInfo};
 use replay::recorder::{Attachment, Recorder, RecorderOptions, RecordingStats};
-use replay::Topic;
 
 use crate::config::Loaded;
 use crate::sim::{NodeSpecs, RunOptions, TickRecord, Transport};

@@ -12,7 +12,7 @@ use allocator::{Allocator, AllocatorInput, AllocatorSpec};
 use controller_abs::ControllerAbs;
 use controller_rel::ControllerRel;
 use estimator::{Estimator, EstimatorSpec};
-use msgs::{topic, Coils, Estimate, Sensors, Supervision, Truth, Wrench};
+use msgs::{port, Coils, Estimate, Sensors, Supervision, Truth, Wrench};
 use plant::{Excitation, Plant, PlantSpec, Signal};
 use runtime::{DeliveryError, LockstepClock, Mailbox, Node, Tick};
 use smc::ControllerSpec;
@@ -220,17 +220,17 @@ impl ClosedLoop {
     pub fn new(cfg: &Loaded, opts: RunOptions) -> anyhow::Result<ClosedLoop> {
         let mut nodes = Nodes::new(cfg, opts)?;
         let first = nodes.plant.initial_output();
-        let mut sensors = Mailbox::new(topic::SENSORS);
+        let mut sensors = Mailbox::new(port::SENSORS.name());
         sensors.publish(first.sensors)?;
         Ok(ClosedLoop {
             clock: nodes.clock,
             nodes,
             sensors,
-            estimate: Mailbox::new(topic::ESTIMATE),
-            wrench_abs: Mailbox::new(topic::WRENCH_ABS),
-            wrench_rel: Mailbox::new(topic::WRENCH_REL),
-            supervision: Mailbox::new(topic::SUPERVISION),
-            coils: Mailbox::new(topic::COILS),
+            estimate: Mailbox::new(port::ESTIMATE.name()),
+            wrench_abs: Mailbox::new(port::WRENCH_ABS.name()),
+            wrench_rel: Mailbox::new(port::WRENCH_REL.name()),
+            supervision: Mailbox::new(port::SUPERVISION.name()),
+            coils: Mailbox::new(port::COILS.name()),
             truth: first.truth,
         })
     }

@@ -5,8 +5,8 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+use msgs::Topic;
 use replay::info::{self, RunInfo};
-use replay::Topic;
 
 fn maglev_in(dir: &Path, args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_maglev"))

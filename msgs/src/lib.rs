@@ -1,7 +1,7 @@
 //! # msgs — what the nodes say to each other
 //!
 //! Fixed-size `#[repr(C)]`, `Copy` message structs, one per topic of the process
-//! graph in `../shared/DESIGN.md`, plus topic names and schema versions. Every
+//! graph in `../shared/DESIGN.md`, plus the topics (`Topic`, `port`) and schema versions. Every
 //! message carries the tick it belongs to; lockstep consumers check it.
 //!
 //! What this crate must never hold: logic, heap types (`Vec`, `String`, boxed
@@ -16,22 +16,8 @@ use serde::{Deserialize, Serialize};
 /// Schema version of every message in this crate. Bump on any layout change.
 pub const SCHEMA_VERSION: u32 = 2;
 
-/// Topic names (iceoryx2 service names get a per-run prefix in front).
-pub mod topic {
-    pub const SENSORS: &str = "sensors";
-    pub const TRUTH: &str = "truth";
-    pub const ESTIMATE: &str = "estimate";
-    pub const WRENCH_ABS: &str = "wrench/abs";
-    pub const WRENCH_REL: &str = "wrench/rel";
-    pub const SUPERVISION: &str = "supervision";
-    pub const COILS: &str = "coils";
-    /// Liveness of every process (lossy: only the newest matters).
-    pub const HEARTBEAT: &str = "heartbeat";
-    /// The supervisor process's watchdog report on the heartbeats.
-    pub const HEALTH: &str = "health";
-    /// Real time: which inputs each node step used (for replay).
-    pub const TRACE: &str = "trace";
-}
+mod topic;
+pub use topic::{port, Port, Topic};
 
 /// The processes of the process graph, in the order of [`Heartbeat::process`]
 /// and of the bits of [`Health::silent_mask`].

@@ -6,9 +6,10 @@
 
 use std::time::Instant;
 
+use msgs::Topic;
 use replay::info::RunEnd;
 use replay::recorder::{Compression, Recorder, RecorderOptions};
-use replay::{Recording, Topic};
+use replay::Recording;
 
 fn rerecord(rec: &Recording, compression: Compression, out: &std::path::Path) -> (u64, f64) {
     let opts = RecorderOptions {

@@ -12,7 +12,7 @@ use msgs::{Coils, Estimate, Health, Heartbeat, Sensors, Supervision, Trace, Trut
 use crate::codec::Recordable;
 use crate::info::RunEnd;
 use crate::recorder::{RecordError, Recorder, RecordingStats};
-use crate::topics::Topic;
+use msgs::Topic;
 
 /// Any recordable message, by value.
 #[derive(Debug, Clone, Copy)]

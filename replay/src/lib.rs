@@ -23,8 +23,6 @@ pub mod publish;
 pub mod reader;
 pub mod recorder;
 pub mod rerun;
-pub mod topics;
 
 pub use reader::{read, read_with_progress, ReadError, Recording};
 pub use recorder::{Recorder, RecorderOptions, RecordingStats};
-pub use topics::Topic;

@@ -38,7 +38,7 @@ use runtime::ipc::{
 };
 
 use crate::reader::{Messages, Recording, Series};
-use crate::topics::Topic;
+use msgs::{port, Topic};
 
 /// How long a sleep towards a deadline (or a poll for subscribers) may last
 /// before Ctrl-C is looked at again.
@@ -257,17 +257,16 @@ impl Ports {
     fn open(ipc: &Ipc, topics: &[Topic]) -> Result<Ports, IpcError> {
         let mut p = Ports::default();
         for &t in topics {
-            let name = t.name();
             match t {
-                Topic::Sensors => p.sensors = Some(ipc.publisher(name)?),
-                Topic::Truth => p.truth = Some(ipc.publisher(name)?),
-                Topic::Estimate => p.estimate = Some(ipc.publisher(name)?),
-                Topic::WrenchAbs => p.wrench_abs = Some(ipc.publisher(name)?),
-                Topic::WrenchRel => p.wrench_rel = Some(ipc.publisher(name)?),
-                Topic::Supervision => p.supervision = Some(ipc.publisher(name)?),
-                Topic::Coils => p.coils = Some(ipc.publisher(name)?),
-                Topic::Heartbeat => p.heartbeat = Some(ipc.lossy_publisher(name)?),
-                Topic::Health => p.health = Some(ipc.lossy_publisher(name)?),
+                Topic::Sensors => p.sensors = Some(ipc.publisher(port::SENSORS)?),
+                Topic::Truth => p.truth = Some(ipc.publisher(port::TRUTH)?),
+                Topic::Estimate => p.estimate = Some(ipc.publisher(port::ESTIMATE)?),
+                Topic::WrenchAbs => p.wrench_abs = Some(ipc.publisher(port::WRENCH_ABS)?),
+                Topic::WrenchRel => p.wrench_rel = Some(ipc.publisher(port::WRENCH_REL)?),
+                Topic::Supervision => p.supervision = Some(ipc.publisher(port::SUPERVISION)?),
+                Topic::Coils => p.coils = Some(ipc.publisher(port::COILS)?),
+                Topic::Heartbeat => p.heartbeat = Some(ipc.lossy_publisher(port::HEARTBEAT)?),
+                Topic::Health => p.health = Some(ipc.lossy_publisher(port::HEALTH)?),
                 Topic::Trace => {}
             }
         }

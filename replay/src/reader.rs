@@ -15,7 +15,7 @@ use msgs::{Coils, Estimate, Health, Heartbeat, Sensors, Supervision, Trace, Trut
 use crate::codec::{self, Recordable};
 use crate::info::{self, RunEnd, RunInfo};
 use crate::recorder::schema_of;
-use crate::topics::Topic;
+use msgs::Topic;
 
 /// A recording that cannot be used at all.
 #[derive(Debug, thiserror::Error)]

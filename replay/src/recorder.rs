@@ -18,7 +18,7 @@ use std::time::{Duration, Instant};
 
 use crate::codec::{self, Recordable};
 use crate::info::{self, RunEnd, RunInfo};
-use crate::topics::Topic;
+use msgs::Topic;
 
 /// Most publishers one topic has (heartbeats: one per process).
 pub const MAX_SOURCES: usize = msgs::PROCESSES.len();

@@ -18,7 +18,7 @@ use msgs::{Fields, Value};
 use runtime::{Node, Tick};
 
 use crate::reader::{Recording, Series};
-use crate::topics::Topic;
+use msgs::Topic;
 
 /// The nodes a recording can replay, in process-graph order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -13,12 +13,13 @@ use std::sync::{mpsc, Arc};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
+use msgs::Topic;
 use msgs::{Coils, Estimate, Health, Heartbeat, Sensors, Supervision, Truth, Wrench};
 use replay::info::{RunEnd, RunInfo};
 use replay::publish::{publish, PublishError, PublishOptions, PublishStats};
 use replay::reader::Series;
 use replay::recorder::{Recorder, RecorderOptions};
-use replay::{Recording, Topic};
+use replay::Recording;
 use runtime::ipc::{leftover_files, In, Ipc, LossyIn, RunId, Wait, SUBSCRIBER_BUFFER};
 
 const PER_TICK: [Topic; 7] = [
@@ -247,15 +248,15 @@ where
 impl Readers {
     fn open(ipc: &Ipc) -> Readers {
         Readers {
-            sensors: ipc.subscriber(Topic::Sensors.name()).unwrap(),
-            truth: ipc.subscriber(Topic::Truth.name()).unwrap(),
-            estimate: ipc.subscriber(Topic::Estimate.name()).unwrap(),
-            wrench_abs: ipc.subscriber(Topic::WrenchAbs.name()).unwrap(),
-            wrench_rel: ipc.subscriber(Topic::WrenchRel.name()).unwrap(),
-            supervision: ipc.subscriber(Topic::Supervision.name()).unwrap(),
-            coils: ipc.subscriber(Topic::Coils.name()).unwrap(),
-            heartbeat: ipc.lossy_subscriber(Topic::Heartbeat.name()).unwrap(),
-            health: ipc.lossy_subscriber(Topic::Health.name()).unwrap(),
+            sensors: ipc.subscriber(msgs::port::SENSORS).unwrap(),
+            truth: ipc.subscriber(msgs::port::TRUTH).unwrap(),
+            estimate: ipc.subscriber(msgs::port::ESTIMATE).unwrap(),
+            wrench_abs: ipc.subscriber(msgs::port::WRENCH_ABS).unwrap(),
+            wrench_rel: ipc.subscriber(msgs::port::WRENCH_REL).unwrap(),
+            supervision: ipc.subscriber(msgs::port::SUPERVISION).unwrap(),
+            coils: ipc.subscriber(msgs::port::COILS).unwrap(),
+            heartbeat: ipc.lossy_subscriber(msgs::port::HEARTBEAT).unwrap(),
+            health: ipc.lossy_subscriber(msgs::port::HEALTH).unwrap(),
         }
     }
 

@@ -10,6 +10,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::OnceLock;
 
+use msgs::Topic;
 use msgs::{
     Coils, Digest, Estimate, Fields, FieldsMut, Health, Heartbeat, Mode, Sensors, Slot,
     Supervision, Truth, Wrench,
@@ -17,7 +18,6 @@ use msgs::{
 use replay::codec::Recordable;
 use replay::info::{RunEnd, RunInfo};
 use replay::recorder::{Attachment, Compression, Recorder, RecorderOptions};
-use replay::Topic;
 
 const TICKS: u64 = 300;
 const CONFIG: &[u8] = b"[control]\nrate_hz = 1000\n";

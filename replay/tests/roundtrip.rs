@@ -3,10 +3,11 @@
 
 use std::path::PathBuf;
 
+use msgs::Topic;
 use msgs::{Coils, Estimate, Heartbeat, Sensors, Supervision, Truth, Wrench};
 use replay::info::{RunEnd, RunInfo};
 use replay::recorder::{Attachment, Compression, Recorder, RecorderOptions};
-use replay::{ReadError, Topic};
+use replay::ReadError;
 
 /// A file in the system's temp directory, unique to this process and test.
 fn scratch(name: &str) -> PathBuf {

@@ -23,7 +23,7 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::BackpressureAction;
 use iceoryx2::prelude::*;
-use msgs::Stamped;
+use msgs::{Port, Stamped};
 
 /// The bound every message type of a topic meets.
 pub use iceoryx2::prelude::ZeroCopySend as Message;
@@ -554,11 +554,12 @@ impl Ipc {
             .map_err(ice(format!("event service {topic}")))
     }
 
-    /// A publisher on `topic`.
+    /// A publisher on `port`.
     pub fn publisher<T: ZeroCopySend + Copy + std::fmt::Debug + 'static>(
         &self,
-        topic: &'static str,
+        port: Port<T>,
     ) -> Result<Out<T>, IpcError> {
+        let topic = port.name();
         let delivery = self.delivery;
         let service = self.pubsub::<T>(topic, false)?;
         let stop = self.stop.clone();
@@ -597,20 +598,21 @@ impl Ipc {
         })
     }
 
-    /// A subscriber on `topic`, with an event listener unless the process spins.
+    /// A subscriber on `port`, with an event listener unless the process spins.
     pub fn subscriber<T: ZeroCopySend + Copy + std::fmt::Debug + 'static>(
         &self,
-        topic: &'static str,
+        port: Port<T>,
     ) -> Result<In<T>, IpcError> {
-        self.subscriber_with_buffer(topic, SUBSCRIBER_BUFFER)
+        self.subscriber_with_buffer(port, SUBSCRIBER_BUFFER)
     }
 
     /// A subscriber holding up to `buffer` messages (at most [`OBSERVER_BUFFER`]).
     pub fn subscriber_with_buffer<T: ZeroCopySend + Copy + std::fmt::Debug + 'static>(
         &self,
-        topic: &'static str,
+        port: Port<T>,
         buffer: usize,
     ) -> Result<In<T>, IpcError> {
+        let topic = port.name();
         let service = self.pubsub::<T>(topic, false)?;
         let subscriber = service
             .subscriber_builder()
@@ -645,8 +647,9 @@ impl Ipc {
     /// A lossy publisher (heartbeats, health: only the newest matters).
     pub fn lossy_publisher<T: ZeroCopySend + Copy + std::fmt::Debug + 'static>(
         &self,
-        topic: &'static str,
+        port: Port<T>,
     ) -> Result<LossyOut<T>, IpcError> {
+        let topic = port.name();
         let publisher = self
             .pubsub::<T>(topic, true)?
             .publisher_builder()
@@ -663,8 +666,9 @@ impl Ipc {
     /// A lossy subscriber, polled (heartbeats, health).
     pub fn lossy_subscriber<T: ZeroCopySend + Copy + std::fmt::Debug + 'static>(
         &self,
-        topic: &'static str,
+        port: Port<T>,
     ) -> Result<LossyIn<T>, IpcError> {
+        let topic = port.name();
         let subscriber = self
             .pubsub::<T>(topic, true)?
             .subscriber_builder()

@@ -17,7 +17,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use msgs::{topic, Health, Heartbeat, Stamped, PROCESSES};
+use msgs::{port, Health, Heartbeat, Stamped, PROCESSES};
 
 use crate::ipc::{install_signal_handlers, In, Ipc, IpcError, LossyIn, LossyOut, RunId, Wait};
 use crate::{LockstepClock, Tick};
@@ -272,9 +272,9 @@ impl Process {
             // Real time never waits for a slow reader: it drops and counts.
             ipc.set_delivery(crate::ipc::Delivery::DropAndCount);
         }
-        let heartbeat = ipc.lossy_publisher::<Heartbeat>(topic::HEARTBEAT)?;
+        let heartbeat = ipc.lossy_publisher(port::HEARTBEAT)?;
         let trace = match args.clock {
-            Clock::Realtime => Some(ipc.publisher::<msgs::Trace>(topic::TRACE)?),
+            Clock::Realtime => Some(ipc.publisher(port::TRACE)?),
             Clock::Lockstep => None,
         };
         Ok(Process {
@@ -338,8 +338,8 @@ impl Process {
     pub fn watch_heartbeats(&mut self) -> Result<(), IpcError> {
         let now = Instant::now();
         self.watchdog = Some(Watchdog {
-            heartbeats: self.ipc.lossy_subscriber(topic::HEARTBEAT)?,
-            health: self.ipc.lossy_publisher(topic::HEALTH)?,
+            heartbeats: self.ipc.lossy_subscriber(port::HEARTBEAT)?,
+            health: self.ipc.lossy_publisher(port::HEALTH)?,
             last_seen: [now; PROCESSES.len()],
             finished: [false; PROCESSES.len()],
             misses: [0; PROCESSES.len()],

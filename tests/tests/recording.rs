@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 use maglev::sim::{RunOptions, Transport};
 use maglev_tests::{fixtures_dir, load, maglev_exe, processes_mentioning};
 use msgs::Digest;
-use replay::Topic;
+use msgs::Topic;
 
 /// A scratch directory, removed with everything in it when the test ends
 /// (pass or fail).
@@ -388,9 +388,7 @@ fn a_recording_published_onto_iceoryx2_reaches_a_process_under_development() {
         .unwrap();
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let ipc = runtime::ipc::Ipc::new(&run, "dev", runtime::ipc::Wait::Block, stop).unwrap();
-    let mut sensors = ipc
-        .subscriber::<msgs::Sensors>(msgs::topic::SENSORS)
-        .unwrap();
+    let mut sensors = ipc.subscriber(msgs::port::SENSORS).unwrap();
     let mut got = Vec::new();
     let start = Instant::now();
     while got.len() < rec.messages.sensors.len() {

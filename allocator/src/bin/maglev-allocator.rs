@@ -2,18 +2,18 @@
 //! and supervision[k] in; coils[k] out, which closes the loop at the plant.
 
 use allocator::{AllocatorInput, AllocatorSpec};
-use msgs::{topic, Coils, Estimate, Supervision, Wrench};
+use msgs::port;
 use runtime::process::{self, Process};
 use runtime::Node;
 
 fn main() -> std::process::ExitCode {
     process::main("allocator", |p: &mut Process, spec: AllocatorSpec| {
         let mut allocator = spec.build()?;
-        let mut estimate = p.ipc.subscriber::<Estimate>(topic::ESTIMATE)?;
-        let mut abs = p.ipc.subscriber::<Wrench>(topic::WRENCH_ABS)?;
-        let mut rel = p.ipc.subscriber::<Wrench>(topic::WRENCH_REL)?;
-        let mut supervision = p.ipc.subscriber::<Supervision>(topic::SUPERVISION)?;
-        let mut coils = p.ipc.publisher::<Coils>(topic::COILS)?;
+        let mut estimate = p.ipc.subscriber(port::ESTIMATE)?;
+        let mut abs = p.ipc.subscriber(port::WRENCH_ABS)?;
+        let mut rel = p.ipc.subscriber(port::WRENCH_REL)?;
+        let mut supervision = p.ipc.subscriber(port::SUPERVISION)?;
+        let mut coils = p.ipc.publisher(port::COILS)?;
         p.ready()?;
         let (clock, mut k, mut held) = (p.clock(), 0, None);
         while k < clock.ticks {

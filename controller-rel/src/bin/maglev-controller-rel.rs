@@ -2,7 +2,7 @@
 //! wrench/rel[k] out.
 
 use controller_rel::ControllerRel;
-use msgs::{topic, Estimate, Supervision, Wrench};
+use msgs::port;
 use runtime::process::{self, Process};
 use runtime::Node;
 use smc::{ControllerSpec, LoopInput};
@@ -10,9 +10,9 @@ use smc::{ControllerSpec, LoopInput};
 fn main() -> std::process::ExitCode {
     process::main("controller-rel", |p: &mut Process, spec: ControllerSpec| {
         let mut controller = ControllerRel::from_spec(&spec)?;
-        let mut estimate = p.ipc.subscriber::<Estimate>(topic::ESTIMATE)?;
-        let mut supervision = p.ipc.subscriber::<Supervision>(topic::SUPERVISION)?;
-        let mut wrench = p.ipc.publisher::<Wrench>(topic::WRENCH_REL)?;
+        let mut estimate = p.ipc.subscriber(port::ESTIMATE)?;
+        let mut supervision = p.ipc.subscriber(port::SUPERVISION)?;
+        let mut wrench = p.ipc.publisher(port::WRENCH_REL)?;
         p.ready()?;
         let (clock, mut k, mut held) = (p.clock(), 0, None);
         while k < clock.ticks {

@@ -1,15 +1,15 @@
 //! The estimator as its own process: sensors[k] in, estimate[k] out.
 
 use estimator::EstimatorSpec;
-use msgs::{topic, Estimate, Sensors};
+use msgs::port;
 use runtime::process::{self, Process};
 use runtime::Node;
 
 fn main() -> std::process::ExitCode {
     process::main("estimator", |p: &mut Process, spec: EstimatorSpec| {
         let mut estimator = spec.build()?;
-        let mut sensors = p.ipc.subscriber::<Sensors>(topic::SENSORS)?;
-        let mut estimate = p.ipc.publisher::<Estimate>(topic::ESTIMATE)?;
+        let mut sensors = p.ipc.subscriber(port::SENSORS)?;
+        let mut estimate = p.ipc.publisher(port::ESTIMATE)?;
         p.ready()?;
         let (clock, mut k, mut held) = (p.clock(), 0, None);
         while k < clock.ticks {

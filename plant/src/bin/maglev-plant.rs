@@ -9,7 +9,7 @@
 //! publishes sensors[k+1], whatever the loop is doing. A reader too slow to
 //! take sensors loses them (counted as overflows), as it would on hardware.
 
-use msgs::{topic, Coils, Sensors, Truth};
+use msgs::{port, Coils};
 use plant::PlantSpec;
 use runtime::ipc::mono_ns;
 use runtime::process::{self, Process};
@@ -18,9 +18,9 @@ use runtime::Node;
 fn main() -> std::process::ExitCode {
     process::main("plant", |p: &mut Process, spec: PlantSpec| {
         let mut plant = spec.build()?;
-        let mut coils = p.ipc.subscriber::<Coils>(topic::COILS)?;
-        let mut sensors = p.ipc.publisher::<Sensors>(topic::SENSORS)?;
-        let mut truth = p.ipc.publisher::<Truth>(topic::TRUTH)?;
+        let mut coils = p.ipc.subscriber(port::COILS)?;
+        let mut sensors = p.ipc.publisher(port::SENSORS)?;
+        let mut truth = p.ipc.publisher(port::TRUTH)?;
         // Sensors out to coils back: the loop's whole latency, as the plant sees it.
         let end_to_end = p.ipc.latency_log("sensors-to-coils");
         p.ready()?;

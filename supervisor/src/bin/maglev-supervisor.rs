@@ -1,7 +1,7 @@
 //! The supervisor as its own process: estimate[k] in, supervision[k] out. It
 //! also runs the heartbeat watchdog over every process and publishes `health`.
 
-use msgs::{topic, Estimate, Supervision};
+use msgs::port;
 use runtime::process::{self, Process};
 use runtime::Node;
 use supervisor::SupervisorSpec;
@@ -9,8 +9,8 @@ use supervisor::SupervisorSpec;
 fn main() -> std::process::ExitCode {
     process::main("supervisor", |p: &mut Process, spec: SupervisorSpec| {
         let mut supervisor = spec.build()?;
-        let mut estimate = p.ipc.subscriber::<Estimate>(topic::ESTIMATE)?;
-        let mut supervision = p.ipc.publisher::<Supervision>(topic::SUPERVISION)?;
+        let mut estimate = p.ipc.subscriber(port::ESTIMATE)?;
+        let mut supervision = p.ipc.publisher(port::SUPERVISION)?;
         p.watch_heartbeats()?;
         p.ready()?;
         let (clock, mut k, mut held) = (p.clock(), 0, None);
