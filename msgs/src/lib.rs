@@ -13,8 +13,17 @@
 
 use serde::{Deserialize, Serialize};
 
-/// Schema version of every message in this crate. Bump on any layout change.
-pub const SCHEMA_VERSION: u32 = 2;
+/// The schema version as a literal, for the names that `concat!` builds
+/// (the iceoryx2 type names): bump it here on any layout change.
+macro_rules! schema_version {
+    () => {
+        2
+    };
+}
+
+/// Schema version of every message in this crate. Bump on any layout change
+/// (in `schema_version!`, which the iceoryx2 type names follow too).
+pub const SCHEMA_VERSION: u32 = schema_version!();
 
 mod topic;
 pub use topic::{port, Port, Topic};
@@ -612,7 +621,7 @@ mod zero_copy {
         ($($t:ident),*) => {$(
             unsafe impl ZeroCopySend for $t {
                 unsafe fn type_name() -> &'static str {
-                    concat!("maglev::msgs::", stringify!($t), "/v1")
+                    concat!("maglev::msgs::", stringify!($t), "/v", schema_version!())
                 }
             }
         )*};
@@ -629,4 +638,23 @@ mod zero_copy {
         Health,
         Trace
     );
+
+    /// Processes built from different layouts must not open each other's
+    /// services: the type names carry the schema version.
+    #[test]
+    fn iceoryx2_type_names_follow_the_schema_version() {
+        let suffix = format!("/v{SCHEMA_VERSION}");
+        // SAFETY: `type_name` only returns a static string.
+        let names = unsafe {
+            [
+                <Sensors as ZeroCopySend>::type_name(),
+                <Mode as ZeroCopySend>::type_name(),
+                <Trace as ZeroCopySend>::type_name(),
+            ]
+        };
+        for name in names {
+            assert!(name.ends_with(&suffix), "{name}");
+        }
+        assert_eq!(names[0], format!("maglev::msgs::Sensors{suffix}"));
+    }
 }
