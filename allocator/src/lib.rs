@@ -20,7 +20,7 @@ use glam::DVec3;
 use model::actuators::effectiveness;
 use model::kinematics::attitude_matrix;
 use model::{Mat6, Mat6x8, Params, Vec6, Vec8, N_COILS};
-use msgs::{Coils, Estimate, Mode, Supervision, Wrench};
+use msgs::{port, Coils, Estimate, Mode, Port, Supervision, Wrench};
 use runtime::{Node, Tick};
 use serde::{Deserialize, Serialize};
 
@@ -168,6 +168,37 @@ impl Allocator {
                 0.0
             }
         })
+    }
+}
+
+/// The two wrenches, the estimate and the supervision in, the coil currents
+/// out. The absolute wrench is read first: the wrenches come last (they wait
+/// for the supervision, which waits for the estimate), so the others are
+/// there by then — fewer wake-ups, the same inputs.
+impl runtime::Ports for Allocator {
+    type Inputs = (
+        Port<Wrench>,
+        Port<Wrench>,
+        Port<Estimate>,
+        Port<Supervision>,
+    );
+    const INPUTS: Self::Inputs = (
+        port::WRENCH_ABS,
+        port::WRENCH_REL,
+        port::ESTIMATE,
+        port::SUPERVISION,
+    );
+    const OUTPUT: Port<Coils> = port::COILS;
+
+    fn assemble(
+        (abs, rel, estimate, supervision): (Wrench, Wrench, Estimate, Supervision),
+    ) -> AllocatorInput {
+        AllocatorInput {
+            estimate,
+            abs,
+            rel,
+            supervision,
+        }
     }
 }
 

@@ -31,7 +31,7 @@
 //! What it must never do: read the wall clock, do I/O, allocate in `step`.
 
 use model::{Params, Vec6};
-use msgs::Wrench;
+use msgs::{port, Estimate, Port, Supervision, Wrench};
 use runtime::{Node, Tick};
 use smc::{
     finite6, model_terms, sliding_accel, Blend, ControlFile, CrossoverFilter6, SlidingGains,
@@ -136,6 +136,22 @@ impl ControllerAbs {
             gains: control.abs,
             isolation: HighPassedLoop::new(control, Blend::Isolation),
             centring: HighPassedLoop::new(control, Blend::Centring),
+        }
+    }
+}
+
+/// The estimate and the supervision in, the absolute wrench out. The
+/// supervision is read first: it is published after the estimate, so the
+/// estimate is there by then.
+impl runtime::Ports for ControllerAbs {
+    type Inputs = (Port<Supervision>, Port<Estimate>);
+    const INPUTS: Self::Inputs = (port::SUPERVISION, port::ESTIMATE);
+    const OUTPUT: Port<Wrench> = port::WRENCH_ABS;
+
+    fn assemble((supervision, estimate): (Supervision, Estimate)) -> AbsInput {
+        AbsInput {
+            estimate,
+            supervision,
         }
     }
 }

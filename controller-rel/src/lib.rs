@@ -14,7 +14,7 @@
 //! What it must never do: read the wall clock, do I/O, allocate in `step`.
 
 use model::{Params, Vec6};
-use msgs::Wrench;
+use msgs::{port, Estimate, Port, Supervision, Wrench};
 use runtime::{Node, Tick};
 use smc::{
     finite6, model_terms, sliding_accel, Blend, ControlFile, CrossoverFilter6, LoopInput,
@@ -76,6 +76,21 @@ impl ControllerRel {
             feedforward: control.base_accel_feedforward,
             isolation: LowPassedLoop::new(control, Blend::Isolation),
             centring: LowPassedLoop::new(control, Blend::Centring),
+        }
+    }
+}
+
+/// The estimate and the supervision in, the relative wrench out. The
+/// supervision is read first: it is published after the estimate.
+impl runtime::Ports for ControllerRel {
+    type Inputs = (Port<Supervision>, Port<Estimate>);
+    const INPUTS: Self::Inputs = (port::SUPERVISION, port::ESTIMATE);
+    const OUTPUT: Port<Wrench> = port::WRENCH_REL;
+
+    fn assemble((supervision, estimate): (Supervision, Estimate)) -> LoopInput {
+        LoopInput {
+            estimate,
+            supervision,
         }
     }
 }

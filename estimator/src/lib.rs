@@ -38,7 +38,7 @@ mod kf;
 use glam::DVec3;
 use model::kinematics::attitude_matrix;
 use model::sensors::SensorGeometry;
-use msgs::{Estimate, Sensors};
+use msgs::{port, Estimate, Port, Sensors};
 use nalgebra::{SMatrix, SVector};
 use runtime::{Node, Tick};
 use serde::{Deserialize, Serialize};
@@ -789,6 +789,17 @@ impl Estimator {
             out.rel_vel_std[i] = kf.p[3].max(0.0).sqrt();
         }
         out
+    }
+}
+
+/// Sensors in, the estimate out.
+impl runtime::Ports for Estimator {
+    type Inputs = (Port<Sensors>,);
+    const INPUTS: Self::Inputs = (port::SENSORS,);
+    const OUTPUT: Port<Estimate> = port::ESTIMATE;
+
+    fn assemble((sensors,): (Sensors,)) -> Sensors {
+        sensors
     }
 }
 

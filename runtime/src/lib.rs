@@ -17,7 +17,10 @@
 
 pub mod alloc_check;
 pub mod ipc;
+pub mod ports;
 pub mod process;
+
+pub use ports::Ports;
 
 use msgs::Stamped;
 

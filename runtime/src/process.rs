@@ -17,9 +17,10 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use msgs::{port, Health, Heartbeat, Stamped, PROCESSES};
+use msgs::{port, Health, Heartbeat, Port, Stamped, PROCESSES};
 
 use crate::ipc::{install_signal_handlers, In, Ipc, IpcError, LossyIn, LossyOut, RunId, Wait};
+use crate::ports::{InputPorts, Ports};
 use crate::{LockstepClock, Tick};
 
 /// Time between two heartbeats of a process.
@@ -624,4 +625,87 @@ where
             ExitCode::from(1)
         }
     }
+}
+
+/// What a message needs to travel between processes.
+pub trait Wire:
+    iceoryx2::prelude::ZeroCopySend + Copy + std::fmt::Debug + Stamped + Default + 'static
+{
+}
+impl<T> Wire for T where
+    T: iceoryx2::prelude::ZeroCopySend + Copy + std::fmt::Debug + Stamped + Default + 'static
+{
+}
+
+/// The subscribers of a tuple of input ports, and the reading of one tick's
+/// messages from them in the declared order.
+pub trait Subscribe: InputPorts {
+    type Subs;
+    /// The message type of the first port, the one a tick waits for.
+    type First: Wire;
+    fn open(&self, ipc: &Ipc) -> Result<Self::Subs, IpcError>;
+    /// The message that starts a tick ([`Process::recv_next`]).
+    fn recv_first(p: &mut Process, subs: &mut Self::Subs, k: u64) -> Result<Self::First, IpcError>;
+    /// The other inputs of tick `k` ([`Process::recv_also`]), in order.
+    fn recv_rest(
+        p: &mut Process,
+        subs: &mut Self::Subs,
+        first: Self::First,
+        k: u64,
+    ) -> Result<Self::Msgs, IpcError>;
+}
+
+macro_rules! subscribe {
+    ($a:ident $(, $t:ident $i:tt)*) => {
+        impl<$a: Wire $(, $t: Wire)*> Subscribe for (Port<$a>, $(Port<$t>,)*) {
+            type Subs = (In<$a>, $(In<$t>,)*);
+            type First = $a;
+            fn open(&self, ipc: &Ipc) -> Result<Self::Subs, IpcError> {
+                Ok((ipc.subscriber(self.0)?, $(ipc.subscriber(self.$i)?,)*))
+            }
+            fn recv_first(p: &mut Process, subs: &mut Self::Subs, k: u64) -> Result<$a, IpcError> {
+                p.recv_next(&mut subs.0, k)
+            }
+            #[allow(unused_variables)]
+            fn recv_rest(
+                p: &mut Process,
+                subs: &mut Self::Subs,
+                first: $a,
+                k: u64,
+            ) -> Result<Self::Msgs, IpcError> {
+                Ok((first, $(p.recv_also(&mut subs.$i, k)?,)*))
+            }
+        }
+    };
+}
+subscribe!(A);
+subscribe!(A, B 1);
+subscribe!(A, B 1, C 2);
+subscribe!(A, B 1, C 2, D 3);
+
+/// The loop of every node process but the plant's, from the node's declared
+/// [`Ports`]: wait for the first input of tick k, step the ticks it never
+/// saw on the inputs it last had (real time, after a stall), read the other
+/// inputs of the same tick, step, publish, count the tick.
+pub fn run_node<N>(p: &mut Process, mut node: N) -> Result<(), IpcError>
+where
+    N: Ports,
+    N::Inputs: Subscribe,
+    N::Output: Wire,
+{
+    let mut inputs = N::INPUTS.open(&p.ipc)?;
+    let mut output = p.ipc.publisher(N::OUTPUT)?;
+    p.ready()?;
+    let (clock, mut k, mut held) = (p.clock(), 0, None);
+    while k < clock.ticks {
+        let first = N::Inputs::recv_first(p, &mut inputs, k)?;
+        p.catch_up(&mut node, &held, k, first.tick());
+        k = first.tick();
+        let input = N::assemble(N::Inputs::recv_rest(p, &mut inputs, first, k)?);
+        output.send(node.step(clock.tick(k), &input))?;
+        held = Some(input);
+        p.tick_done(k)?;
+        k += 1;
+    }
+    Ok(())
 }

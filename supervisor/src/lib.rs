@@ -32,7 +32,7 @@
 use glam::DVec3;
 use model::kinematics::attitude_matrix;
 use model::{Params, N_COILS};
-use msgs::{Estimate, Mode, Supervision};
+use msgs::{port, Estimate, Mode, Port, Supervision};
 use runtime::{Node, Tick};
 use serde::{Deserialize, Serialize};
 
@@ -318,6 +318,17 @@ impl Supervisor {
             invalid_run: 0,
             valid_run: 0,
         })
+    }
+}
+
+/// The estimate in, the supervision out.
+impl runtime::Ports for Supervisor {
+    type Inputs = (Port<Estimate>,);
+    const INPUTS: Self::Inputs = (port::ESTIMATE,);
+    const OUTPUT: Port<Supervision> = port::SUPERVISION;
+
+    fn assemble((estimate,): (Estimate,)) -> Estimate {
+        estimate
     }
 }
 
