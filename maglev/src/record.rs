@@ -45,6 +45,13 @@ pub fn run_info(cfg: &Loaded, opts: RunOptions, transport: Transport) -> RunInfo
         transport: transport.name().into(),
         clock: clock.into(),
         wait: wait.into(),
+        input_order: replay::rerun::NodeKind::ALL
+            .into_iter()
+            .map(|n| {
+                let topics = n.inputs().iter().map(|t| t.name().to_string()).collect();
+                (n.name().to_string(), topics)
+            })
+            .collect(),
     }
 }
 

@@ -52,7 +52,16 @@ pub struct RunInfo {
     pub clock: String,
     /// The processes' wait strategy, "" for the other transports.
     pub wait: String,
+    /// Each node's input topics in the order its process reads them
+    /// (`runtime::Ports::INPUTS`): the order of the input ticks of its
+    /// real-time traces. Empty in recordings made before it was kept
+    /// (29e959c and older), which read the order of that time.
+    pub input_order: BTreeMap<String, Vec<String>>,
 }
+
+/// Keys added to a record after its format was first written: a recording
+/// made before may lack them, and reads their defaults.
+const ADDED_KEYS: [&str; 1] = ["input_order"];
 
 /// How the run ended, written when it did (a killed run has none).
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
@@ -113,6 +122,10 @@ pub fn from_map<T: Serialize + for<'de> Deserialize<'de> + Default>(
     let mut obj = serde_json::Map::new();
     for (k, default) in &defaults {
         let Some(text) = map.get(k) else {
+            if ADDED_KEYS.contains(&k.as_str()) {
+                obj.insert(k.clone(), default.clone());
+                continue;
+            }
             return Err(err(format!("has no key {k}")));
         };
         let v = if default.is_string() {
@@ -144,6 +157,7 @@ mod tests {
             ticks: 1500,
             analysis_window_s: [5.0, 20.0],
             transport: "processes".into(),
+            input_order: [("allocator".to_string(), vec!["wrench/abs".to_string()])].into(),
             ..Default::default()
         };
         let map = to_map(&info);
@@ -151,6 +165,18 @@ mod tests {
         assert_eq!(map["rate_hz"], "5000.0");
         let back: RunInfo = from_map(RUN_METADATA, &map).unwrap();
         assert_eq!(back, info);
+        // A recording from before `input_order` was kept reads it empty.
+        let mut older = map.clone();
+        older.remove("input_order");
+        let back: RunInfo = from_map(RUN_METADATA, &older).unwrap();
+        assert!(back.input_order.is_empty());
+        assert_eq!(
+            back,
+            RunInfo {
+                input_order: Default::default(),
+                ..info.clone()
+            }
+        );
         let mut missing = map.clone();
         missing.remove("seed");
         let e = from_map::<RunInfo>(RUN_METADATA, &missing).unwrap_err();

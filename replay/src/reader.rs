@@ -15,7 +15,7 @@ use msgs::{Coils, Estimate, Health, Heartbeat, Sensors, Supervision, Trace, Trut
 use crate::codec::{self, Recordable};
 use crate::info::{self, RunEnd, RunInfo};
 use crate::recorder::schema_of;
-use msgs::Topic;
+use msgs::{Port, Topic};
 
 /// A recording that cannot be used at all.
 #[derive(Debug, thiserror::Error)]
@@ -138,6 +138,49 @@ impl Messages {
             Topic::Health => self.health.len(),
             Topic::Trace => self.trace.len(),
         }
+    }
+}
+
+/// A message type whose series a recording holds, found by its port.
+pub trait Recorded: Sized {
+    fn series(m: &Messages, port: Port<Self>) -> &Series<Self>;
+}
+
+macro_rules! recorded {
+    ($($t:ident => $field:ident),*) => {$(
+        impl Recorded for $t {
+            fn series(m: &Messages, _: Port<$t>) -> &Series<$t> {
+                &m.$field
+            }
+        }
+    )*};
+}
+recorded!(
+    Sensors => sensors,
+    Truth => truth,
+    Estimate => estimate,
+    Supervision => supervision,
+    Coils => coils,
+    Heartbeat => heartbeat,
+    Health => health,
+    Trace => trace
+);
+
+/// Two topics carry wrenches: the port says which.
+impl Recorded for Wrench {
+    fn series(m: &Messages, port: Port<Wrench>) -> &Series<Wrench> {
+        if port.topic == Topic::WrenchRel {
+            &m.wrench_rel
+        } else {
+            &m.wrench_abs
+        }
+    }
+}
+
+impl Messages {
+    /// The series of `port`'s messages.
+    pub fn series<T: Recorded>(&self, port: Port<T>) -> &Series<T> {
+        T::series(self, port)
     }
 }
 

@@ -14,11 +14,11 @@
 //! node skipped on the inputs of its previous step, as the process did
 //! (`runtime::process::Process::catch_up`).
 
-use msgs::{Fields, Value};
-use runtime::{Node, Tick};
+use msgs::{Fields, Port, Topic, Value};
+use runtime::ports::{InputPorts, Msg};
+use runtime::{Node, Ports, Tick};
 
-use crate::reader::{Recording, Series};
-use msgs::Topic;
+use crate::reader::{Messages, Recorded, Recording, Series};
 
 /// The nodes a recording can replay, in process-graph order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -56,21 +56,16 @@ impl NodeKind {
         NodeKind::ALL.into_iter().find(|n| n.name() == name)
     }
 
-    /// The topics the node reads.
-    pub fn inputs(self) -> &'static [Topic] {
+    /// The topics the node reads, in the order its process reads them (the
+    /// order of the input ticks in its real-time trace): its declared ports.
+    pub fn inputs(self) -> Vec<Topic> {
         match self {
-            NodeKind::Plant => &[Topic::Coils],
-            NodeKind::Estimator => &[Topic::Sensors],
-            NodeKind::Supervisor => &[Topic::Estimate],
-            NodeKind::ControllerAbs | NodeKind::ControllerRel => {
-                &[Topic::Estimate, Topic::Supervision]
-            }
-            NodeKind::Allocator => &[
-                Topic::Estimate,
-                Topic::WrenchAbs,
-                Topic::WrenchRel,
-                Topic::Supervision,
-            ],
+            NodeKind::Plant => vec![Topic::Coils],
+            NodeKind::Estimator => <estimator::Estimator as Ports>::INPUTS.topics(),
+            NodeKind::Supervisor => <supervisor::Supervisor as Ports>::INPUTS.topics(),
+            NodeKind::ControllerAbs => <controller_abs::ControllerAbs as Ports>::INPUTS.topics(),
+            NodeKind::ControllerRel => <controller_rel::ControllerRel as Ports>::INPUTS.topics(),
+            NodeKind::Allocator => <allocator::Allocator as Ports>::INPUTS.topics(),
         }
     }
 
@@ -102,20 +97,47 @@ pub enum ReplayError {
          (channel /trace): without them nobody knows which tick it read"
     )]
     RealTime { path: String, node: &'static str },
+    #[error(
+        "{path}: the {node} read {recorded:?} in that order when it was recorded, and this \
+         build declares {declared:?}: its real-time traces index the recorded order, so \
+         replaying it here would feed it the wrong messages"
+    )]
+    InputOrder {
+        path: String,
+        node: &'static str,
+        recorded: Vec<String>,
+        declared: Vec<String>,
+    },
 }
 
-/// Check that the recording has every channel the node reads and writes,
-/// with at least one message each, and was recorded in lockstep.
+/// Check that the recording can replay the node: it has every channel the
+/// node reads and writes, with at least one message each; recorded in real
+/// time, it has the node's traces, and the node read its inputs in the order
+/// this build declares.
 pub fn check(rec: &Recording, node: NodeKind) -> Result<(), ReplayError> {
     let path = rec.path.display().to_string();
+    let inputs = node.inputs();
+    // Real time: the traces index the inputs in the order the process read
+    // them, which must still be the declared one (in lockstep every input is
+    // of the step's own tick, in any order).
+    if let (true, Some(recorded)) = (is_realtime(rec), rec.run.input_order.get(node.name())) {
+        let declared: Vec<String> = inputs.iter().map(|t| t.name().to_string()).collect();
+        if *recorded != declared {
+            return Err(ReplayError::InputOrder {
+                path,
+                node: node.name(),
+                recorded: recorded.clone(),
+                declared,
+            });
+        }
+    }
     if rec.run.clock == "realtime" && traces_of(rec, node).next().is_none() {
         return Err(ReplayError::RealTime {
             path,
             node: node.name(),
         });
     }
-    let roles = node
-        .inputs()
+    let roles = inputs
         .iter()
         .map(|t| (t, "reads"))
         .chain(node.outputs().iter().map(|t| (t, "writes")));
@@ -381,21 +403,57 @@ where
     tally.verdict()
 }
 
+/// The inputs of one traced step, read from the recording in the node's
+/// declared order (`runtime::Ports::INPUTS`): input i is the message of the
+/// trace's i-th input tick.
+trait Traced: InputPorts {
+    fn gather(&self, m: &Messages, tr: &msgs::Trace) -> Result<Self::Msgs, String>;
+}
+
+macro_rules! traced_tuple {
+    ($($t:ident $i:tt),+) => {
+        impl<$($t: Msg + Recorded),+> Traced for ($(Port<$t>,)+) {
+            fn gather(&self, m: &Messages, tr: &msgs::Trace) -> Result<Self::Msgs, String> {
+                Ok(($(traced(m.series(self.$i), self.$i.topic, tr, $i)?,)+))
+            }
+        }
+    };
+}
+traced_tuple!(A 0);
+traced_tuple!(A 0, B 1);
+traced_tuple!(A 0, B 1, C 2);
+traced_tuple!(A 0, B 1, C 2, D 3);
+
+/// Replay a node of the loop from its declared ports.
+fn replay_node<N>(
+    rec: &Recording,
+    kind: NodeKind,
+    node: &mut N,
+    progress: &mut dyn FnMut(u64),
+) -> Verdict
+where
+    N: Ports,
+    N::Inputs: Traced,
+    N::Output: Fields + msgs::Stamped + Recorded,
+{
+    let m = &rec.messages;
+    replay_steps(
+        rec,
+        kind,
+        node,
+        m.series(N::OUTPUT),
+        N::OUTPUT.topic,
+        |tr| Ok(N::assemble(N::INPUTS.gather(m, tr)?)),
+        progress,
+    )
+}
+
 pub fn estimator(
     rec: &Recording,
     node: &mut estimator::Estimator,
     progress: &mut dyn FnMut(u64),
 ) -> Verdict {
-    let m = &rec.messages;
-    replay_steps(
-        rec,
-        NodeKind::Estimator,
-        node,
-        &m.estimate,
-        Topic::Estimate,
-        |tr| traced(&m.sensors, Topic::Sensors, tr, 0),
-        progress,
-    )
+    replay_node(rec, NodeKind::Estimator, node, progress)
 }
 
 pub fn supervisor(
@@ -403,25 +461,7 @@ pub fn supervisor(
     node: &mut supervisor::Supervisor,
     progress: &mut dyn FnMut(u64),
 ) -> Verdict {
-    let m = &rec.messages;
-    replay_steps(
-        rec,
-        NodeKind::Supervisor,
-        node,
-        &m.supervision,
-        Topic::Supervision,
-        |tr| traced(&m.estimate, Topic::Estimate, tr, 0),
-        progress,
-    )
-}
-
-/// Both loops read supervision first, then the estimate.
-fn loop_input(rec: &Recording, tr: &msgs::Trace) -> Result<smc::LoopInput, String> {
-    let m = &rec.messages;
-    Ok(smc::LoopInput {
-        supervision: traced(&m.supervision, Topic::Supervision, tr, 0)?,
-        estimate: traced(&m.estimate, Topic::Estimate, tr, 1)?,
-    })
+    replay_node(rec, NodeKind::Supervisor, node, progress)
 }
 
 pub fn controller_abs(
@@ -429,15 +469,7 @@ pub fn controller_abs(
     node: &mut controller_abs::ControllerAbs,
     progress: &mut dyn FnMut(u64),
 ) -> Verdict {
-    replay_steps(
-        rec,
-        NodeKind::ControllerAbs,
-        node,
-        &rec.messages.wrench_abs,
-        Topic::WrenchAbs,
-        |tr| loop_input(rec, tr),
-        progress,
-    )
+    replay_node(rec, NodeKind::ControllerAbs, node, progress)
 }
 
 pub fn controller_rel(
@@ -445,15 +477,7 @@ pub fn controller_rel(
     node: &mut controller_rel::ControllerRel,
     progress: &mut dyn FnMut(u64),
 ) -> Verdict {
-    replay_steps(
-        rec,
-        NodeKind::ControllerRel,
-        node,
-        &rec.messages.wrench_rel,
-        Topic::WrenchRel,
-        |tr| loop_input(rec, tr),
-        progress,
-    )
+    replay_node(rec, NodeKind::ControllerRel, node, progress)
 }
 
 pub fn allocator(
@@ -461,24 +485,7 @@ pub fn allocator(
     node: &mut allocator::Allocator,
     progress: &mut dyn FnMut(u64),
 ) -> Verdict {
-    let m = &rec.messages;
-    // The allocator reads the wrenches first, then estimate, supervision.
-    replay_steps(
-        rec,
-        NodeKind::Allocator,
-        node,
-        &m.coils,
-        Topic::Coils,
-        |tr| {
-            Ok(allocator::AllocatorInput {
-                abs: traced(&m.wrench_abs, Topic::WrenchAbs, tr, 0)?,
-                rel: traced(&m.wrench_rel, Topic::WrenchRel, tr, 1)?,
-                estimate: traced(&m.estimate, Topic::Estimate, tr, 2)?,
-                supervision: traced(&m.supervision, Topic::Supervision, tr, 3)?,
-            })
-        },
-        progress,
-    )
+    replay_node(rec, NodeKind::Allocator, node, progress)
 }
 
 /// The plant: its initial output is compared first (as "tick 0"), then at
@@ -536,4 +543,83 @@ pub fn plant(
         }
     }
     tally.verdict()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::info::RunInfo;
+
+    fn realtime_recording(input_order: &[(&str, &[&str])]) -> Recording {
+        Recording {
+            path: "rt.mcap".into(),
+            run: RunInfo {
+                clock: "realtime".into(),
+                input_order: input_order
+                    .iter()
+                    .map(|(n, t)| (n.to_string(), t.iter().map(|s| s.to_string()).collect()))
+                    .collect(),
+                ..Default::default()
+            },
+            end: None,
+            attachments: Default::default(),
+            messages: Messages::default(),
+            order: Vec::new(),
+            channels: Default::default(),
+            foreign_messages: 0,
+            truncated: None,
+            file_bytes: 0,
+        }
+    }
+
+    /// A node whose declared read order is not the one it was recorded with
+    /// is refused by name, both orders shown: its traces would feed it the
+    /// wrong messages, silently.
+    #[test]
+    fn a_node_declared_in_another_order_than_recorded_is_refused() {
+        let rec = realtime_recording(&[(
+            "allocator",
+            &["wrench/rel", "wrench/abs", "estimate", "supervision"],
+        )]);
+        let e = check(&rec, NodeKind::Allocator).unwrap_err();
+        assert!(
+            matches!(&e, ReplayError::InputOrder { node: "allocator", declared, .. }
+                if declared == &["wrench/abs", "wrench/rel", "estimate", "supervision"]),
+            "{e}"
+        );
+        let text = e.to_string();
+        assert!(text.contains("\"wrench/rel\", \"wrench/abs\""), "{text}");
+
+        // The declared order passes this check (and fails on the next one:
+        // this recording holds no traces).
+        let rec = realtime_recording(&[(
+            "allocator",
+            &["wrench/abs", "wrench/rel", "estimate", "supervision"],
+        )]);
+        assert!(matches!(
+            check(&rec, NodeKind::Allocator),
+            Err(ReplayError::RealTime { .. })
+        ));
+        // Recordings from before the order was kept are not refused for it.
+        let rec = realtime_recording(&[]);
+        assert!(matches!(
+            check(&rec, NodeKind::Allocator),
+            Err(ReplayError::RealTime { .. })
+        ));
+    }
+
+    /// The order kept in a recording is the one each node declares, which
+    /// is the order its process reads (and traces) its inputs.
+    #[test]
+    fn the_declared_read_orders_are_the_processes() {
+        let order = |n: NodeKind| -> Vec<&str> { n.inputs().iter().map(|t| t.name()).collect() };
+        assert_eq!(order(NodeKind::Estimator), ["sensors"]);
+        assert_eq!(order(NodeKind::Supervisor), ["estimate"]);
+        assert_eq!(order(NodeKind::ControllerAbs), ["supervision", "estimate"]);
+        assert_eq!(order(NodeKind::ControllerRel), ["supervision", "estimate"]);
+        assert_eq!(
+            order(NodeKind::Allocator),
+            ["wrench/abs", "wrench/rel", "estimate", "supervision"]
+        );
+    }
 }
