@@ -6,17 +6,19 @@
 //! both loops read estimate[k] and supervision[k] (for bumpless transfer,
 //! docs/control.md); the allocator reads all of them and writes
 //! coils[k]; the plant applies coils[k] during [k, k+1) and publishes
-//! sensors[k+1]. The next issue runs the same nodes as threads and processes.
+//! sensors[k+1]. Each node reads and writes the mailboxes of its declared
+//! ports (`runtime::Ports`, in its crate), in the order of `STAGES`, which a
+//! test checks against those declarations.
 
-use allocator::{Allocator, AllocatorInput, AllocatorSpec};
+use allocator::{Allocator, AllocatorSpec};
 use controller_abs::ControllerAbs;
 use controller_rel::ControllerRel;
 use estimator::{Estimator, EstimatorSpec};
-use msgs::{port, Coils, Estimate, Sensors, Supervision, Truth, Wrench};
+use msgs::{port, Coils, Estimate, Port, Sensors, Stamped, Supervision, Topic, Truth, Wrench};
 use plant::{Excitation, Plant, PlantSpec, Signal};
-use runtime::{DeliveryError, LockstepClock, Mailbox, Node, Tick};
+use runtime::ports::{InputPorts, Msg};
+use runtime::{DeliveryError, LockstepClock, Mailbox, Node, Ports, Tick};
 use smc::ControllerSpec;
-use smc::LoopInput;
 use supervisor::Supervisor;
 use supervisor::SupervisorSpec;
 
@@ -84,14 +86,121 @@ pub struct Nodes {
 pub struct ClosedLoop {
     pub clock: LockstepClock,
     nodes: Nodes,
+    bus: Bus,
+    truth: Truth,
+}
+
+/// One tick-bound mailbox per topic of the loop: the one-thread transport.
+/// A node's declared ports ([`Ports`]) find their mailboxes here.
+#[derive(Debug, Clone)]
+struct Bus {
     sensors: Mailbox<Sensors>,
     estimate: Mailbox<Estimate>,
     wrench_abs: Mailbox<Wrench>,
     wrench_rel: Mailbox<Wrench>,
     supervision: Mailbox<Supervision>,
     coils: Mailbox<Coils>,
-    truth: Truth,
 }
+
+/// A message type with a mailbox on the [`Bus`], found by its port.
+trait OnBus: Copy + Stamped + Sized {
+    fn mailbox(bus: &mut Bus, port: Port<Self>) -> &mut Mailbox<Self>;
+}
+
+macro_rules! on_bus {
+    ($($t:ident => $field:ident),*) => {$(
+        impl OnBus for $t {
+            #[inline]
+            fn mailbox(bus: &mut Bus, _: Port<$t>) -> &mut Mailbox<$t> {
+                &mut bus.$field
+            }
+        }
+    )*};
+}
+on_bus!(Sensors => sensors, Estimate => estimate, Supervision => supervision, Coils => coils);
+
+/// Two topics carry wrenches: the port says which.
+impl OnBus for Wrench {
+    #[inline]
+    fn mailbox(bus: &mut Bus, port: Port<Wrench>) -> &mut Mailbox<Wrench> {
+        if port.topic == Topic::WrenchRel {
+            &mut bus.wrench_rel
+        } else {
+            &mut bus.wrench_abs
+        }
+    }
+}
+
+/// A node's inputs of tick k, read from the bus in its declared order.
+trait FromBus: InputPorts {
+    fn peek(&self, bus: &mut Bus, k: u64) -> Result<Self::Msgs, DeliveryError>;
+}
+
+macro_rules! from_bus {
+    ($($t:ident $i:tt),+) => {
+        impl<$($t: Msg + OnBus),+> FromBus for ($(Port<$t>,)+) {
+            #[inline]
+            fn peek(&self, bus: &mut Bus, k: u64) -> Result<Self::Msgs, DeliveryError> {
+                Ok(($($t::mailbox(bus, self.$i).peek(k)?,)+))
+            }
+        }
+    };
+}
+from_bus!(A 0);
+from_bus!(A 0, B 1);
+from_bus!(A 0, B 1, C 2);
+from_bus!(A 0, B 1, C 2, D 3);
+
+/// Step one node of the loop on its declared inputs of tick k and publish its
+/// output on its declared port.
+#[inline]
+fn step_node<N>(node: &mut N, bus: &mut Bus, tick: Tick) -> Result<(), DeliveryError>
+where
+    N: Ports,
+    N::Inputs: FromBus,
+    N::Output: OnBus,
+{
+    let input = N::assemble(N::INPUTS.peek(bus, tick.index)?);
+    let out = node.step(tick, &input);
+    N::Output::mailbox(bus, N::OUTPUT).publish(out)
+}
+
+/// The nodes that one tick steps before the plant, in the order they step:
+/// each one's inputs are the outputs of those before it (checked against the
+/// declared ports by a test).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Stage {
+    Estimator,
+    Supervisor,
+    ControllerAbs,
+    ControllerRel,
+    Allocator,
+}
+
+#[cfg(test)]
+impl Stage {
+    /// The stage's node's declared input topics and output topic.
+    fn ports(self) -> (Vec<Topic>, Topic) {
+        fn of<N: Ports>() -> (Vec<Topic>, Topic) {
+            (N::INPUTS.topics(), N::OUTPUT.topic)
+        }
+        match self {
+            Stage::Estimator => of::<Estimator>(),
+            Stage::Supervisor => of::<Supervisor>(),
+            Stage::ControllerAbs => of::<ControllerAbs>(),
+            Stage::ControllerRel => of::<ControllerRel>(),
+            Stage::Allocator => of::<Allocator>(),
+        }
+    }
+}
+
+const STAGES: [Stage; 5] = [
+    Stage::Estimator,
+    Stage::Supervisor,
+    Stage::ControllerAbs,
+    Stage::ControllerRel,
+    Stage::Allocator,
+];
 
 fn signal(components: &[plant::Component]) -> Signal {
     Signal {
@@ -220,17 +329,19 @@ impl ClosedLoop {
     pub fn new(cfg: &Loaded, opts: RunOptions) -> anyhow::Result<ClosedLoop> {
         let mut nodes = Nodes::new(cfg, opts)?;
         let first = nodes.plant.initial_output();
-        let mut sensors = Mailbox::new(port::SENSORS.name());
-        sensors.publish(first.sensors)?;
-        Ok(ClosedLoop {
-            clock: nodes.clock,
-            nodes,
-            sensors,
+        let mut bus = Bus {
+            sensors: Mailbox::new(port::SENSORS.name()),
             estimate: Mailbox::new(port::ESTIMATE.name()),
             wrench_abs: Mailbox::new(port::WRENCH_ABS.name()),
             wrench_rel: Mailbox::new(port::WRENCH_REL.name()),
             supervision: Mailbox::new(port::SUPERVISION.name()),
             coils: Mailbox::new(port::COILS.name()),
+        };
+        bus.sensors.publish(first.sensors)?;
+        Ok(ClosedLoop {
+            clock: nodes.clock,
+            nodes,
+            bus,
             truth: first.truth,
         })
     }
@@ -239,42 +350,28 @@ impl ClosedLoop {
     #[inline]
     pub fn step(&mut self, tick: Tick) -> Result<TickRecord, DeliveryError> {
         let k = tick.index;
-        let sensors = self.sensors.take(k)?;
-        self.estimate
-            .publish(self.nodes.estimator.step(tick, &sensors))?;
-        let estimate = self.estimate.peek(k)?;
-        self.supervision
-            .publish(self.nodes.supervisor.step(tick, &estimate))?;
-        let supervision = self.supervision.peek(k)?;
-        let loop_input = LoopInput {
-            estimate,
-            supervision,
-        };
-        self.wrench_abs
-            .publish(self.nodes.controller_abs.step(tick, &loop_input))?;
-        self.wrench_rel
-            .publish(self.nodes.controller_rel.step(tick, &loop_input))?;
-        let input = AllocatorInput {
-            estimate: self.estimate.take(k)?,
-            abs: self.wrench_abs.take(k)?,
-            rel: self.wrench_rel.take(k)?,
-            supervision: self.supervision.take(k)?,
-        };
-        self.coils
-            .publish(self.nodes.allocator.step(tick, &input))?;
-        let coils = self.coils.take(k)?;
-        let out = self.nodes.plant.step(tick, &coils);
+        let (n, bus) = (&mut self.nodes, &mut self.bus);
+        for stage in STAGES {
+            match stage {
+                Stage::Estimator => step_node(&mut n.estimator, bus, tick)?,
+                Stage::Supervisor => step_node(&mut n.supervisor, bus, tick)?,
+                Stage::ControllerAbs => step_node(&mut n.controller_abs, bus, tick)?,
+                Stage::ControllerRel => step_node(&mut n.controller_rel, bus, tick)?,
+                Stage::Allocator => step_node(&mut n.allocator, bus, tick)?,
+            }
+        }
         let record = TickRecord {
-            sensors,
+            sensors: bus.sensors.take(k)?,
             truth: self.truth,
-            estimate: input.estimate,
-            wrench_abs: input.abs,
-            wrench_rel: input.rel,
-            supervision: input.supervision,
-            coils,
+            estimate: bus.estimate.take(k)?,
+            wrench_abs: bus.wrench_abs.take(k)?,
+            wrench_rel: bus.wrench_rel.take(k)?,
+            supervision: bus.supervision.take(k)?,
+            coils: bus.coils.take(k)?,
         };
+        let out = n.plant.step(tick, &record.coils);
         self.truth = out.truth;
-        self.sensors.publish(out.sensors)?;
+        bus.sensors.publish(out.sensors)?;
         Ok(record)
     }
 
@@ -290,5 +387,31 @@ impl ClosedLoop {
 
     pub fn plant(&self) -> &Plant {
         &self.nodes.plant
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The one-thread order agrees with the declared ports: each stage reads
+    /// only what the plant (sensors) or an earlier stage published this tick,
+    /// each topic has one writer, and the last stage writes the coils the
+    /// plant reads.
+    #[test]
+    fn every_stage_reads_only_what_was_published_before_it() {
+        let mut published = vec![Topic::Sensors];
+        for stage in STAGES {
+            let (inputs, output) = stage.ports();
+            for t in inputs {
+                assert!(
+                    published.contains(&t),
+                    "{stage:?} reads {t} before it is published"
+                );
+            }
+            assert!(!published.contains(&output), "{output} has two writers");
+            published.push(output);
+        }
+        assert_eq!(published.last(), Some(&Topic::Coils));
     }
 }
