@@ -3,13 +3,14 @@
 //! a node computes tick k once it has received every input of tick k, and
 //! checks that each carries k. The same nodes as `sim::ClosedLoop` (built by
 //! `sim::Nodes::new`), so the same bits on every tick (test
-//! `threads_give_the_same_bits_as_one_thread`).
+//! `threads_give_the_same_bits_as_one_thread`). Each loop node is wired by its
+//! declared ports (`runtime::Ports`): a channel per (topic, reader), made as
+//! the reader subscribes.
 
-use controller_abs::AbsInput;
 use crossbeam_channel::{bounded, Receiver, Sender};
-use msgs::{Coils, Estimate, Sensors, Stamped, Supervision, Truth, Wrench};
-use runtime::{Node, Tick};
-use smc::LoopInput;
+use msgs::{port, Coils, Estimate, Port, Sensors, Stamped, Supervision, Topic, Truth, Wrench};
+use runtime::ports::{InputPorts, Msg};
+use runtime::{Node, Ports, Tick};
 
 use crate::config::Loaded;
 use crate::sim::{Nodes, RunOptions, TickRecord};
@@ -34,6 +35,142 @@ fn send<T>(tx: &Sender<T>, m: T, topic: &'static str) -> anyhow::Result<()> {
         .map_err(|_| anyhow::anyhow!("topic {topic}: its reader stopped"))
 }
 
+/// Every topic's channels: one per reader, each made when the reader
+/// subscribes; the writer then takes the senders of all of them.
+#[derive(Default)]
+struct Wires {
+    sensors: Vec<Sender<Sensors>>,
+    truth: Vec<Sender<Truth>>,
+    estimate: Vec<Sender<Estimate>>,
+    wrench_abs: Vec<Sender<Wrench>>,
+    wrench_rel: Vec<Sender<Wrench>>,
+    supervision: Vec<Sender<Supervision>>,
+    coils: Vec<Sender<Coils>>,
+}
+
+/// A message type with channels in [`Wires`], found by its port.
+trait Wired: Msg + Send {
+    fn senders(w: &mut Wires, port: Port<Self>) -> &mut Vec<Sender<Self>>;
+}
+
+macro_rules! wired {
+    ($($t:ident => $field:ident),*) => {$(
+        impl Wired for $t {
+            fn senders(w: &mut Wires, _: Port<$t>) -> &mut Vec<Sender<$t>> {
+                &mut w.$field
+            }
+        }
+    )*};
+}
+wired!(Sensors => sensors, Truth => truth, Estimate => estimate, Supervision => supervision, Coils => coils);
+
+/// Two topics carry wrenches: the port says which.
+impl Wired for Wrench {
+    fn senders(w: &mut Wires, port: Port<Wrench>) -> &mut Vec<Sender<Wrench>> {
+        if port.topic == Topic::WrenchRel {
+            &mut w.wrench_rel
+        } else {
+            &mut w.wrench_abs
+        }
+    }
+}
+
+impl Wires {
+    /// A new reader of `port`.
+    fn subscribe<T: Wired>(&mut self, port: Port<T>) -> Receiver<T> {
+        let (tx, rx) = bounded(DEPTH);
+        T::senders(self, port).push(tx);
+        rx
+    }
+
+    /// The senders to every reader of `port`, for its writer.
+    fn writer<T: Wired>(&mut self, port: Port<T>) -> Writer<T> {
+        Writer {
+            topic: port.name(),
+            txs: std::mem::take(T::senders(self, port)),
+        }
+    }
+}
+
+/// The channels from one topic's writer to each of its readers.
+struct Writer<T> {
+    topic: &'static str,
+    txs: Vec<Sender<T>>,
+}
+
+impl<T: Copy> Writer<T> {
+    fn send(&self, m: T) -> anyhow::Result<()> {
+        self.txs.iter().try_for_each(|tx| send(tx, m, self.topic))
+    }
+}
+
+/// A node's input channels, one per declared port, and the reading of
+/// tick k's messages from them.
+trait Channels: InputPorts {
+    type Rxs: Send;
+    fn subscribe(&self, w: &mut Wires) -> Self::Rxs;
+    fn recv(&self, rxs: &Self::Rxs, k: u64) -> anyhow::Result<Self::Msgs>;
+}
+
+macro_rules! channels {
+    ($($t:ident $i:tt),+) => {
+        impl<$($t: Wired),+> Channels for ($(Port<$t>,)+) {
+            type Rxs = ($(Receiver<$t>,)+);
+            fn subscribe(&self, w: &mut Wires) -> Self::Rxs {
+                ($(w.subscribe(self.$i),)+)
+            }
+            fn recv(&self, rxs: &Self::Rxs, k: u64) -> anyhow::Result<Self::Msgs> {
+                Ok(($(recv(&rxs.$i, self.$i.name(), k)?,)+))
+            }
+        }
+    };
+}
+channels!(A 0);
+channels!(A 0, B 1);
+channels!(A 0, B 1, C 2);
+channels!(A 0, B 1, C 2, D 3);
+
+/// A node of the loop on its thread: wired by its declared ports.
+struct NodeThread<N: Ports>
+where
+    N::Inputs: Channels,
+{
+    node: N,
+    inputs: <N::Inputs as Channels>::Rxs,
+    output: Writer<N::Output>,
+}
+
+impl<N> NodeThread<N>
+where
+    N: Ports + Send,
+    N::Inputs: Channels,
+    N::Output: Wired,
+{
+    fn wire(node: N, w: &mut Wires) -> Self {
+        NodeThread {
+            node,
+            inputs: N::INPUTS.subscribe(w),
+            output: Writer {
+                topic: N::OUTPUT.name(),
+                txs: Vec::new(),
+            },
+        }
+    }
+
+    /// Once every reader has subscribed: the senders of its output.
+    fn connect(&mut self, w: &mut Wires) {
+        self.output = w.writer(N::OUTPUT);
+    }
+
+    fn run(mut self, ticks: u64, tick: impl Fn(u64) -> Tick) -> anyhow::Result<()> {
+        for k in 0..ticks {
+            let input = N::assemble(N::INPUTS.recv(&self.inputs, k)?);
+            self.output.send(self.node.step(tick(k), &input))?;
+        }
+        Ok(())
+    }
+}
+
 /// Run every tick with one thread per node, handing each tick's record to
 /// `observe` on the calling thread.
 pub fn run_threads(
@@ -44,115 +181,58 @@ pub fn run_threads(
     let Nodes {
         clock,
         mut plant,
-        mut estimator,
-        mut controller_abs,
-        mut controller_rel,
-        mut supervisor,
-        mut allocator,
+        estimator,
+        controller_abs,
+        controller_rel,
+        supervisor,
+        allocator,
     } = Nodes::new(cfg, opts)?;
     let ticks = clock.ticks;
     let tick = move |k: u64| -> Tick { clock.tick(k) };
 
-    // One channel per (topic, reader).
-    let (sens_est_tx, sens_est_rx) = bounded::<Sensors>(DEPTH);
-    let (est_sup_tx, est_sup_rx) = bounded::<Estimate>(DEPTH);
-    let (est_abs_tx, est_abs_rx) = bounded::<Estimate>(DEPTH);
-    let (est_rel_tx, est_rel_rx) = bounded::<Estimate>(DEPTH);
-    let (est_all_tx, est_all_rx) = bounded::<Estimate>(DEPTH);
-    let (sup_abs_tx, sup_abs_rx) = bounded::<Supervision>(DEPTH);
-    let (sup_rel_tx, sup_rel_rx) = bounded::<Supervision>(DEPTH);
-    let (sup_all_tx, sup_all_rx) = bounded::<Supervision>(DEPTH);
-    let (abs_all_tx, abs_all_rx) = bounded::<Wrench>(DEPTH);
-    let (rel_all_tx, rel_all_rx) = bounded::<Wrench>(DEPTH);
-    let (coils_plant_tx, coils_plant_rx) = bounded::<Coils>(DEPTH);
+    let mut w = Wires::default();
+    let mut est_n = NodeThread::wire(estimator, &mut w);
+    let mut sup_n = NodeThread::wire(supervisor, &mut w);
+    let mut abs_n = NodeThread::wire(controller_abs, &mut w);
+    let mut rel_n = NodeThread::wire(controller_rel, &mut w);
+    let mut all_n = NodeThread::wire(allocator, &mut w);
+    let coils_rx = w.subscribe(port::COILS);
     // The observer reads every topic too.
-    let (rec_sens_tx, rec_sens_rx) = bounded::<Sensors>(DEPTH);
-    let (rec_truth_tx, rec_truth_rx) = bounded::<Truth>(DEPTH);
-    let (rec_est_tx, rec_est_rx) = bounded::<Estimate>(DEPTH);
-    let (rec_abs_tx, rec_abs_rx) = bounded::<Wrench>(DEPTH);
-    let (rec_rel_tx, rec_rel_rx) = bounded::<Wrench>(DEPTH);
-    let (rec_sup_tx, rec_sup_rx) = bounded::<Supervision>(DEPTH);
-    let (rec_coils_tx, rec_coils_rx) = bounded::<Coils>(DEPTH);
+    let rec_sens_rx = w.subscribe(port::SENSORS);
+    let rec_truth_rx = w.subscribe(port::TRUTH);
+    let rec_est_rx = w.subscribe(port::ESTIMATE);
+    let rec_abs_rx = w.subscribe(port::WRENCH_ABS);
+    let rec_rel_rx = w.subscribe(port::WRENCH_REL);
+    let rec_sup_rx = w.subscribe(port::SUPERVISION);
+    let rec_coils_rx = w.subscribe(port::COILS);
+    est_n.connect(&mut w);
+    sup_n.connect(&mut w);
+    abs_n.connect(&mut w);
+    rel_n.connect(&mut w);
+    all_n.connect(&mut w);
+    let sensors = w.writer(port::SENSORS);
+    let truth = w.writer(port::TRUTH);
 
     std::thread::scope(|s| -> anyhow::Result<()> {
         let plant_t = s.spawn(move || -> anyhow::Result<()> {
             let first = plant.initial_output();
-            send(&sens_est_tx, first.sensors, "sensors")?;
-            send(&rec_sens_tx, first.sensors, "sensors")?;
-            send(&rec_truth_tx, first.truth, "truth")?;
+            sensors.send(first.sensors)?;
+            truth.send(first.truth)?;
             for k in 0..ticks {
-                let coils = recv(&coils_plant_rx, "coils", k)?;
+                let coils = recv(&coils_rx, "coils", k)?;
                 let out = plant.step(tick(k), &coils);
                 if k + 1 < ticks {
-                    send(&sens_est_tx, out.sensors, "sensors")?;
-                    send(&rec_sens_tx, out.sensors, "sensors")?;
-                    send(&rec_truth_tx, out.truth, "truth")?;
+                    sensors.send(out.sensors)?;
+                    truth.send(out.truth)?;
                 }
             }
             Ok(())
         });
-        let est_t = s.spawn(move || -> anyhow::Result<()> {
-            for k in 0..ticks {
-                let e = estimator.step(tick(k), &recv(&sens_est_rx, "sensors", k)?);
-                for tx in [
-                    &est_sup_tx,
-                    &est_abs_tx,
-                    &est_rel_tx,
-                    &est_all_tx,
-                    &rec_est_tx,
-                ] {
-                    send(tx, e, "estimate")?;
-                }
-            }
-            Ok(())
-        });
-        let sup_t = s.spawn(move || -> anyhow::Result<()> {
-            for k in 0..ticks {
-                let p = supervisor.step(tick(k), &recv(&est_sup_rx, "estimate", k)?);
-                for tx in [&sup_abs_tx, &sup_rel_tx, &sup_all_tx, &rec_sup_tx] {
-                    send(tx, p, "supervision")?;
-                }
-            }
-            Ok(())
-        });
-        let abs_t = s.spawn(move || -> anyhow::Result<()> {
-            for k in 0..ticks {
-                let input = AbsInput {
-                    estimate: recv(&est_abs_rx, "estimate", k)?,
-                    supervision: recv(&sup_abs_rx, "supervision", k)?,
-                };
-                let w = controller_abs.step(tick(k), &input);
-                send(&abs_all_tx, w, "wrench/abs")?;
-                send(&rec_abs_tx, w, "wrench/abs")?;
-            }
-            Ok(())
-        });
-        let rel_t = s.spawn(move || -> anyhow::Result<()> {
-            for k in 0..ticks {
-                let input = LoopInput {
-                    estimate: recv(&est_rel_rx, "estimate", k)?,
-                    supervision: recv(&sup_rel_rx, "supervision", k)?,
-                };
-                let w = controller_rel.step(tick(k), &input);
-                send(&rel_all_tx, w, "wrench/rel")?;
-                send(&rec_rel_tx, w, "wrench/rel")?;
-            }
-            Ok(())
-        });
-        let all_t = s.spawn(move || -> anyhow::Result<()> {
-            for k in 0..ticks {
-                let input = allocator::AllocatorInput {
-                    estimate: recv(&est_all_rx, "estimate", k)?,
-                    abs: recv(&abs_all_rx, "wrench/abs", k)?,
-                    rel: recv(&rel_all_rx, "wrench/rel", k)?,
-                    supervision: recv(&sup_all_rx, "supervision", k)?,
-                };
-                let c = allocator.step(tick(k), &input);
-                send(&coils_plant_tx, c, "coils")?;
-                send(&rec_coils_tx, c, "coils")?;
-            }
-            Ok(())
-        });
+        let est_t = s.spawn(move || est_n.run(ticks, tick));
+        let sup_t = s.spawn(move || sup_n.run(ticks, tick));
+        let abs_t = s.spawn(move || abs_n.run(ticks, tick));
+        let rel_t = s.spawn(move || rel_n.run(ticks, tick));
+        let all_t = s.spawn(move || all_n.run(ticks, tick));
         // The observer, on this thread: one record per tick, in tick order.
         let mut observed = Ok(());
         for k in 0..ticks {
