@@ -40,6 +40,18 @@ impl Topic {
         Topic::Trace,
     ];
 
+    /// The topics of the loop's data flow, what one tick of it says (the
+    /// others are liveness and traces), in [`Self::ALL`]'s order.
+    pub const LOOP: [Topic; 7] = [
+        Topic::Sensors,
+        Topic::Truth,
+        Topic::Estimate,
+        Topic::WrenchAbs,
+        Topic::WrenchRel,
+        Topic::Supervision,
+        Topic::Coils,
+    ];
+
     /// The topic's name in the process graph.
     pub const fn name(self) -> &'static str {
         match self {
@@ -170,6 +182,11 @@ mod tests {
             assert_eq!(Topic::ALL[t.index()], t);
         }
         assert_eq!(Topic::from_channel("/nope"), None);
+        let data: Vec<Topic> = Topic::ALL
+            .into_iter()
+            .filter(|t| t.is_per_tick() && *t != Topic::Trace)
+            .collect();
+        assert_eq!(data, Topic::LOOP);
     }
 
     /// Each port's message type is its topic's: the type names agree.

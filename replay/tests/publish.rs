@@ -22,16 +22,6 @@ use replay::recorder::{Recorder, RecorderOptions};
 use replay::Recording;
 use runtime::ipc::{leftover_files, In, Ipc, LossyIn, RunId, Wait, SUBSCRIBER_BUFFER};
 
-const PER_TICK: [Topic; 7] = [
-    Topic::Sensors,
-    Topic::Truth,
-    Topic::Estimate,
-    Topic::WrenchAbs,
-    Topic::WrenchRel,
-    Topic::Supervision,
-    Topic::Coils,
-];
-
 /// Long enough for a subscriber thread to come up on a loaded machine; the
 /// tests never wait it out unless something is broken.
 const PATIENCE: Duration = Duration::from_secs(60);
@@ -499,7 +489,7 @@ fn a_stalled_reader_costs_counted_messages_not_the_paced_playback() {
     assert_progress(&calls, total);
     // The reader's buffer holds SUBSCRIBER_BUFFER messages; each one after
     // that is lost to it, and counted.
-    for t in PER_TICK {
+    for t in Topic::LOOP {
         assert_eq!(
             stats.dropped[&t],
             ticks - SUBSCRIBER_BUFFER as u64,
@@ -528,7 +518,7 @@ fn waiting_for_readers_that_never_come_is_an_error() {
     let e = publish(&rec, &opts, &mut |_, _| calls += 1).unwrap_err();
     match &e {
         PublishError::NoSubscribers { topics, .. } => {
-            let want: Vec<Topic> = PER_TICK
+            let want: Vec<Topic> = Topic::LOOP
                 .into_iter()
                 .filter(|t| *t != Topic::Truth)
                 .collect();
