@@ -42,15 +42,16 @@ impl Topic {
 
     /// The topics of the loop's data flow, what one tick of it says (the
     /// others are liveness and traces), in [`Self::ALL`]'s order.
-    pub const LOOP: [Topic; 7] = [
-        Topic::Sensors,
-        Topic::Truth,
-        Topic::Estimate,
-        Topic::WrenchAbs,
-        Topic::WrenchRel,
-        Topic::Supervision,
-        Topic::Coils,
-    ];
+    pub const LOOP: [Topic; 7] = {
+        // The first seven of ALL (a test checks which they are).
+        let mut loop_topics = [Topic::Sensors; 7];
+        let mut i = 0;
+        while i < loop_topics.len() {
+            loop_topics[i] = Topic::ALL[i];
+            i += 1;
+        }
+        loop_topics
+    };
 
     /// The topic's name in the process graph.
     pub const fn name(self) -> &'static str {
