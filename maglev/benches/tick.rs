@@ -3,8 +3,8 @@
 //! scenario with sensor noise on. `cargo bench -p maglev --bench tick`.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use maglev::config::{Loaded, Source};
-use maglev::sim::{ClosedLoop, RunOptions};
+use maglev_launch::config::{Loaded, Source};
+use maglev_launch::sim::{ClosedLoop, RunOptions};
 
 fn tick(c: &mut Criterion) {
     let cfg = Loaded::load(

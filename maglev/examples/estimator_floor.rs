@@ -30,9 +30,9 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
 use glam::DVec3;
-use maglev::config::{Loaded, Source};
-use maglev::plots::{grid_png_loglog, Line, Panel};
-use maglev::sim::{ClosedLoop, RunOptions};
+use maglev_launch::config::{Loaded, Source};
+use maglev_launch::sim::{ClosedLoop, RunOptions};
+use maglev_plots::{grid_png_loglog, Line, Panel};
 use model::kinematics::attitude_matrix;
 use rustfft::{num_complex::Complex, FftPlanner};
 use smc::CrossoverFilter;
@@ -368,7 +368,7 @@ fn main() -> Result<()> {
     }
 
     // v2's steady state, from the configuration's noise model.
-    let spec = maglev::sim::NodeSpecs::new(
+    let spec = maglev_launch::sim::NodeSpecs::new(
         &cfg,
         RunOptions {
             control_on: true,

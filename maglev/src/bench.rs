@@ -18,9 +18,9 @@ use anyhow::{bail, Context};
 use runtime::ipc::{LatencyReport, LatencySummary, Wait};
 use serde::Serialize;
 
-use crate::config::{Loaded, Source};
-use crate::processes::{node_exe, run_processes, ProcessOptions};
-use crate::sim::{ClosedLoop, RunOptions};
+use maglev_launch::config::{Loaded, Source};
+use maglev_launch::processes::{node_exe, run_processes, ProcessOptions};
+use maglev_launch::sim::{ClosedLoop, RunOptions};
 
 /// Hops from the plant's sensors back to its coils.
 pub const CRITICAL_PATH_HOPS: f64 = 5.0;
@@ -247,7 +247,7 @@ pub fn latency(
 
     progress("threads and one thread…");
     let start = Instant::now();
-    crate::threads::run_threads(&cfg, opts, |_| {})?;
+    maglev_launch::threads::run_threads(&cfg, opts, |_| {})?;
     let threads = ticks_per_s(run.ticks, start.elapsed().as_secs_f64());
     let start = Instant::now();
     ClosedLoop::new(&cfg, opts)?.run(|_| {})?;
@@ -326,11 +326,11 @@ fn recording_cost(
     misses_first: u64,
     progress: &dyn Fn(&str),
 ) -> anyhow::Result<RecordingFigures> {
-    use crate::record::RunRecorder;
+    use maglev_launch::record::RunRecorder;
     let scratch = ScratchRecording(
         std::env::temp_dir().join(format!("maglev-bench-{}.mcap", std::process::id())),
     );
-    let transport = |clock| crate::sim::Transport::Processes {
+    let transport = |clock| maglev_launch::sim::Transport::Processes {
         wait: rt_opts.wait,
         clock,
     };
@@ -355,7 +355,7 @@ fn recording_cost(
         } else {
             None
         };
-        let run = crate::processes::run_processes_recorded(
+        let run = maglev_launch::processes::run_processes_recorded(
             rt_cfg,
             opts,
             rt_opts,
@@ -392,8 +392,13 @@ fn recording_cost(
         wait: rt_opts.wait,
         ..Default::default()
     };
-    let run =
-        crate::processes::run_processes_recorded(cfg, opts, &popts, Some(&mut recorder), |_| {})?;
+    let run = maglev_launch::processes::run_processes_recorded(
+        cfg,
+        opts,
+        &popts,
+        Some(&mut recorder),
+        |_| {},
+    )?;
     recorder.finish(Default::default())?;
 
     progress("one thread, recorded…");
@@ -401,7 +406,7 @@ fn recording_cost(
         &scratch.0,
         cfg,
         opts,
-        crate::sim::Transport::InProcess,
+        maglev_launch::sim::Transport::InProcess,
         Default::default(),
     )?;
     let start = Instant::now();

@@ -1,10 +1,12 @@
 //! Issue 2's acceptance checks on the nonlinear closed loop, in one process.
 //! Each test states the requirement it measures.
 
-use maglev::analysis::PAPER_TABLE2_RATIO;
-use maglev::commands::{run_loaded, transmissibility, transmissibility_point};
-use maglev::config::{Loaded, Source};
-use maglev::sim::RunOptions;
+use maglev_analysis::isolation::PAPER_TABLE2_RATIO;
+use maglev_analysis::transmissibility::{transmissibility, transmissibility_point};
+use maglev_analysis::Analysed;
+use maglev_launch::config::{Loaded, Source};
+use maglev_launch::sim::RunOptions;
+use maglev_launch::Run;
 use model::linear::linearize;
 use model::DOF_NAMES;
 
@@ -27,7 +29,10 @@ const ON: RunOptions = RunOptions {
 /// DOF, no collision, gap never reached.
 #[test]
 fn table2_isolation_meets_the_paper() {
-    let r = run_loaded(&load("table2", &[]), ON, false).unwrap().summary;
+    let r = Run::new(&load("table2", &[]), ON)
+        .analysed()
+        .unwrap()
+        .summary;
     assert!(r.noise);
     for (i, d) in r.isolation.as_array().iter().enumerate() {
         let ratio = d.ratio.expect("every DOF is excited");
@@ -51,15 +56,15 @@ fn table2_isolation_meets_the_paper() {
 #[test]
 fn control_off_isolates_less() {
     let cfg = load("table2", &[]);
-    let on = run_loaded(&cfg, ON, false).unwrap().summary;
-    let off = run_loaded(
+    let on = Run::new(&cfg, ON).analysed().unwrap().summary;
+    let off = Run::new(
         &cfg,
         RunOptions {
             control_on: false,
             ..ON
         },
-        false,
     )
+    .analysed()
     .unwrap()
     .summary;
     for i in 0..6 {
@@ -127,7 +132,8 @@ fn controlled_transmissibility_is_below_minus_20_db_and_the_passive_curve() {
 /// base motion) after the first 60 s.
 #[test]
 fn sine_track_follows_the_base() {
-    let r = run_loaded(&load("sine-track", &[]), ON, false)
+    let r = Run::new(&load("sine-track", &[]), ON)
+        .analysed()
         .unwrap()
         .summary;
     assert_eq!(r.analysis_window_s[0], 60.0);
@@ -141,15 +147,15 @@ fn sine_track_follows_the_base() {
 #[test]
 fn step_never_touches_the_gap() {
     let cfg = load("step", &[]);
-    let on = run_loaded(&cfg, ON, false).unwrap().summary;
-    let off = run_loaded(
+    let on = Run::new(&cfg, ON).analysed().unwrap().summary;
+    let off = Run::new(
         &cfg,
         RunOptions {
             control_on: false,
             ..ON
         },
-        false,
     )
+    .analysed()
     .unwrap()
     .summary;
     for s in [&on, &off] {
@@ -171,7 +177,7 @@ fn twenty_minutes_of_quiet_base_stay_centred() {
         text: "description = \"quiet base\"\nduration_s = 1200.0\nanalysis_window_s = [600.0, 1200.0]\n".into(),
     };
     let cfg = Loaded::load(&Source::paper(), &quiet, &[]).unwrap();
-    let r = run_loaded(&cfg, ON, false).unwrap();
+    let r = Run::new(&cfg, ON).analysed().unwrap();
     assert_eq!(r.summary.collisions, 0);
     assert!(
         r.summary.max_gap_fraction < 1.0,

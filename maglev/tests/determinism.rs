@@ -1,8 +1,8 @@
 //! The same seed gives identical bits of every output of every node on every
 //! tick; another seed does not.
 
-use maglev::config::{Loaded, Source};
-use maglev::sim::{ClosedLoop, RunOptions, TickRecord};
+use maglev_launch::config::{Loaded, Source};
+use maglev_launch::sim::{ClosedLoop, RunOptions, TickRecord};
 
 fn bits(r: &TickRecord) -> Vec<u64> {
     let mut v = Vec::with_capacity(160);
@@ -89,7 +89,7 @@ fn threads_give_the_same_bits_as_one_thread() {
             .run(|r| one.push(bits(r)))
             .unwrap();
         let mut threaded = Vec::new();
-        maglev::threads::run_threads(&cfg, opts, |r| threaded.push(bits(r))).unwrap();
+        maglev_launch::threads::run_threads(&cfg, opts, |r| threaded.push(bits(r))).unwrap();
         assert_eq!(one.len(), threaded.len());
         for (k, (a, b)) in one.iter().zip(&threaded).enumerate() {
             assert_eq!(a, b, "{scenario}: tick {k} differs between transports");

@@ -1,8 +1,8 @@
 //! The whole loop is stable about rest for every built-in gain set, and the
 //! linear analysis is not vacuous: a loop made unstable on purpose is caught.
 
-use maglev::config::{Loaded, Source, BUILTIN_SCENARIOS};
-use maglev::stability::{analyse, EstimatorModel};
+use maglev_analysis::stability::{analyse, EstimatorModel};
+use maglev_launch::config::{Loaded, Source, BUILTIN_SCENARIOS};
 
 #[test]
 fn every_builtin_gain_set_is_stable_with_either_estimator() {

@@ -12,8 +12,9 @@
 //! The processes transport needs the `maglev-<node>` binaries beside the test
 //! binary's directory: `cargo test --workspace --release` builds them.
 
-use maglev::config::{Loaded, Source};
-use maglev::sim::{RunOptions, TickRecord, Transport};
+use maglev_analysis::Analysed;
+use maglev_launch::config::{Loaded, Source};
+use maglev_launch::sim::{RunOptions, TickRecord, Transport};
 use msgs::Digest;
 use runtime::ipc::RunId;
 
@@ -120,7 +121,9 @@ pub fn digests_and_summary(
         control_on: true,
         seed,
     };
-    let result = maglev::commands::run_loaded_with(cfg, opts, transport, false, |r| d.add(r))?;
+    let (result, _) = maglev_launch::Run::new(cfg, opts)
+        .on(transport)
+        .analysed_each(|r| d.add(r))?;
     let mut summary = result.summary;
     summary.wall_s = 0.0;
     summary.real_time_factor = 0.0;
@@ -206,7 +209,8 @@ pub fn test_run_id(tag: u32) -> RunId {
 
 /// The `maglev` executable beside the node binaries.
 pub fn maglev_exe() -> std::path::PathBuf {
-    let plant = maglev::processes::node_exe("plant", None).expect("the node binaries are built");
+    let plant =
+        maglev_launch::processes::node_exe("plant", None).expect("the node binaries are built");
     plant.with_file_name("maglev")
 }
 

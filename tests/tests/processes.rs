@@ -6,8 +6,8 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use maglev::processes::{run_processes, ProcessOptions};
-use maglev::sim::{RunOptions, Transport};
+use maglev_launch::processes::{run_processes, ProcessOptions};
+use maglev_launch::sim::{RunOptions, Transport};
 use maglev_tests::{
     digests_and_summary, fixture_digests, load, processes_of_run, test_run_id, Digests,
 };
@@ -201,7 +201,7 @@ fn two_runs_at_once_do_not_see_each_other() {
 /// A directory with the real node binaries, except `fake` replaced by a script.
 fn exe_dir_with(fake: &str, script: &str, tag: &str) -> std::path::PathBuf {
     use std::os::unix::fs::PermissionsExt;
-    let real = maglev::processes::node_exe("plant", None)
+    let real = maglev_launch::processes::node_exe("plant", None)
         .unwrap()
         .parent()
         .unwrap()
@@ -442,7 +442,7 @@ fn real_time_survives_a_frozen_estimator_without_diverging() {
         control_on: true,
         seed: 1,
     };
-    let mut analysis = maglev::analysis::Analysis::new(1000.0, 6000, [3.0, 6.0]);
+    let mut analysis = maglev_analysis::Analysis::new(1000.0, 6000, [3.0, 6.0]);
     let result = run_processes(&cfg, opts, &popts, |r| analysis.observe(r)).unwrap();
     assert!(freezer.join().unwrap().is_some(), "estimator not found");
     let estimator_misses = result

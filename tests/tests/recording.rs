@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-use maglev::sim::{RunOptions, Transport};
+use maglev_launch::sim::{RunOptions, Transport};
 use maglev_tests::{fixtures_dir, load, maglev_exe, processes_mentioning};
 use msgs::Digest;
 use msgs::Topic;
@@ -51,10 +51,10 @@ fn first_live_difference(set: &str) -> (u64, &'static str) {
     for sets in [vec![], vec![set]] {
         let cfg = load("table2", &sets);
         let mut wrench = Vec::new();
-        maglev::commands::run_loaded_with(&cfg, opts, Transport::InProcess, false, |r| {
-            wrench.push(r.wrench_abs)
-        })
-        .unwrap();
+        maglev_launch::Run::new(&cfg, opts)
+            .on(Transport::InProcess)
+            .go(|r| wrench.push(r.wrench_abs))
+            .unwrap();
         runs.push(wrench);
     }
     runs[0]

@@ -78,6 +78,21 @@ pub struct ProcessRun {
     pub incomplete_ticks: u64,
 }
 
+impl ProcessRun {
+    /// What this run adds to its end record: deadline misses (in all and per
+    /// process), overflows and incomplete ticks.
+    pub fn add_to(&self, end: &mut replay::info::RunEnd) {
+        end.deadline_misses = self.deadline_misses.iter().map(|(_, n)| n).sum();
+        end.overflows = self.overflows;
+        end.incomplete_ticks = self.incomplete_ticks;
+        end.deadline_misses_by_process = self
+            .deadline_misses
+            .iter()
+            .map(|(n, m)| (n.to_string(), *m))
+            .collect();
+    }
+}
+
 /// Where the node binaries are: `exe_dir`, else `$MAGLEV_NODE_DIR`, else the
 /// directory of this executable (or its parent, for a test binary in `deps/`).
 pub fn node_exe(name: &str, exe_dir: Option<&Path>) -> anyhow::Result<PathBuf> {

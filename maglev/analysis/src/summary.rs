@@ -3,7 +3,7 @@
 
 use serde::Serialize;
 
-use crate::analysis::{Analysis, DofIsolation, Law, PAPER_TABLE2_RATIO};
+use crate::isolation::{Analysis, DofIsolation, Law, PAPER_TABLE2_RATIO};
 use crate::spectrum::third_octave::{self, N_BANDS};
 use model::DOF_NAMES;
 
@@ -103,10 +103,10 @@ pub struct TransitionJolt {
 }
 
 impl Transitions {
-    fn from_analysis(a: &crate::analysis::Analysis) -> Transitions {
+    fn from_analysis(a: &crate::isolation::Analysis) -> Transitions {
         Transitions {
             count: a.transition_count,
-            jolt_window_s: crate::analysis::JOLT_WINDOW_S,
+            jolt_window_s: crate::isolation::JOLT_WINDOW_S,
             worst_jolt_after_levitate: a.worst_transition_acc,
             kept: a
                 .transitions
@@ -155,7 +155,7 @@ pub struct Modes {
 }
 
 impl Modes {
-    fn from_counts(c: &crate::analysis::ModeCounts) -> Modes {
+    fn from_counts(c: &crate::isolation::ModeCounts) -> Modes {
         let m = |l: Law| ModeCount {
             ticks: c.ticks[l as usize],
             episodes: c.episodes[l as usize],

@@ -109,7 +109,7 @@ pub fn bode_png(path: &Path, title: &str, lines: &[Line], width: u32, height: u3
 /// resolve.
 const FONT: &str = "sans-serif";
 
-static FONT_BYTES: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
+static FONT_BYTES: &[u8] = include_bytes!("../../../assets/DejaVuSans.ttf");
 static FONT_INIT: Once = Once::new();
 static FONT_OK: AtomicBool = AtomicBool::new(false);
 
@@ -910,7 +910,7 @@ mod tests {
             .iter()
             .map(|t| 0.3 * (2.0 * std::f64::consts::PI * 5.0 * t).sin() + 0.01 * (300.0 * t).sin())
             .collect();
-        let (f, a) = crate::spectrum::amplitude_spectrum(&s, dt);
+        let (f, a) = maglev_analysis::spectrum::amplitude_spectrum(&s, dt);
         let a2: Vec<f64> = a.iter().map(|v| v * 0.5).collect();
         let panels: Vec<Panel> = ["x", "y", "z"]
             .iter()

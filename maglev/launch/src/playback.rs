@@ -2,17 +2,15 @@
 //!
 //! Replay builds each node again — from the node specs the recording carries,
 //! or, with `--set`, from its configuration and scenario loaded again with
-//! the extra overrides — and hands it to `replay::rerun`. Report feeds the
-//! recorded ticks through the same analysis as a live run and makes the same
-//! summary from it and the run's end record.
+//! the extra overrides — and hands it to `replay::rerun`. For `maglev report`
+//! it gives the recorded ticks whole and the end of a run that was cut
+//! (`maglev_analysis::recorded` measures them as a live run).
 
 use anyhow::{anyhow, Context};
 use replay::info::{RunEnd, RunInfo};
 use replay::rerun::{self, NodeKind, Verdict};
 use replay::Recording;
 
-use crate::analysis::Analysis;
-use crate::commands::{summary_of, RunResult};
 use crate::config::{Loaded, Source};
 use crate::sim::{NodeSpecs, RunOptions, TickRecord};
 
@@ -131,7 +129,7 @@ pub fn whole_ticks(rec: &Recording) -> impl Iterator<Item = TickRecord> + '_ {
 
 /// How the run went, for a recording without an end record (a killed run):
 /// wall time from the publish stamps, drops from the sequence numbers.
-fn end_of_cut_run(rec: &Recording) -> RunEnd {
+pub fn end_of_cut_run(rec: &Recording) -> RunEnd {
     let mut end = RunEnd::default();
     let stamps = rec.order.first().zip(rec.order.last());
     let publish = |(t, i): &(msgs::Topic, u32)| -> u64 {
@@ -175,18 +173,4 @@ fn end_of_cut_run(rec: &Recording) -> RunEnd {
     }
     end.ticks_observed = rec.messages.coils.len() as u64;
     end
-}
-
-/// The summary and analysis of a recorded run, as the live run made them.
-pub fn report(rec: &Recording) -> RunResult {
-    let run = &rec.run;
-    let mut analysis = Analysis::new(run.rate_hz, run.ticks, run.analysis_window_s);
-    for r in whole_ticks(rec) {
-        analysis.observe(&r);
-    }
-    let end = rec.end.clone().unwrap_or_else(|| end_of_cut_run(rec));
-    RunResult {
-        summary: summary_of(run, &analysis, &end),
-        analysis,
-    }
 }

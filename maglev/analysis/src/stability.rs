@@ -50,16 +50,16 @@ pub enum EstimatorModel {
 impl EstimatorModel {
     /// The model of the estimator a configuration builds (its kind, its noise
     /// model).
-    pub fn from_config(cfg: &crate::config::Loaded) -> anyhow::Result<EstimatorModel> {
+    pub fn from_config(cfg: &maglev_launch::config::Loaded) -> anyhow::Result<EstimatorModel> {
         let c = &cfg.config.estimator;
         Ok(match c.kind {
             estimator::EstimatorKind::V1 => EstimatorModel::V1 {
                 observer_hz: c.rel_velocity_crossover_hz,
             },
             estimator::EstimatorKind::V2 => {
-                let specs = crate::sim::NodeSpecs::new(
+                let specs = maglev_launch::sim::NodeSpecs::new(
                     cfg,
-                    crate::sim::RunOptions {
+                    maglev_launch::sim::RunOptions {
                         control_on: true,
                         seed: 0,
                     },

@@ -18,34 +18,43 @@ use plant::Component;
 use serde::Deserialize;
 
 /// `config/paper.toml`, built in so that `maglev` runs from any directory.
-pub const PAPER_TOML: &str = include_str!("../../config/paper.toml");
+pub const PAPER_TOML: &str = include_str!("../../../config/paper.toml");
 
 /// The built-in scenarios: name and text.
 pub const BUILTIN_SCENARIOS: [(&str, &str); 9] = [
-    ("table2", include_str!("../../config/scenarios/table2.toml")),
-    ("sweep", include_str!("../../config/scenarios/sweep.toml")),
-    ("step", include_str!("../../config/scenarios/step.toml")),
+    (
+        "table2",
+        include_str!("../../../config/scenarios/table2.toml"),
+    ),
+    (
+        "sweep",
+        include_str!("../../../config/scenarios/sweep.toml"),
+    ),
+    ("step", include_str!("../../../config/scenarios/step.toml")),
     (
         "sine-track",
-        include_str!("../../config/scenarios/sine-track.toml"),
+        include_str!("../../../config/scenarios/sine-track.toml"),
     ),
     (
         "table2-2hz",
-        include_str!("../../config/scenarios/table2-2hz.toml"),
+        include_str!("../../../config/scenarios/table2-2hz.toml"),
     ),
     (
         "table2-10hz",
-        include_str!("../../config/scenarios/table2-10hz.toml"),
+        include_str!("../../../config/scenarios/table2-10hz.toml"),
     ),
     (
         "table2-20hz",
-        include_str!("../../config/scenarios/table2-20hz.toml"),
+        include_str!("../../../config/scenarios/table2-20hz.toml"),
     ),
     (
         "table2-50hz",
-        include_str!("../../config/scenarios/table2-50hz.toml"),
+        include_str!("../../../config/scenarios/table2-50hz.toml"),
     ),
-    ("quiet", include_str!("../../config/scenarios/quiet.toml")),
+    (
+        "quiet",
+        include_str!("../../../config/scenarios/quiet.toml"),
+    ),
 ];
 
 /// A text and where it came from.

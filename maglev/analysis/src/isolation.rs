@@ -14,8 +14,8 @@
 use msgs::{Mode, Supervision};
 use serde::Serialize;
 
-use crate::sim::TickRecord;
 use crate::spectrum::third_octave::ThirdOctaveBank;
+use maglev_launch::sim::TickRecord;
 
 /// Unit of each DOF's acceleration.
 pub const ACC_UNITS: [&str; 6] = ["m/s²", "m/s²", "m/s²", "rad/s²", "rad/s²", "rad/s²"];

@@ -1,0 +1,9 @@
+//! One file per subcommand: its arguments and the work behind it.
+
+pub mod bench;
+pub mod linearize;
+pub mod replay;
+pub mod report;
+pub mod run;
+pub mod stability;
+pub mod transmissibility;

@@ -1,0 +1,168 @@
+//! `maglev run`: a scenario on a transport, its isolation table, summary,
+//! recording and plots.
+
+use std::path::PathBuf;
+
+use maglev_analysis::Analysed;
+use maglev_launch::record::{default_path, RunRecorder};
+use maglev_launch::sim::{RunOptions, Transport};
+use maglev_launch::Run;
+
+use crate::cli::{
+    check_writable, load, say, usage, write_json, write_plots, ClockArg, Common, Outcome,
+    TransportArg, Usage, WaitArg,
+};
+
+#[derive(clap::Args)]
+pub struct RunArgs {
+    /// table2, sweep, step, sine-track, table2-{2,10,20,50}hz, quiet, or a scenario file.
+    #[arg(long, default_value = "table2")]
+    pub scenario: String,
+    #[command(flatten)]
+    pub common: Common,
+    /// Write the summary JSON here.
+    #[arg(long, value_name = "F.json")]
+    pub summary: Option<PathBuf>,
+    /// Write PNG plots into this directory (runs the scenario a second time
+    /// with control off, for comparison).
+    #[arg(long, value_name = "DIR")]
+    pub plots: Option<PathBuf>,
+    /// How the nodes talk: direct calls in one thread, one thread per
+    /// node on channels, or one process per node on iceoryx2 (same bits
+    /// every way).
+    #[arg(long, value_enum, default_value_t = TransportArg::InProcess)]
+    pub transport: TransportArg,
+    /// How processes wait for messages (`--transport processes` only):
+    /// block on an event, spin, or spin 50 µs then block.
+    #[arg(long, value_enum)]
+    pub wait: Option<WaitArg>,
+    /// How ticks are paced (`--transport processes` only): by the plant
+    /// (lockstep, the same bits every time) or by the wall clock (real
+    /// time: late answers are deadline misses, counted).
+    #[arg(long, value_enum)]
+    pub clock: Option<ClockArg>,
+    /// Record every message to this MCAP file (default:
+    /// runs/<scenario>-<UTC time>.mcap).
+    #[arg(long, value_name = "FILE.mcap", conflicts_with = "no_record")]
+    pub record: Option<PathBuf>,
+    /// Do not record.
+    #[arg(long)]
+    pub no_record: bool,
+}
+
+impl Default for RunArgs {
+    /// A bare `maglev`: table2 in one thread, recorded to the default path.
+    fn default() -> Self {
+        RunArgs {
+            scenario: "table2".into(),
+            common: Common::default(),
+            summary: None,
+            plots: None,
+            transport: TransportArg::InProcess,
+            wait: None,
+            clock: None,
+            record: None,
+            no_record: false,
+        }
+    }
+}
+
+/// Runs longer than this (s) are told how large their recording will be.
+const LONG_RECORDING_S: f64 = 600.0;
+/// Bytes of MCAP per recorded tick: 153.5 MB for table2's 100,000 ticks.
+const RECORDED_BYTES_PER_TICK: f64 = 1535.0;
+
+fn transport(a: &RunArgs) -> Result<Transport, Usage> {
+    Ok(match (a.transport, a.wait, a.clock) {
+        (TransportArg::Processes, w, c) => Transport::Processes {
+            wait: w.map(Into::into).unwrap_or_default(),
+            clock: c.map(Into::into).unwrap_or_default(),
+        },
+        (_, Some(_), _) | (_, _, Some(_)) => {
+            return Err(usage(
+                "--wait and --clock apply to --transport processes only".to_string(),
+            ))
+        }
+        (TransportArg::InProcess, None, None) => Transport::InProcess,
+        (TransportArg::Threads, None, None) => Transport::Threads,
+    })
+}
+
+pub fn run(a: RunArgs) -> Outcome {
+    let transport = transport(&a)?;
+    let cfg = load(&a.common.config, &a.scenario, &a.common.sets).map_err(usage)?;
+    check_writable(&a.summary)?;
+    let opts = a.common.run_options();
+    if let Some(note) = &cfg.window_note {
+        say(&format!("{note}\n"));
+    }
+    let record_path = match (a.no_record, &a.record) {
+        (true, _) => None,
+        (false, Some(p)) => Some(p.clone()),
+        (false, None) => Some(default_path(&cfg.name)),
+    };
+    if record_path.is_some() && cfg.scenario.duration_s > LONG_RECORDING_S {
+        // 153.5 MB per 100,000 ticks of table2 (README, "What the output means").
+        let ticks = cfg.scenario.duration_s * cfg.config.control.rate_hz;
+        eprintln!(
+            "note: recording {:.0} s at {:.0} Hz makes a file of about {:.1} GB (--no-record not to)",
+            cfg.scenario.duration_s,
+            cfg.config.control.rate_hz,
+            ticks * RECORDED_BYTES_PER_TICK / 1e9
+        );
+    }
+    let recorder = match &record_path {
+        Some(p) => Some(
+            RunRecorder::create(p, &cfg, opts, transport, Default::default())
+                .map_err(|e| usage(format!("{e:#}")))?,
+        ),
+        None => None,
+    };
+    let made = Run::new(&cfg, opts)
+        .on(transport)
+        .progress(!a.common.quiet)
+        .record(recorder)
+        .analysed_each(|_| {});
+    let (result, stats) = match made {
+        Ok(r) => r,
+        Err(e) => {
+            if let Some(p) = &record_path {
+                eprintln!("recorded (up to the failure): {}", p.display());
+            }
+            return Ok(Err(e));
+        }
+    };
+    say(&result.summary.table());
+    if let Some(st) = &stats {
+        say(&format!(
+            "recorded: {} ({} messages, {:.1} MB, {} dropped)\n",
+            st.path.display(),
+            st.messages,
+            st.file_bytes as f64 / 1e6,
+            st.dropped_per_tick()
+        ));
+    }
+    if a.summary.is_some() {
+        write_json(&a.summary, &result.summary)?;
+    }
+    if let Some(dir) = &a.plots {
+        let off = if opts.control_on {
+            let off_opts = RunOptions {
+                control_on: false,
+                ..opts
+            };
+            let off_run = Run::new(&cfg, off_opts)
+                .on(transport)
+                .progress(!a.common.quiet)
+                .analysed();
+            match off_run {
+                Ok(r) => Some(r),
+                Err(e) => return Ok(Err(e)),
+            }
+        } else {
+            None
+        };
+        write_plots(dir, &result, off.as_ref())?;
+    }
+    Ok(Ok(()))
+}
