@@ -5,8 +5,9 @@
 //! fusion low-pass), both controllers' crossover filters and model terms — as
 //! one discrete-time state transition per control tick, and its eigenvalues.
 //!
-//! The map is built from the real filters (`smc::CrossoverFilter`) and the same
-//! order of operations as `sim::ClosedLoop::step`, applied to each basis vector
+//! The map is built from the real filters (`smc::CrossoverFilter`), the nodes
+//! stepped in the order the one-thread loop declares (`sim::STAGES`: a stage
+//! that would read what no earlier one published is refused), applied to each basis vector
 //! of the state (the loop is linear here, so the columns are exact). Left out,
 //! because they do not act about rest: the reaching law's power term (≈ 1e-3 of
 //! the linear term), current saturation, the supervisor's mode changes, sensor
@@ -17,6 +18,7 @@ use model::linear::linearize;
 use model::{Mat6, Params, Vec6};
 use nalgebra::DMatrix;
 use serde::Serialize;
+use maglev_launch::sim::{Stage, STAGES};
 use smc::{Blend, ControlFile, CrossoverFilter6};
 
 /// Number of states: plant q, q̇, wrench (18), the estimator's
@@ -141,75 +143,150 @@ fn zoh(a: &DMatrix<f64>, b: &DMatrix<f64>, dt: f64) -> (DMatrix<f64>, DMatrix<f6
     )
 }
 
-/// The closed loop's tick map as a matrix, from the parameters, the control
-/// gains, the estimator and the supervisor's
-/// centring weight (held constant: 0 is the isolation blend alone, 1 the
-/// centring blend alone).
-pub fn tick_map(
-    params: &Params,
-    control: &ControlFile,
-    estimator: &EstimatorModel,
-    centring_weight: f64,
-) -> DMatrix<f64> {
-    let n = PLANT + estimator.states() + FILTERS;
-    let est0 = PLANT;
-    let per_dof = estimator.per_dof();
-    let filt0 = PLANT + estimator.states();
-    let dt = 1.0 / control.rate_hz;
-    let lin = linearize(params);
-    let minv = lin.mass.try_inverse().expect("mass matrix is invertible");
-    let (mx, cx, kx) =
-        model::dynamics::paper_matrices(params, glam::DVec3::ZERO, glam::DVec3::ZERO);
-    // Moment about the CoM → about the origin: M_o = M_cm + r_c × F.
-    let mut t = Mat6::identity();
-    let rc = skew(params.com_offset_m);
-    for i in 0..3 {
-        for j in 0..3 {
-            t[(3 + i, j)] = rc.col(j)[i];
+/// The loop about rest: everything one column of the tick map needs.
+struct LinearLoop<'a> {
+    estimator: &'a EstimatorModel,
+    /// Number of states, first estimator state, estimator states per DOF,
+    /// first filter state.
+    n: usize,
+    est0: usize,
+    per_dof: usize,
+    filt0: usize,
+    dt: f64,
+    lin: model::linear::Linearized,
+    minv: Mat6,
+    /// The paper's M, C, K at rest (the controllers' model terms).
+    mx: Mat6,
+    cx: Mat6,
+    kx: Mat6,
+    /// Wrench about the CoM → about the origin.
+    t: Mat6,
+    /// The plant over one tick with the coil command held.
+    phi: DMatrix<f64>,
+    gamma: DMatrix<f64>,
+    kp_a: f64,
+    kv_a: f64,
+    kp_r: f64,
+    kv_r: f64,
+    banks: [CrossoverFilter6; 2],
+    weights: [f64; 2],
+}
+
+/// The estimate about rest: relative pose and velocity, and the platform
+/// acceleration the absolute loop integrates.
+#[derive(Clone, Copy)]
+struct LinearEstimate {
+    rel_pose: Vec6,
+    rel_vel: Vec6,
+    abs_acc: Vec6,
+}
+
+/// What the stages of one tick have published so far.
+#[derive(Default)]
+struct Published {
+    estimate: Option<LinearEstimate>,
+    /// The supervisor's output: only that it was published (the centring
+    /// weight is held constant).
+    supervision: bool,
+    /// Per blend, the absolute loop's wrench and the relative loop's.
+    wrench_abs: Option<[Vec6; 2]>,
+    wrench_rel: Option<[Vec6; 2]>,
+    coils: Option<Vec6>,
+}
+
+fn read<T: Copy>(what: Option<T>, stage: Stage, topic: &str) -> Result<T, String> {
+    what.ok_or_else(|| format!("{stage:?} reads {topic} before it is published"))
+}
+
+impl<'a> LinearLoop<'a> {
+    fn new(
+        params: &Params,
+        control: &ControlFile,
+        estimator: &'a EstimatorModel,
+        centring_weight: f64,
+    ) -> Self {
+        let dt = 1.0 / control.rate_hz;
+        let lin = linearize(params);
+        let minv = lin.mass.try_inverse().expect("mass matrix is invertible");
+        let (mx, cx, kx) =
+            model::dynamics::paper_matrices(params, glam::DVec3::ZERO, glam::DVec3::ZERO);
+        // Moment about the CoM → about the origin: M_o = M_cm + r_c × F.
+        let mut t = Mat6::identity();
+        let rc = skew(params.com_offset_m);
+        for i in 0..3 {
+            for j in 0..3 {
+                t[(3 + i, j)] = rc.col(j)[i];
+            }
+        }
+        // Plant: p = [q, q̇, w], q̈ = M⁻¹(w − C q̇ − K q), ẇ = (w_cmd − w)/τ.
+        let tau = params.amplifier_time_constant_s;
+        let mut a = DMatrix::<f64>::zeros(18, 18);
+        let mut b = DMatrix::<f64>::zeros(18, 6);
+        let mk = -minv * lin.stiffness;
+        let mc = -minv * lin.damping;
+        for i in 0..6 {
+            a[(i, 6 + i)] = 1.0;
+            a[(12 + i, 12 + i)] = -1.0 / tau;
+            b[(12 + i, i)] = 1.0 / tau;
+            for j in 0..6 {
+                a[(6 + i, j)] = mk[(i, j)];
+                a[(6 + i, 6 + j)] = mc[(i, j)];
+                a[(6 + i, 12 + j)] = minv[(i, j)];
+            }
+        }
+        let (phi, gamma) = zoh(&a, &b, dt);
+        let gains = |g: &smc::SlidingGains| (g.linear_stiffness(), g.linear_damping());
+        let (kp_a, kv_a) = gains(&control.abs);
+        let (kp_r, kv_r) = gains(&control.rel);
+        LinearLoop {
+            estimator,
+            n: PLANT + estimator.states() + FILTERS,
+            est0: PLANT,
+            per_dof: estimator.per_dof(),
+            filt0: PLANT + estimator.states(),
+            dt,
+            lin,
+            minv,
+            mx,
+            cx,
+            kx,
+            t,
+            phi,
+            gamma,
+            kp_a,
+            kv_a,
+            kp_r,
+            kv_r,
+            banks: [
+                CrossoverFilter6::for_blend(control, Blend::Isolation),
+                CrossoverFilter6::for_blend(control, Blend::Centring),
+            ],
+            weights: [1.0 - centring_weight, centring_weight],
         }
     }
-    // Plant: p = [q, q̇, w], q̈ = M⁻¹(w − C q̇ − K q), ẇ = (w_cmd − w)/τ.
-    let tau = params.amplifier_time_constant_s;
-    let mut a = DMatrix::<f64>::zeros(18, 18);
-    let mut b = DMatrix::<f64>::zeros(18, 6);
-    let mk = -minv * lin.stiffness;
-    let mc = -minv * lin.damping;
-    for i in 0..6 {
-        a[(i, 6 + i)] = 1.0;
-        a[(12 + i, 12 + i)] = -1.0 / tau;
-        b[(12 + i, i)] = 1.0 / tau;
-        for j in 0..6 {
-            a[(6 + i, j)] = mk[(i, j)];
-            a[(6 + i, 6 + j)] = mc[(i, j)];
-            a[(6 + i, 12 + j)] = minv[(i, j)];
-        }
+
+    /// First state of filter bank `k` (abs isolation, rel isolation, abs
+    /// centring, rel centring), channel `i`.
+    fn bank(&self, k: usize, i: usize) -> usize {
+        self.filt0 + 24 * k + 4 * i
     }
-    let (phi, gamma) = zoh(&a, &b, dt);
 
-    let gains = |g: &smc::SlidingGains| (g.linear_stiffness(), g.linear_damping());
-    let (kp_a, kv_a) = gains(&control.abs);
-    let (kp_r, kv_r) = gains(&control.rel);
-    let banks = [
-        CrossoverFilter6::for_blend(control, Blend::Isolation),
-        CrossoverFilter6::for_blend(control, Blend::Centring),
-    ];
-    let weights = [1.0 - centring_weight, centring_weight];
-
-    let step = |s: &[f64]| -> Vec<f64> {
+    /// The estimator's step from the sensors at t_k: the PSDs read q, the
+    /// accelerometers q̈ (base at rest: a_b = 0, so a_p − a_b = q̈).
+    fn estimator_step(&self, s: &[f64], out: &mut [f64]) -> LinearEstimate {
+        let dt = self.dt;
         let q = Vec6::from_fn(|i, _| s[i]);
         let qd = Vec6::from_fn(|i, _| s[6 + i]);
         let w = Vec6::from_fn(|i, _| s[12 + i]);
-        let mut out = vec![0.0; n];
-        // Sensors at t_k: the PSDs read q, the accelerometers q̈ (base at
-        // rest: a_b = 0, so a_p − a_b = q̈).
-        let acc = minv * (w - lin.damping * qd - lin.stiffness * q);
-        let mut rel_pose = Vec6::zeros();
-        let mut rel_vel = Vec6::zeros();
-        // The platform acceleration the absolute loop integrates.
-        let mut abs_acc = Vec6::zeros();
+        let acc = self.minv * (w - self.lin.damping * qd - self.lin.stiffness * q);
+        let mut e = LinearEstimate {
+            rel_pose: Vec6::zeros(),
+            rel_vel: Vec6::zeros(),
+            abs_acc: Vec6::zeros(),
+        };
         for i in 0..6 {
-            let o = est0 + per_dof * i;
-            match estimator {
+            let o = self.est0 + self.per_dof * i;
+            match self.estimator {
                 EstimatorModel::V1 { observer_hz } => {
                     // Complementary observer; the pose is the PSD solve.
                     let w_o = 2.0 * std::f64::consts::PI * observer_hz;
@@ -218,9 +295,9 @@ pub fn tick_map(
                     let innov = q[i] - xh;
                     out[o] = xh + dt * (vh + l1 * innov);
                     out[o + 1] = vh + dt * (acc[i] + l2 * innov);
-                    rel_pose[i] = q[i];
-                    rel_vel[i] = out[o + 1];
-                    abs_acc[i] = acc[i];
+                    e.rel_pose[i] = q[i];
+                    e.rel_vel[i] = out[o + 1];
+                    e.abs_acc[i] = acc[i];
                 }
                 EstimatorModel::V2 { steady } => {
                     // The order of `Estimator::step_v2`: predict with u_k,
@@ -245,62 +322,135 @@ pub fn tick_map(
                     out[o..o + 3].copy_from_slice(&post);
                     out[o + 3] = u;
                     out[o + 4..o + 8].copy_from_slice(&[c, lp_u1, l, lp_y1]);
-                    rel_pose[i] = post[0];
-                    rel_vel[i] = post[1];
-                    abs_acc[i] = acc[i] - k.fusion_weight * (post[2] - l);
+                    e.rel_pose[i] = post[0];
+                    e.rel_vel[i] = post[1];
+                    e.abs_acc[i] = acc[i] - k.fusion_weight * (post[2] - l);
                 }
             }
         }
-        let cancel: Vec6 = cx * rel_vel + kx * rel_pose;
-        let bank = |k: usize, i: usize| filt0 + 24 * k + 4 * i;
+        e
+    }
+
+    /// The absolute loop in each blend: the band-passed acceleration
+    /// feedback, through the paper's M.
+    fn abs_step(&self, e: &LinearEstimate, s: &[f64], out: &mut [f64]) -> [Vec6; 2] {
+        std::array::from_fn(|b| {
+            let mut a_abs = Vec6::zeros();
+            for i in 0..6 {
+                let mut f = self.banks[b].channels[i];
+                let o = self.bank(2 * b, i);
+                f.set_state([s[o], s[o + 1], s[o + 2], s[o + 3]]);
+                let band = f.update(e.abs_acc[i]);
+                out[o..o + 4].copy_from_slice(&f.state());
+                a_abs[i] = -(self.kp_a * band.high_over_s2 + self.kv_a * band.high_over_s);
+            }
+            self.mx * a_abs
+        })
+    }
+
+    /// The relative loop in each blend: the low-passed pose feedback.
+    fn rel_step(&self, e: &LinearEstimate, s: &[f64], out: &mut [f64]) -> [Vec6; 2] {
         let mut lp_fb_in = Vec6::zeros();
         for i in 0..6 {
-            lp_fb_in[i] = -(kp_r * rel_pose[i] + kv_r * rel_vel[i]);
+            lp_fb_in[i] = -(self.kp_r * e.rel_pose[i] + self.kv_r * e.rel_vel[i]);
         }
-        let fb: Vec6 = mx * lp_fb_in;
-        // Allocator: the mix of the two blends (Isolate), as a wrench about
-        // the origin. The model filters' outputs sum to `cancel` exactly in
-        // each blend (see N), so in any mix of them.
-        let mut wrench_cm: Vec6 = cancel;
-        for (b, bank_filters) in banks.iter().enumerate() {
-            let mut a_abs = Vec6::zeros();
+        let fb: Vec6 = self.mx * lp_fb_in;
+        std::array::from_fn(|b| {
             let mut low_fb = Vec6::zeros();
             for i in 0..6 {
-                let mut f = bank_filters.channels[i];
-                let o = bank(2 * b, i);
-                f.set_state([s[o], s[o + 1], s[o + 2], s[o + 3]]);
-                let band = f.update(abs_acc[i]);
-                out[o..o + 4].copy_from_slice(&f.state());
-                a_abs[i] = -(kp_a * band.high_over_s2 + kv_a * band.high_over_s);
-
-                let mut f = bank_filters.channels[i];
-                let o = bank(2 * b + 1, i);
+                let mut f = self.banks[b].channels[i];
+                let o = self.bank(2 * b + 1, i);
                 f.set_state([s[o], s[o + 1], s[o + 2], s[o + 3]]);
                 low_fb[i] = f.update(fb[i]).low;
                 out[o..o + 4].copy_from_slice(&f.state());
             }
-            wrench_cm += weights[b] * (mx * a_abs + low_fb);
-        }
-        let w_cmd: Vec6 = t * wrench_cm;
-        // Plant over [k, k+1) with w_cmd held.
-        let p: Vec<f64> = s[..PLANT].to_vec();
-        let pv = nalgebra::DVector::from_vec(p);
-        let uv = nalgebra::DVector::from_iterator(6, w_cmd.iter().copied());
-        let next = &phi * pv + &gamma * uv;
-        out[..PLANT].copy_from_slice(next.as_slice());
-        out
-    };
-    let mut m = DMatrix::<f64>::zeros(n, n);
-    let mut e = vec![0.0; n];
-    for j in 0..n {
-        e[j] = 1.0;
-        let col = step(&e);
-        e[j] = 0.0;
-        for i in 0..n {
-            m[(i, j)] = col[i];
-        }
+            low_fb
+        })
     }
-    m
+
+    /// The allocator: the mix of the two blends (Isolate), as a wrench about
+    /// the origin. The model filters' outputs sum to the cable cancellation
+    /// exactly in each blend (see [`FILTERS`]), so in any mix of them.
+    fn allocate(&self, e: &LinearEstimate, abs: &[Vec6; 2], rel: &[Vec6; 2]) -> Vec6 {
+        let cancel: Vec6 = self.cx * e.rel_vel + self.kx * e.rel_pose;
+        let mut wrench_cm: Vec6 = cancel;
+        for b in 0..2 {
+            wrench_cm += self.weights[b] * (abs[b] + rel[b]);
+        }
+        self.t * wrench_cm
+    }
+
+    /// One tick from state `s`, the nodes stepped in `stages`' order, then
+    /// the plant over [k, k+1) with the coil command held. A stage that reads
+    /// what no earlier stage published is an error.
+    fn step(&self, s: &[f64], stages: &[Stage]) -> Result<Vec<f64>, String> {
+        let mut out = vec![0.0; self.n];
+        let mut p = Published::default();
+        for &stage in stages {
+            match stage {
+                Stage::Estimator => p.estimate = Some(self.estimator_step(s, &mut out)),
+                Stage::Supervisor => {
+                    read(p.estimate, stage, "estimate")?;
+                    p.supervision = true;
+                }
+                Stage::ControllerAbs => {
+                    read(p.supervision.then_some(()), stage, "supervision")?;
+                    let e = read(p.estimate, stage, "estimate")?;
+                    p.wrench_abs = Some(self.abs_step(&e, s, &mut out));
+                }
+                Stage::ControllerRel => {
+                    read(p.supervision.then_some(()), stage, "supervision")?;
+                    let e = read(p.estimate, stage, "estimate")?;
+                    p.wrench_rel = Some(self.rel_step(&e, s, &mut out));
+                }
+                Stage::Allocator => {
+                    let abs = read(p.wrench_abs, stage, "wrench/abs")?;
+                    let rel = read(p.wrench_rel, stage, "wrench/rel")?;
+                    let e = read(p.estimate, stage, "estimate")?;
+                    read(p.supervision.then_some(()), stage, "supervision")?;
+                    p.coils = Some(self.allocate(&e, &abs, &rel));
+                }
+            }
+        }
+        let w_cmd = p.coils.ok_or("no stage published the coils the plant reads")?;
+        let pv = nalgebra::DVector::from_vec(s[..PLANT].to_vec());
+        let uv = nalgebra::DVector::from_iterator(6, w_cmd.iter().copied());
+        let next = &self.phi * pv + &self.gamma * uv;
+        out[..PLANT].copy_from_slice(next.as_slice());
+        Ok(out)
+    }
+
+    /// The map, one basis vector of the state at a time (the loop is linear
+    /// here, so the columns are exact).
+    fn map(&self, stages: &[Stage]) -> Result<DMatrix<f64>, String> {
+        let n = self.n;
+        let mut m = DMatrix::<f64>::zeros(n, n);
+        let mut e = vec![0.0; n];
+        for j in 0..n {
+            e[j] = 1.0;
+            let col = self.step(&e, stages)?;
+            e[j] = 0.0;
+            for i in 0..n {
+                m[(i, j)] = col[i];
+            }
+        }
+        Ok(m)
+    }
+}
+
+/// The closed loop's tick map as a matrix, from the parameters, the control
+/// gains, the estimator and the supervisor's centring weight (held constant:
+/// 0 is the isolation blend alone, 1 the centring blend alone). The nodes
+/// step in the order the one-thread loop declares (`sim::STAGES`).
+pub fn tick_map(
+    params: &Params,
+    control: &ControlFile,
+    estimator: &EstimatorModel,
+    centring_weight: f64,
+) -> DMatrix<f64> {
+    LinearLoop::new(params, control, estimator, centring_weight)
+        .map(&STAGES)
+        .expect("the declared stages publish before they read (sim's test checks the ports)")
 }
 
 /// Diagonal similarity scaling (Osborne balancing, powers of two so it adds no
@@ -454,4 +604,35 @@ fn poles_over_span(map: &DMatrix<f64>, dt: f64, ticks: f64) -> Vec<Pole> {
         .collect();
     poles.sort_by(|a, b| b.magnitude_over_span.total_cmp(&a.magnitude_over_span));
     poles
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn paper() -> maglev_launch::config::Loaded {
+        use maglev_launch::config::{Loaded, Source};
+        Loaded::load(&Source::paper(), &Source::scenario("table2").unwrap(), &[]).unwrap()
+    }
+
+    /// The map steps the nodes in the declared order; any order in which a
+    /// node would read what is not yet published is refused, not modelled.
+    #[test]
+    fn the_tick_map_follows_the_declared_stages_and_refuses_another_order() {
+        let cfg = paper();
+        let est = EstimatorModel::V1 { observer_hz: 1.0 };
+        let lin = LinearLoop::new(&cfg.params, &cfg.config.control, &est, 0.5);
+        let declared = lin.map(&STAGES).expect("the declared order");
+        assert_eq!(declared.nrows(), PLANT + est.states() + FILTERS);
+        let mut swapped = STAGES;
+        swapped.swap(0, 1);
+        let e = lin.map(&swapped).unwrap_err();
+        assert!(e.contains("Supervisor reads estimate"), "{e}");
+        let mut late = STAGES;
+        late.swap(3, 4);
+        let e = lin.map(&late).unwrap_err();
+        assert!(e.contains("Allocator reads wrench/rel"), "{e}");
+        let e = lin.map(&STAGES[..4]).unwrap_err();
+        assert!(e.contains("coils"), "{e}");
+    }
 }

@@ -169,7 +169,7 @@ where
 /// each one's inputs are the outputs of those before it (checked against the
 /// declared ports by a test).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Stage {
+pub enum Stage {
     Estimator,
     Supervisor,
     ControllerAbs,
@@ -177,10 +177,9 @@ enum Stage {
     Allocator,
 }
 
-#[cfg(test)]
 impl Stage {
     /// The stage's node's declared input topics and output topic.
-    fn ports(self) -> (Vec<Topic>, Topic) {
+    pub fn ports(self) -> (Vec<Topic>, Topic) {
         fn of<N: Ports>() -> (Vec<Topic>, Topic) {
             (N::INPUTS.topics(), N::OUTPUT.topic)
         }
@@ -194,7 +193,7 @@ impl Stage {
     }
 }
 
-const STAGES: [Stage; 5] = [
+pub const STAGES: [Stage; 5] = [
     Stage::Estimator,
     Stage::Supervisor,
     Stage::ControllerAbs,

@@ -1,0 +1,245 @@
+//! `Loaded::load`: a configuration, a scenario on top and `--set`s on top of
+//! both, merged, deserialised and checked, every error naming its file, key
+//! and line.
+
+use super::keys::{deserialize, line_of_key, locate, merge, parse_table, parse_value, set_path};
+use super::{ConfigError, ConfigFile, Loaded, ScenarioFile, Source, SCENARIO_KEYS};
+
+/// A check that failed: the key and why. [`locate`] finds its file and line.
+type Failed = (String, String);
+
+fn failed(key: impl Into<String>, why: impl Into<String>) -> Failed {
+    (key.into(), why.into())
+}
+
+/// A `--set` error (no file, no line).
+fn set_error(key: &str, message: impl Into<String>) -> ConfigError {
+    ConfigError {
+        file: "--set".into(),
+        line: None,
+        key: key.to_string(),
+        message: message.into(),
+    }
+}
+
+/// A scenario's own keys, and the configuration tables it overrides.
+fn split_scenario(
+    scenario: &Source,
+    cfg: &toml::Table,
+) -> Result<(toml::Table, toml::Table), ConfigError> {
+    let mut scen = toml::Table::new();
+    let mut overrides = toml::Table::new();
+    for (k, v) in parse_table(scenario)? {
+        if SCENARIO_KEYS.contains(&k.as_str()) {
+            scen.insert(k, v);
+        } else if cfg.contains_key(&k) {
+            overrides.insert(k, v);
+        } else {
+            return Err(ConfigError {
+                file: scenario.name.clone(),
+                line: line_of_key(&scenario.text, &k),
+                key: k.clone(),
+                message: format!(
+                    "unknown key: a scenario holds {} or a table of the configuration",
+                    SCENARIO_KEYS.join(", ")
+                ),
+            });
+        }
+    }
+    Ok((scen, overrides))
+}
+
+/// Apply `--set KEY=VALUE`s to the scenario or the configuration; the keys set.
+fn apply_sets(
+    sets: &[String],
+    scen: &mut toml::Table,
+    cfg: &mut toml::Table,
+) -> Result<Vec<String>, ConfigError> {
+    let mut set_keys: Vec<String> = Vec::with_capacity(sets.len());
+    for s in sets {
+        let Some((key, value)) = s.split_once('=') else {
+            return Err(set_error(s, "expected KEY=VALUE"));
+        };
+        let (key, value) = (key.trim(), parse_value(value.trim()));
+        set_keys.push(key.to_string());
+        let top = key.split('.').next().unwrap_or("");
+        let target = if SCENARIO_KEYS.contains(&top) {
+            // A scenario key left to its default is not in the file: add it.
+            if !key.contains('.') && !scen.contains_key(top) {
+                scen.insert(top.to_string(), value.clone());
+            }
+            &mut *scen
+        } else {
+            &mut *cfg
+        };
+        set_path(target, key, value).map_err(|m| set_error(key, m))?;
+    }
+    Ok(set_keys)
+}
+
+/// The window follows a changed duration unless it was given too: what was
+/// done, for the user.
+fn follow_duration(
+    scenario: &mut ScenarioFile,
+    set_keys: &[String],
+) -> Result<Option<String>, ConfigError> {
+    let duration_set = set_keys.iter().any(|k| k == "duration_s");
+    let window_set = set_keys
+        .iter()
+        .any(|k| k == "analysis_window_s" || k.starts_with("analysis_window_s["));
+    if !duration_set || window_set {
+        return Ok(None);
+    }
+    let start = scenario.analysis_window_s[0];
+    let end = scenario.duration_s;
+    if end.is_finite() && start.is_finite() && end <= start {
+        return Err(set_error(
+            "duration_s",
+            format!(
+                "{end} s ends before the scenario's analysis window starts ({start} s); \
+                 set analysis_window_s too"
+            ),
+        ));
+    }
+    scenario.analysis_window_s[1] = end;
+    Ok(Some(format!(
+        "analysis window {start}–{end} s: from the scenario's window start to the end \
+         of the run (duration_s was set, analysis_window_s was not)"
+    )))
+}
+
+/// The configuration in SI, checked, with the nodes that check their own
+/// configuration built once here so a bad value is an input error with its
+/// key, not a failure mid-run.
+fn check_config(c: &ConfigFile) -> Result<(model::Params, model::sensors::SensorGeometry), Failed> {
+    let params = c
+        .clone()
+        .params_file()
+        .to_si()
+        .map_err(|e| failed(e.key, e.reason))?;
+    let geometry = c
+        .sensor_geometry
+        .to_si()
+        .map_err(|e| failed(format!("sensor_geometry.{}", e.key), e.reason.to_string()))?;
+    c.sensor_noise
+        .validate()
+        .map_err(|e| failed(format!("sensor_noise.{}", e.key), e.reason.to_string()))?;
+    c.control
+        .validate()
+        .map_err(|e| failed(e.key, e.reason.to_string()))?;
+    c.supervisor
+        .validate()
+        .map_err(|e| failed(format!("supervisor.{}", e.key), e.reason.to_string()))?;
+    if !(1..=1000).contains(&c.plant.substeps) {
+        return Err(failed("plant.substeps", "must be between 1 and 1000"));
+    }
+    if let Err(e) = allocator::Allocator::new(params.clone(), &c.allocator) {
+        let message = match e {
+            allocator::AllocatorError::NoSuchCoil(c) => {
+                format!("coil {c} does not exist (coils are 1–8)")
+            }
+            allocator::AllocatorError::Uncontrollable(v) => {
+                format!("without coils {v:?} the others cannot produce all six wrench components")
+            }
+        };
+        return Err(failed("allocator.failed_coils", message));
+    }
+    estimator::Estimator::new(
+        &c.estimator,
+        geometry,
+        c.control.rate_hz,
+        params.gravity_m_per_s2,
+        c.sensor_noise.psd_range_mm * 1e-3,
+    )
+    .map_err(|e| failed(format!("estimator.{}", e.key), e.reason.to_string()))?;
+    Ok((params, geometry))
+}
+
+/// The scenario's times, window, initial pose and signals, checked.
+fn check_scenario(s: &ScenarioFile) -> Result<(), Failed> {
+    if !(s.duration_s.is_finite() && s.duration_s > 0.0 && s.duration_s <= 1.0e6) {
+        return Err(failed(
+            "duration_s",
+            "must be a finite number of seconds in (0, 1e6]",
+        ));
+    }
+    if !(s.ramp_s.is_finite() && s.ramp_s >= 0.0) {
+        return Err(failed("ramp_s", "must be a finite number ≥ 0"));
+    }
+    let [w0, w1] = s.analysis_window_s;
+    if !(w0.is_finite() && w1.is_finite() && 0.0 <= w0 && w0 < w1 && w1 <= s.duration_s) {
+        return Err(failed(
+            "analysis_window_s",
+            "must be [start, end] with 0 ≤ start < end ≤ duration_s",
+        ));
+    }
+    if s.initial_rel_pose_mm_mrad.iter().any(|v| !v.is_finite()) {
+        return Err(failed("initial_rel_pose_mm_mrad", "must be finite"));
+    }
+    let dofs = [
+        ("base.x", &s.base.x),
+        ("base.y", &s.base.y),
+        ("base.z", &s.base.z),
+        ("base.rx", &s.base.rx),
+        ("base.ry", &s.base.ry),
+        ("base.rz", &s.base.rz),
+        ("disturbance.x", &s.disturbance.x),
+        ("disturbance.y", &s.disturbance.y),
+        ("disturbance.z", &s.disturbance.z),
+    ];
+    for (key, comps) in dofs {
+        for (i, c) in comps.iter().enumerate() {
+            c.validate()
+                .map_err(|e| failed(format!("{key}[{i}].{}", e.field), e.reason))?;
+        }
+    }
+    Ok(())
+}
+
+/// The built-in name or the file stem.
+fn scenario_name(scenario: &Source) -> String {
+    scenario
+        .name
+        .strip_prefix("builtin:")
+        .map(str::to_string)
+        .unwrap_or_else(|| {
+            std::path::Path::new(&scenario.name)
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_else(|| scenario.name.clone())
+        })
+}
+
+impl Loaded {
+    /// Load `config` with `scenario` on top and `sets` (KEY=VALUE) on top of both.
+    pub fn load(
+        config: &Source,
+        scenario: &Source,
+        sets: &[String],
+    ) -> Result<Loaded, ConfigError> {
+        let mut cfg = parse_table(config)?;
+        let (mut scen, overrides) = split_scenario(scenario, &cfg)?;
+        merge(&mut cfg, overrides);
+        let set_keys = apply_sets(sets, &mut scen, &mut cfg)?;
+        let both = [scenario, config];
+        let config_file: ConfigFile = deserialize(cfg, &both, &config.name, &set_keys)?;
+        let mut scenario_file: ScenarioFile =
+            deserialize(scen, &[scenario], &scenario.name, &set_keys)?;
+        let window_note = follow_duration(&mut scenario_file, &set_keys)?;
+        let located =
+            |(key, message): Failed| locate(&both, &scenario.name, &key, message, &set_keys);
+        let (params, geometry) = check_config(&config_file).map_err(located)?;
+        check_scenario(&scenario_file).map_err(located)?;
+        Ok(Loaded {
+            name: scenario_name(scenario),
+            config: config_file,
+            scenario: scenario_file,
+            params,
+            geometry,
+            config_source: config.clone(),
+            scenario_source: scenario.clone(),
+            sets: sets.to_vec(),
+            window_note,
+        })
+    }
+}
