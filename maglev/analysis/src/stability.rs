@@ -13,12 +13,12 @@
 //! the linear term), current saturation, the supervisor's mode changes, sensor
 //! noise, and the base (an input, not a pole).
 
+use maglev_launch::sim::{Stage, STAGES};
 use model::kinematics::skew;
 use model::linear::linearize;
 use model::{Mat6, Params, Vec6};
 use nalgebra::DMatrix;
 use serde::Serialize;
-use maglev_launch::sim::{Stage, STAGES};
 use smc::{Blend, ControlFile, CrossoverFilter6};
 
 /// Number of states: plant q, q̇, wrench (18), the estimator's
@@ -412,7 +412,9 @@ impl<'a> LinearLoop<'a> {
                 }
             }
         }
-        let w_cmd = p.coils.ok_or("no stage published the coils the plant reads")?;
+        let w_cmd = p
+            .coils
+            .ok_or("no stage published the coils the plant reads")?;
         let pv = nalgebra::DVector::from_vec(s[..PLANT].to_vec());
         let uv = nalgebra::DVector::from_iterator(6, w_cmd.iter().copied());
         let next = &self.phi * pv + &self.gamma * uv;
