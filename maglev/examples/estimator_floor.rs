@@ -26,7 +26,7 @@
 //!
 //! It prints a table and draws the spectra to `--png`.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use glam::DVec3;
@@ -279,7 +279,23 @@ fn main() -> Result<()> {
     let ginv = cfg.geometry.accel_matrix_inv;
     let gg = ginv * ginv.transpose();
     let rho_ch = cfg.config.sensor_noise.accel_noise_density_ug_per_rthz * estimator::G0 * 1e-6;
+    let rho: [f64; 3] = std::array::from_fn(|ax| rho_ch * gg[(ax, ax)].sqrt());
 
+    print_header(&args, &runs);
+    print_acc_error(&runs);
+    print_low_band(&args, &runs, fs, &rho);
+    print_position_error(&args, &runs, fs, &rho);
+    print_walk(&runs);
+    print_steady_state(&cfg, &args)?;
+    if let Some(png) = &args.png {
+        write_png(png, &args, &runs, fs)?;
+        println!("wrote {}", png.display());
+    }
+    Ok(())
+}
+
+/// The scenario, seed, skip and wall time of the two runs.
+fn print_header(args: &Args, runs: &[Run; 2]) {
     println!(
         "{}, seed {}, skip {} s (wall: v1 {:.1} s, v2 {:.1} s)",
         args.scenario
@@ -290,8 +306,12 @@ fn main() -> Result<()> {
         runs[0].wall_s,
         runs[1].wall_s
     );
+}
+
+/// rms and mean of the acceleration error of each run.
+fn print_acc_error(runs: &[Run; 2]) {
     println!("acceleration error: rms over the window (µg) and mean per DOF (µg, µrad/s²)");
-    for r in &runs {
+    for r in runs {
         println!(
             "  {}: rms x {:.1} y {:.1} z {:.1}   mean {}",
             r.kind,
@@ -310,7 +330,11 @@ fn main() -> Result<()> {
                 .join(" ")
         );
     }
-    // The low band, where the walk is made: the mean density 0.005–0.2 Hz.
+}
+
+/// The low band, where the walk is made: the mean density 0.005–0.2 Hz,
+/// against the noise model's `rho` (ρ per axis through G⁻¹).
+fn print_low_band(args: &Args, runs: &[Run; 2], fs: f64, rho: &[f64; 3]) {
     println!("acceleration error density, 0.005–0.2 Hz (µg/√Hz); predicted v1 ρ·√(G⁻¹G⁻ᵀ)_ii");
     for ax in 0..3 {
         let band = |r: &Run| {
@@ -328,9 +352,14 @@ fn main() -> Result<()> {
             "  {}: v1 {a:.2}, v2 {b:.2}, v2/v1 {:.3}; predicted v1 {:.2}",
             AXES[ax],
             b / a,
-            rho_ch * gg[(ax, ax)].sqrt() / (estimator::G0 * 1e-6)
+            rho[ax] / (estimator::G0 * 1e-6)
         );
     }
+}
+
+/// The table of position errors through H(s)/s² per crossover and axis,
+/// measured and predicted.
+fn print_position_error(args: &Args, runs: &[Run; 2], fs: f64, rho: &[f64; 3]) {
     println!(
         "position error through H(s)/s², rms after {} s (mm); predicted from the noise model",
         args.skip_s
@@ -341,7 +370,7 @@ fn main() -> Result<()> {
         for ax in 0..3 {
             let a = rms_from(&runs[0].pos_err[ci][ax], fs, args.skip_s);
             let b = rms_from(&runs[1].pos_err[ci][ax], fs, args.skip_s);
-            let p1 = predicted_walk(rho_ch * gg[(ax, ax)].sqrt(), *fc);
+            let p1 = predicted_walk(rho[ax], *fc);
             println!(
                 "| {fc} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} |",
                 AXES[ax],
@@ -353,8 +382,12 @@ fn main() -> Result<()> {
             );
         }
     }
+}
+
+/// The closed loop's own walk and supervision counts per run.
+fn print_walk(runs: &[Run; 2]) {
     println!("closed loop: rms of the platform's true position after the skip (mm)");
-    for r in &runs {
+    for r in runs {
         println!(
             "  {}: x {:.3} y {:.3} z {:.3}   max gap {:.3}, centring ticks {}, capture ticks {}",
             r.kind,
@@ -366,10 +399,12 @@ fn main() -> Result<()> {
             r.capture_ticks
         );
     }
+}
 
-    // v2's steady state, from the configuration's noise model.
+/// v2's steady state, from the configuration's noise model.
+fn print_steady_state(cfg: &Loaded, args: &Args) -> Result<()> {
     let spec = maglev_launch::sim::NodeSpecs::new(
-        &cfg,
+        cfg,
         RunOptions {
             control_on: true,
             seed: args.seed,
@@ -404,72 +439,79 @@ fn main() -> Result<()> {
             st.q_accel.sqrt()
         );
     }
+    Ok(())
+}
 
-    if let Some(png) = &args.png {
-        let f_lo = 1.0 / args.duration_s;
-        let spectra: Vec<[(Vec<f64>, Vec<f64>); 2]> = (0..3)
-            .flat_map(|ax| {
-                // Up to 100 Hz (the block average rolls off towards 250 Hz).
-                let acc = |r: &Run| {
-                    let (f, p) = banded_psd(&r.acc_err[ax], fs, f_lo);
-                    below(f, p, 100.0, 1.0 / (estimator::G0 * 1e-6))
-                };
-                let pos = |r: &Run| {
-                    let from = ((args.skip_s * fs) as usize).min(r.pos_err[0][ax].len());
-                    // Up to 1 Hz: above, it falls as f⁻² and both kinds agree.
-                    let (f, p) = banded_psd(&r.pos_err[0][ax][from..], fs, f_lo);
-                    below(f, p, 1.0, 1e6)
-                };
-                [
-                    [acc(&runs[0]), acc(&runs[1])],
-                    [pos(&runs[0]), pos(&runs[1])],
-                ]
-            })
-            .collect();
-        let titles: Vec<String> = (0..3)
-            .flat_map(|ax| {
-                [
-                    format!("{}: platform acceleration error", AXES[ax]),
-                    format!(
-                        "{}: position error through H(s)/s², f_c = 0.01 Hz",
-                        AXES[ax]
-                    ),
-                ]
-            })
-            .collect();
-        let panels: Vec<Panel> = spectra
-            .iter()
-            .zip(&titles)
-            .enumerate()
-            .map(|(k, (s, title))| Panel {
-                title,
-                y_label: if k % 2 == 0 { "µg/√Hz" } else { "µm/√Hz" },
-                lines: vec![
-                    Line {
-                        label: "v1",
-                        x: &s[0].0,
-                        y: &s[0].1,
-                    },
-                    Line {
-                        label: "v2",
-                        x: &s[1].0,
-                        y: &s[1].1,
-                    },
-                ],
-            })
-            .collect();
-        grid_png_loglog(
-            png,
-            &format!(
-                "estimated − true platform acceleration, quiet base, {} s, seed {}",
-                args.duration_s, args.seed
-            ),
-            "frequency (Hz)",
-            &panels,
-            1400,
-            1200,
-        )?;
-        println!("wrote {}", png.display());
-    }
+/// Per axis, the banded densities of the acceleration error (up to 100 Hz)
+/// and of the position error at the lowest crossover (up to 1 Hz), v1 and v2.
+fn spectra(args: &Args, runs: &[Run; 2], fs: f64) -> Vec<[(Vec<f64>, Vec<f64>); 2]> {
+    let f_lo = 1.0 / args.duration_s;
+    (0..3)
+        .flat_map(|ax| {
+            // Up to 100 Hz (the block average rolls off towards 250 Hz).
+            let acc = |r: &Run| {
+                let (f, p) = banded_psd(&r.acc_err[ax], fs, f_lo);
+                below(f, p, 100.0, 1.0 / (estimator::G0 * 1e-6))
+            };
+            let pos = |r: &Run| {
+                let from = ((args.skip_s * fs) as usize).min(r.pos_err[0][ax].len());
+                // Up to 1 Hz: above, it falls as f⁻² and both kinds agree.
+                let (f, p) = banded_psd(&r.pos_err[0][ax][from..], fs, f_lo);
+                below(f, p, 1.0, 1e6)
+            };
+            [
+                [acc(&runs[0]), acc(&runs[1])],
+                [pos(&runs[0]), pos(&runs[1])],
+            ]
+        })
+        .collect()
+}
+
+/// The spectra as a 3 × 2 grid of log-log panels.
+fn write_png(png: &Path, args: &Args, runs: &[Run; 2], fs: f64) -> Result<()> {
+    let spectra = spectra(args, runs, fs);
+    let titles: Vec<String> = (0..3)
+        .flat_map(|ax| {
+            [
+                format!("{}: platform acceleration error", AXES[ax]),
+                format!(
+                    "{}: position error through H(s)/s², f_c = 0.01 Hz",
+                    AXES[ax]
+                ),
+            ]
+        })
+        .collect();
+    let panels: Vec<Panel> = spectra
+        .iter()
+        .zip(&titles)
+        .enumerate()
+        .map(|(k, (s, title))| Panel {
+            title,
+            y_label: if k % 2 == 0 { "µg/√Hz" } else { "µm/√Hz" },
+            lines: vec![
+                Line {
+                    label: "v1",
+                    x: &s[0].0,
+                    y: &s[0].1,
+                },
+                Line {
+                    label: "v2",
+                    x: &s[1].0,
+                    y: &s[1].1,
+                },
+            ],
+        })
+        .collect();
+    grid_png_loglog(
+        png,
+        &format!(
+            "estimated − true platform acceleration, quiet base, {} s, seed {}",
+            args.duration_s, args.seed
+        ),
+        "frequency (Hz)",
+        &panels,
+        1400,
+        1200,
+    )?;
     Ok(())
 }
