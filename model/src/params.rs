@@ -158,31 +158,64 @@ fn turn_cw(v: DVec3, quarter_turns: usize) -> DVec3 {
     r
 }
 
+fn err(key: &str, reason: &str) -> ParamError {
+    ParamError {
+        key: key.to_string(),
+        reason: reason.to_string(),
+    }
+}
+
+fn finite(key: &str, vals: &[f64]) -> Result<(), ParamError> {
+    if vals.iter().all(|v| v.is_finite()) {
+        Ok(())
+    } else {
+        Err(err(key, "must be a finite number"))
+    }
+}
+
 impl ParamsFile {
     /// Convert to SI and check every value is physically meaningful.
     pub fn to_si(&self) -> Result<Params, ParamError> {
         let p = &self.platform;
-        let err = |key: &str, reason: &str| ParamError {
-            key: key.to_string(),
-            reason: reason.to_string(),
-        };
-        let finite = |key: &str, vals: &[f64]| -> Result<(), ParamError> {
-            if vals.iter().all(|v| v.is_finite()) {
-                Ok(())
-            } else {
-                Err(err(key, "must be a finite number"))
-            }
-        };
-        finite("platform.mass_kg", &[p.mass_kg])?;
-        if p.mass_kg <= 0.0 {
+        let inertia = p.inertia_si()?;
+        let a = &self.actuators;
+        a.check()?;
+        let com = v3(p.com_offset_mm, MM);
+        let actuators = a.layout(com);
+        let cables = self.cables.to_si()?;
+        let e = &self.environment;
+        e.check()?;
+
+        Ok(Params {
+            mass_kg: p.mass_kg,
+            com_offset_m: com,
+            inertia_kg_m2: inertia,
+            inertia_inv: inertia.inverse(),
+            disturbance_point_m: v3(p.disturbance_point_mm, MM),
+            actuators,
+            force_constant_n_per_a: a.force_constant_n_per_a,
+            current_limit_a: a.current_limit_a,
+            amplifier_time_constant_s: a.amplifier_time_constant_s,
+            clearance_m: v3(a.clearance_mm, MM),
+            cables,
+            gravity_m_per_s2: if e.gravity { e.g_m_per_s2 } else { 0.0 },
+        })
+    }
+}
+
+impl PlatformFile {
+    /// Check `[platform]`; J in SI (kg·m²).
+    fn inertia_si(&self) -> Result<DMat3, ParamError> {
+        finite("platform.mass_kg", &[self.mass_kg])?;
+        if self.mass_kg <= 0.0 {
             return Err(err("platform.mass_kg", "must be > 0"));
         }
-        finite("platform.com_offset_mm", &p.com_offset_mm)?;
-        finite("platform.disturbance_point_mm", &p.disturbance_point_mm)?;
-        for row in &p.inertia_kg_mm2 {
+        finite("platform.com_offset_mm", &self.com_offset_mm)?;
+        finite("platform.disturbance_point_mm", &self.disturbance_point_mm)?;
+        for row in &self.inertia_kg_mm2 {
             finite("platform.inertia_kg_mm2", row)?;
         }
-        let j = p.inertia_kg_mm2;
+        let j = self.inertia_kg_mm2;
         let inertia = DMat3::from_cols(
             DVec3::new(j[0][0], j[1][0], j[2][0]),
             DVec3::new(j[0][1], j[1][1], j[2][1]),
@@ -202,16 +235,24 @@ impl ParamsFile {
         if !(m1 > 0.0 && m2 > 0.0 && m3 > 0.0) {
             return Err(err("platform.inertia_kg_mm2", "must be positive definite"));
         }
+        Ok(inertia)
+    }
+}
 
-        let a = &self.actuators;
-        finite("actuators.r_f1m_mm", &a.r_f1m_mm)?;
-        finite("actuators.r_f2m_mm", &a.r_f2m_mm)?;
+impl ActuatorsFile {
+    /// Check `[actuators]`.
+    fn check(&self) -> Result<(), ParamError> {
+        finite("actuators.r_f1m_mm", &self.r_f1m_mm)?;
+        finite("actuators.r_f2m_mm", &self.r_f2m_mm)?;
         for (key, v) in [
-            ("actuators.force_constant_n_per_a", a.force_constant_n_per_a),
-            ("actuators.current_limit_a", a.current_limit_a),
+            (
+                "actuators.force_constant_n_per_a",
+                self.force_constant_n_per_a,
+            ),
+            ("actuators.current_limit_a", self.current_limit_a),
             (
                 "actuators.amplifier_time_constant_s",
-                a.amplifier_time_constant_s,
+                self.amplifier_time_constant_s,
             ),
         ] {
             finite(key, &[v])?;
@@ -219,18 +260,22 @@ impl ParamsFile {
                 return Err(err(key, "must be > 0"));
             }
         }
-        finite("actuators.clearance_mm", &a.clearance_mm)?;
-        if a.clearance_mm.iter().any(|c| *c <= 0.0) {
+        finite("actuators.clearance_mm", &self.clearance_mm)?;
+        if self.clearance_mm.iter().any(|c| *c <= 0.0) {
             return Err(err("actuators.clearance_mm", "every clearance must be > 0"));
         }
-        let com = v3(p.com_offset_mm, MM);
-        let r1 = v3(a.r_f1m_mm, MM);
-        let r2 = v3(a.r_f2m_mm, MM);
+        Ok(())
+    }
+
+    /// The eight actuators in SI, `com` the centre of mass r_c (m).
+    fn layout(&self, com: DVec3) -> [Actuator; N_COILS] {
+        let r1 = v3(self.r_f1m_mm, MM);
+        let r2 = v3(self.r_f2m_mm, MM);
         // Axis and sign per actuator, eq. (3)–(5) and (16):
         // 1: +x, 2: +z, 3: +y, 4: −z, 5: −x, 6: +z, 7: −y, 8: −z.
         const AXIS: [usize; N_COILS] = [0, 2, 1, 2, 0, 2, 1, 2];
         const SIGN: [f64; N_COILS] = [1.0, 1.0, 1.0, -1.0, -1.0, 1.0, -1.0, -1.0];
-        let actuators: [Actuator; N_COILS] = std::array::from_fn(|i| {
+        std::array::from_fn(|i| {
             let base = if i % 2 == 0 { r1 } else { r2 };
             let lever = turn_cw(base, i / 2);
             Actuator {
@@ -239,22 +284,26 @@ impl ParamsFile {
                 axis: AXIS[i],
                 sign: SIGN[i],
             }
-        });
+        })
+    }
+}
 
-        let c = &self.cables;
-        for row in &c.attach_mm {
+impl CablesFile {
+    /// Check `[cables]`; the two cables in SI.
+    fn to_si(&self) -> Result<[Cable; 2], ParamError> {
+        for row in &self.attach_mm {
             finite("cables.attach_mm", row)?;
         }
         for (key, v) in [
-            ("cables.stiffness_n_per_m", c.stiffness_n_per_m),
-            ("cables.damping_n_s_per_m", c.damping_n_s_per_m),
+            ("cables.stiffness_n_per_m", self.stiffness_n_per_m),
+            ("cables.damping_n_s_per_m", self.damping_n_s_per_m),
             (
                 "cables.torsion_stiffness_n_m_per_rad",
-                c.torsion_stiffness_n_m_per_rad,
+                self.torsion_stiffness_n_m_per_rad,
             ),
             (
                 "cables.torsion_damping_n_m_s_per_rad",
-                c.torsion_damping_n_m_s_per_rad,
+                self.torsion_damping_n_m_s_per_rad,
             ),
         ] {
             finite(key, &v)?;
@@ -262,33 +311,24 @@ impl ParamsFile {
                 return Err(err(key, "must be ≥ 0"));
             }
         }
-        let cables = std::array::from_fn(|i| Cable {
-            attach_m: v3(c.attach_mm[i], MM),
-            stiffness_n_per_m: v3(c.stiffness_n_per_m, 1.0),
-            damping_n_s_per_m: v3(c.damping_n_s_per_m, 1.0),
-            torsion_stiffness_n_m_per_rad: v3(c.torsion_stiffness_n_m_per_rad, 1.0),
-            torsion_damping_n_m_s_per_rad: v3(c.torsion_damping_n_m_s_per_rad, 1.0),
-        });
-        let e = &self.environment;
-        finite("environment.g_m_per_s2", &[e.g_m_per_s2])?;
-        if e.g_m_per_s2 < 0.0 {
+        Ok(std::array::from_fn(|i| Cable {
+            attach_m: v3(self.attach_mm[i], MM),
+            stiffness_n_per_m: v3(self.stiffness_n_per_m, 1.0),
+            damping_n_s_per_m: v3(self.damping_n_s_per_m, 1.0),
+            torsion_stiffness_n_m_per_rad: v3(self.torsion_stiffness_n_m_per_rad, 1.0),
+            torsion_damping_n_m_s_per_rad: v3(self.torsion_damping_n_m_s_per_rad, 1.0),
+        }))
+    }
+}
+
+impl EnvironmentFile {
+    /// Check `[environment]`.
+    fn check(&self) -> Result<(), ParamError> {
+        finite("environment.g_m_per_s2", &[self.g_m_per_s2])?;
+        if self.g_m_per_s2 < 0.0 {
             return Err(err("environment.g_m_per_s2", "must be ≥ 0"));
         }
-
-        Ok(Params {
-            mass_kg: p.mass_kg,
-            com_offset_m: com,
-            inertia_kg_m2: inertia,
-            inertia_inv: inertia.inverse(),
-            disturbance_point_m: v3(p.disturbance_point_mm, MM),
-            actuators,
-            force_constant_n_per_a: a.force_constant_n_per_a,
-            current_limit_a: a.current_limit_a,
-            amplifier_time_constant_s: a.amplifier_time_constant_s,
-            clearance_m: v3(a.clearance_mm, MM),
-            cables,
-            gravity_m_per_s2: if e.gravity { e.g_m_per_s2 } else { 0.0 },
-        })
+        Ok(())
     }
 }
 
