@@ -8,7 +8,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::io::Read;
 use std::path::{Path, PathBuf};
 
-use mcap::records::Record;
+use mcap::records::{Channel, Record};
 use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader};
 use msgs::{Coils, Estimate, Health, Heartbeat, Sensors, Supervision, Trace, Truth, Wrench};
 
@@ -264,53 +264,7 @@ impl Builder {
                 self.schemas
                     .insert(header.id, (header.name, header.encoding, data.into_owned()));
             }
-            Record::Channel(c) => {
-                let Some(topic) = Topic::from_channel(&c.topic) else {
-                    return Ok(());
-                };
-                let fail = |why: String| {
-                    Stop::Fatal(ReadError::Schema {
-                        path: path.clone(),
-                        channel: c.topic.clone(),
-                        why,
-                    })
-                };
-                let version = c.metadata.get("maglev_schema_version");
-                if version.map(String::as_str) != Some(&msgs::SCHEMA_VERSION.to_string()) {
-                    return Err(Stop::Fatal(ReadError::SchemaVersion {
-                        path,
-                        channel: c.topic.clone(),
-                        found: version.cloned().unwrap_or_else(|| "(none)".into()),
-                        expected: msgs::SCHEMA_VERSION,
-                    }));
-                }
-                if c.message_encoding != codec::MESSAGE_ENCODING {
-                    return Err(fail(format!(
-                        "message encoding {:?}, this build reads {:?}",
-                        c.message_encoding,
-                        codec::MESSAGE_ENCODING
-                    )));
-                }
-                let Some((name, encoding, text)) = self.schemas.get(&c.schema_id) else {
-                    return Err(fail(format!("schema {} is not in the file", c.schema_id)));
-                };
-                let (want_name, want_text) = schema_of(topic);
-                if *name != want_name || encoding != codec::SCHEMA_ENCODING {
-                    return Err(fail(format!(
-                        "schema {name} ({encoding}), expected {want_name} ({})",
-                        codec::SCHEMA_ENCODING
-                    )));
-                }
-                if text.as_slice() != want_text.as_bytes() {
-                    return Err(fail(format!(
-                        "schema {name} has another layout than this build's (same version {}): \
-                         recorded by an incompatible build",
-                        msgs::SCHEMA_VERSION
-                    )));
-                }
-                self.channels.insert(c.id, topic);
-                self.present.insert(topic);
-            }
+            Record::Channel(c) => self.channel(c)?,
             Record::Message { header, data } => {
                 let Some(&topic) = self.channels.get(&header.channel_id) else {
                     self.foreign += 1;
@@ -362,6 +316,58 @@ impl Builder {
         }
         Ok(())
     }
+
+    /// A channel record: one of this build's topics must have this build's
+    /// schema version, encoding and schema; another topic's is skipped.
+    fn channel(&mut self, c: Channel) -> Result<(), Stop> {
+        let Some(topic) = Topic::from_channel(&c.topic) else {
+            return Ok(());
+        };
+        let path = self.path.clone();
+        let fail = |why: String| {
+            Stop::Fatal(ReadError::Schema {
+                path: path.clone(),
+                channel: c.topic.clone(),
+                why,
+            })
+        };
+        let version = c.metadata.get("maglev_schema_version");
+        if version.map(String::as_str) != Some(&msgs::SCHEMA_VERSION.to_string()) {
+            return Err(Stop::Fatal(ReadError::SchemaVersion {
+                path,
+                channel: c.topic.clone(),
+                found: version.cloned().unwrap_or_else(|| "(none)".into()),
+                expected: msgs::SCHEMA_VERSION,
+            }));
+        }
+        if c.message_encoding != codec::MESSAGE_ENCODING {
+            return Err(fail(format!(
+                "message encoding {:?}, this build reads {:?}",
+                c.message_encoding,
+                codec::MESSAGE_ENCODING
+            )));
+        }
+        let Some((name, encoding, text)) = self.schemas.get(&c.schema_id) else {
+            return Err(fail(format!("schema {} is not in the file", c.schema_id)));
+        };
+        let (want_name, want_text) = schema_of(topic);
+        if *name != want_name || encoding != codec::SCHEMA_ENCODING {
+            return Err(fail(format!(
+                "schema {name} ({encoding}), expected {want_name} ({})",
+                codec::SCHEMA_ENCODING
+            )));
+        }
+        if text.as_slice() != want_text.as_bytes() {
+            return Err(fail(format!(
+                "schema {name} has another layout than this build's (same version {}): \
+                     recorded by an incompatible build",
+                msgs::SCHEMA_VERSION
+            )));
+        }
+        self.channels.insert(c.id, topic);
+        self.present.insert(topic);
+        Ok(())
+    }
 }
 
 /// Read a whole recording.
@@ -380,117 +386,147 @@ pub fn read_with_progress(
         source,
     })?;
     let file_bytes = file.metadata().map(|m| m.len()).unwrap_or(0);
-    let not_mcap = |why: &str| ReadError::NotMcap {
-        path: path.to_path_buf(),
-        why: why.to_string(),
-    };
-    let mut b = Builder {
-        path: path.to_path_buf(),
-        schemas: BTreeMap::new(),
-        channels: BTreeMap::new(),
-        present: BTreeSet::new(),
-        run: None,
-        end: None,
-        attachments: BTreeMap::new(),
-        messages: Messages::default(),
-        order: Vec::new(),
-        foreign: 0,
-        seen_header: false,
-    };
-    let mut reader = LinearReader::new();
-    let mut truncated = None;
-    let mut bytes_read = 0u64;
-    loop {
-        match reader.next_event() {
-            None => break,
-            Some(Ok(LinearReadEvent::ReadRequest(n))) => {
-                let buf = reader.insert(n.min(1 << 24));
-                let got = match file.read(buf) {
-                    Ok(got) => got,
-                    Err(source) => {
-                        return Err(ReadError::Open {
-                            path: path.to_path_buf(),
-                            source,
-                        })
-                    }
-                };
-                bytes_read += got as u64;
-                reader.notify_read(got);
-                progress(bytes_read, file_bytes);
-            }
-            Some(Ok(LinearReadEvent::Record { data, opcode })) => {
-                let rec = match mcap::parse_record(opcode, data) {
-                    Ok(r) => r,
-                    Err(e) if b.seen_header => {
-                        truncated = Some(format!("a damaged record ({e})"));
-                        break;
-                    }
-                    Err(e) => return Err(not_mcap(&e.to_string())),
-                };
-                match b.handle(rec) {
-                    Ok(()) => {}
-                    Err(Stop::Fatal(e)) => return Err(e),
-                    Err(Stop::Damaged(why)) => {
-                        truncated = Some(why);
-                        break;
+    let mut b = Builder::new(path);
+    let truncated = b.read_records(&mut file, file_bytes, progress)?;
+    b.finish(truncated, file_bytes)
+}
+
+impl Builder {
+    fn new(path: &Path) -> Builder {
+        Builder {
+            path: path.to_path_buf(),
+            schemas: BTreeMap::new(),
+            channels: BTreeMap::new(),
+            present: BTreeSet::new(),
+            run: None,
+            end: None,
+            attachments: BTreeMap::new(),
+            messages: Messages::default(),
+            order: Vec::new(),
+            foreign: 0,
+            seen_header: false,
+        }
+    }
+
+    /// Every record of `file`, in order, through [`Builder::handle`]: `None`
+    /// when the file is read to its end, else why it stops early.
+    fn read_records(
+        &mut self,
+        file: &mut std::fs::File,
+        file_bytes: u64,
+        progress: &mut dyn FnMut(u64, u64),
+    ) -> Result<Option<String>, ReadError> {
+        let mut reader = LinearReader::new();
+        let mut bytes_read = 0u64;
+        loop {
+            match reader.next_event() {
+                None => return Ok(None),
+                Some(Ok(LinearReadEvent::ReadRequest(n))) => {
+                    let buf = reader.insert(n.min(1 << 24));
+                    let got = match file.read(buf) {
+                        Ok(got) => got,
+                        Err(source) => {
+                            return Err(ReadError::Open {
+                                path: self.path.clone(),
+                                source,
+                            })
+                        }
+                    };
+                    bytes_read += got as u64;
+                    reader.notify_read(got);
+                    progress(bytes_read, file_bytes);
+                }
+                Some(Ok(LinearReadEvent::Record { data, opcode })) => {
+                    let rec = match mcap::parse_record(opcode, data) {
+                        Ok(r) => r,
+                        Err(e) if self.seen_header => {
+                            return Ok(Some(format!("a damaged record ({e})")));
+                        }
+                        Err(e) => return Err(self.not_mcap(&e.to_string())),
+                    };
+                    match self.handle(rec) {
+                        Ok(()) => {}
+                        Err(Stop::Fatal(e)) => return Err(e),
+                        Err(Stop::Damaged(why)) => return Ok(Some(why)),
                     }
                 }
-            }
-            Some(Err(e)) => {
-                if !b.seen_header {
-                    return Err(not_mcap(&match e {
-                        mcap::McapError::BadMagic => "no MCAP magic at the start".to_string(),
-                        mcap::McapError::UnexpectedEof => "too short".to_string(),
-                        other => other.to_string(),
-                    }));
-                }
-                truncated = Some(match e {
-                    mcap::McapError::UnexpectedEof => format!(
-                        "the file ends after {bytes_read} bytes, inside a record: it was not \
-                         closed (recorder killed?)"
-                    ),
-                    other => format!("damaged after {bytes_read} bytes ({other})"),
-                });
-                break;
+                Some(Err(e)) => return self.stream_error(e, bytes_read).map(Some),
             }
         }
     }
-    let Some(run) = b.run.take() else {
-        return Err(ReadError::NotMaglev {
-            path: path.to_path_buf(),
-            why: format!("no {} metadata record", info::RUN_METADATA),
-        });
-    };
-    if run.schema_version != msgs::SCHEMA_VERSION {
-        return Err(ReadError::SchemaVersion {
-            path: path.to_path_buf(),
-            channel: "(all)".into(),
-            found: run.schema_version.to_string(),
-            expected: msgs::SCHEMA_VERSION,
-        });
+
+    /// Why the stream stops at `e` after `bytes_read` bytes: before the
+    /// header, not an MCAP file (an error); after it, a cut or damaged one.
+    fn stream_error(&self, e: mcap::McapError, bytes_read: u64) -> Result<String, ReadError> {
+        if !self.seen_header {
+            return Err(self.not_mcap(&match e {
+                mcap::McapError::BadMagic => "no MCAP magic at the start".to_string(),
+                mcap::McapError::UnexpectedEof => "too short".to_string(),
+                other => other.to_string(),
+            }));
+        }
+        Ok(match e {
+            mcap::McapError::UnexpectedEof => format!(
+                "the file ends after {bytes_read} bytes, inside a record: it was not \
+                 closed (recorder killed?)"
+            ),
+            other => format!("damaged after {bytes_read} bytes ({other})"),
+        })
     }
-    if let Some(t) = &mut truncated {
-        *t = format!(
-            "{} is truncated: {t}; read {} messages up to tick {}",
-            path.display(),
-            b.order.len(),
-            b.messages
-                .coils
-                .last_tick()
-                .map(|k| k.to_string())
-                .unwrap_or_else(|| "(none)".into())
-        );
+
+    fn not_mcap(&self, why: &str) -> ReadError {
+        ReadError::NotMcap {
+            path: self.path.clone(),
+            why: why.to_string(),
+        }
     }
-    Ok(Recording {
-        path: path.to_path_buf(),
-        run,
-        end: b.end,
-        attachments: b.attachments,
-        messages: b.messages,
-        order: b.order,
-        channels: b.present,
-        foreign_messages: b.foreign,
-        truncated,
-        file_bytes,
-    })
+
+    /// The recording read, `truncated` saying why it stops early if it does:
+    /// an error if it is not a maglev recording of this schema version.
+    fn finish(
+        mut self,
+        truncated: Option<String>,
+        file_bytes: u64,
+    ) -> Result<Recording, ReadError> {
+        let path = self.path.as_path();
+        let mut truncated = truncated;
+        let Some(run) = self.run.take() else {
+            return Err(ReadError::NotMaglev {
+                path: path.to_path_buf(),
+                why: format!("no {} metadata record", info::RUN_METADATA),
+            });
+        };
+        if run.schema_version != msgs::SCHEMA_VERSION {
+            return Err(ReadError::SchemaVersion {
+                path: path.to_path_buf(),
+                channel: "(all)".into(),
+                found: run.schema_version.to_string(),
+                expected: msgs::SCHEMA_VERSION,
+            });
+        }
+        if let Some(t) = &mut truncated {
+            *t = format!(
+                "{} is truncated: {t}; read {} messages up to tick {}",
+                path.display(),
+                self.order.len(),
+                self.messages
+                    .coils
+                    .last_tick()
+                    .map(|k| k.to_string())
+                    .unwrap_or_else(|| "(none)".into())
+            );
+        }
+        Ok(Recording {
+            path: self.path,
+            run,
+            end: self.end,
+            attachments: self.attachments,
+            messages: self.messages,
+            order: self.order,
+            channels: self.present,
+            foreign_messages: self.foreign,
+            truncated,
+            file_bytes,
+        })
+    }
 }
