@@ -21,30 +21,30 @@
 //! subscribers ([`PublishOptions::wait_for_subscribers`]) wakes them and
 //! gives them the time to look before the first send.
 
+mod ports;
+mod subscribers;
+
 use std::collections::BTreeMap;
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use iceoryx2::node::{Node, NodeBuilder, NodeState};
-use iceoryx2::prelude::{
-    CallbackProgression, NodeName, PortFactory, ServiceName, SignalHandlingMode,
-};
+use iceoryx2::node::{Node, NodeState};
+use iceoryx2::prelude::CallbackProgression;
 use iceoryx2::service::ipc;
-use msgs::{Coils, Estimate, Health, Heartbeat, Sensors, Supervision, Truth, Wrench};
 use runtime::ipc::{
-    install_signal_handlers, mono_ns, signalled, Delivery, Ipc, IpcError, LossyOut, Message, Out,
-    RunId, Stamp, Wait, HOUSEKEEPING_PERIOD,
+    install_signal_handlers, mono_ns, signalled, Delivery, Ipc, IpcError, RunId, Wait,
 };
 
 use crate::reader::{Messages, Recording, Series};
-use msgs::{port, Topic};
+use msgs::Topic;
+
+use ports::Ports;
+use subscribers::{wait_for_subscribers, Waited};
 
 /// How long a sleep towards a deadline (or a poll for subscribers) may last
 /// before Ctrl-C is looked at again.
 const STOP_CHECK: Duration = Duration::from_millis(20);
-/// Between two looks at the subscriber counts.
-const SUBSCRIBER_POLL: Duration = Duration::from_millis(2);
 /// Progress is reported every this many messages (and at the end), so a
 /// progress bar costs nothing at millions of messages per second.
 const PROGRESS_EVERY: u64 = 1024;
@@ -239,106 +239,6 @@ fn log_time(m: &Messages, topic: Topic, i: usize) -> Option<u64> {
     }
 }
 
-/// One publisher per topic with something to send.
-#[derive(Default)]
-struct Ports {
-    sensors: Option<Out<Sensors>>,
-    truth: Option<Out<Truth>>,
-    estimate: Option<Out<Estimate>>,
-    wrench_abs: Option<Out<Wrench>>,
-    wrench_rel: Option<Out<Wrench>>,
-    supervision: Option<Out<Supervision>>,
-    coils: Option<Out<Coils>>,
-    heartbeat: Option<LossyOut<Heartbeat>>,
-    health: Option<LossyOut<Health>>,
-}
-
-impl Ports {
-    fn open(ipc: &Ipc, topics: &[Topic]) -> Result<Ports, IpcError> {
-        let mut p = Ports::default();
-        for &t in topics {
-            match t {
-                Topic::Sensors => p.sensors = Some(ipc.publisher(port::SENSORS)?),
-                Topic::Truth => p.truth = Some(ipc.publisher(port::TRUTH)?),
-                Topic::Estimate => p.estimate = Some(ipc.publisher(port::ESTIMATE)?),
-                Topic::WrenchAbs => p.wrench_abs = Some(ipc.publisher(port::WRENCH_ABS)?),
-                Topic::WrenchRel => p.wrench_rel = Some(ipc.publisher(port::WRENCH_REL)?),
-                Topic::Supervision => p.supervision = Some(ipc.publisher(port::SUPERVISION)?),
-                Topic::Coils => p.coils = Some(ipc.publisher(port::COILS)?),
-                Topic::Heartbeat => p.heartbeat = Some(ipc.lossy_publisher(port::HEARTBEAT)?),
-                Topic::Health => p.health = Some(ipc.lossy_publisher(port::HEALTH)?),
-                Topic::Trace => {}
-            }
-        }
-        Ok(p)
-    }
-
-    fn send(&mut self, m: &Messages, topic: Topic, i: usize) -> Result<(), IpcError> {
-        match topic {
-            Topic::Sensors => send(&mut self.sensors, &m.sensors, i),
-            Topic::Truth => send(&mut self.truth, &m.truth, i),
-            Topic::Estimate => send(&mut self.estimate, &m.estimate, i),
-            Topic::WrenchAbs => send(&mut self.wrench_abs, &m.wrench_abs, i),
-            Topic::WrenchRel => send(&mut self.wrench_rel, &m.wrench_rel, i),
-            Topic::Supervision => send(&mut self.supervision, &m.supervision, i),
-            Topic::Coils => send(&mut self.coils, &m.coils, i),
-            Topic::Heartbeat => send_lossy(&mut self.heartbeat, &m.heartbeat, i),
-            Topic::Health => send_lossy(&mut self.health, &m.health, i),
-            Topic::Trace => Ok(()),
-        }
-    }
-
-    /// Messages a full reader lost, per per-tick topic published.
-    fn overflows(&self) -> BTreeMap<Topic, u64> {
-        let mut out = BTreeMap::new();
-        let mut put = |t: Topic, n: Option<u64>| {
-            if let Some(n) = n {
-                out.insert(t, n);
-            }
-        };
-        put(Topic::Sensors, self.sensors.as_ref().map(Out::overflows));
-        put(Topic::Truth, self.truth.as_ref().map(Out::overflows));
-        put(Topic::Estimate, self.estimate.as_ref().map(Out::overflows));
-        put(
-            Topic::WrenchAbs,
-            self.wrench_abs.as_ref().map(Out::overflows),
-        );
-        put(
-            Topic::WrenchRel,
-            self.wrench_rel.as_ref().map(Out::overflows),
-        );
-        put(
-            Topic::Supervision,
-            self.supervision.as_ref().map(Out::overflows),
-        );
-        put(Topic::Coils, self.coils.as_ref().map(Out::overflows));
-        out
-    }
-}
-
-// A port is missing only for a topic the plan never sends on: nothing to do.
-fn send<T: Message + Copy + std::fmt::Debug + 'static>(
-    out: &mut Option<Out<T>>,
-    s: &Series<T>,
-    i: usize,
-) -> Result<(), IpcError> {
-    match (out, s.entries.get(i)) {
-        (Some(out), Some(e)) => out.send(e.msg).map(|_| ()),
-        _ => Ok(()),
-    }
-}
-
-fn send_lossy<T: Message + Copy + std::fmt::Debug + 'static>(
-    out: &mut Option<LossyOut<T>>,
-    s: &Series<T>,
-    i: usize,
-) -> Result<(), IpcError> {
-    match (out, s.entries.get(i)) {
-        (Some(out), Some(e)) => out.send(e.msg),
-        _ => Ok(()),
-    }
-}
-
 /// Everything iceoryx2 happens in here, so that every port and node is
 /// dropped when it returns and the caller can remove the run's domain.
 fn play(
@@ -440,150 +340,6 @@ fn sleep_until(deadline_ns: u64) -> bool {
             return true;
         }
         std::thread::sleep(Duration::from_nanos(deadline_ns - now).min(STOP_CHECK));
-    }
-}
-
-enum Waited {
-    AllThere,
-    Stopped,
-}
-
-/// How many subscribers a topic's service has right now.
-type Count = Box<dyn Fn() -> usize>;
-
-/// Wait until each of `topics` has a subscriber, then give the subscribers
-/// the time to attach.
-///
-/// Counting: `Out` does not expose its service, so a node of its own opens
-/// each service (created by now, by our publishers) and reads the subscriber
-/// count from the service's dynamic config, where every port registers on
-/// creation; each send re-reads that list, so the publisher delivers to
-/// every subscriber counted here.
-///
-/// Attaching: a subscriber created before our publisher is connected only
-/// once it next looks for samples. Until then its buffer fills, and past
-/// [`runtime::ipc::SUBSCRIBER_BUFFER`] messages iceoryx2 drops the rest
-/// without telling the sender (not a full buffer of a connected reader, so
-/// neither counted nor waited for). Nothing shows the sender that a
-/// subscriber has attached, so: wake every topic's listeners (a blocked
-/// reader looks, and attaches), and wait two housekeeping periods, within
-/// which every maglev reader looks even if it missed the wake-up.
-fn wait_for_subscribers(
-    run: &RunId,
-    topics: &[Topic],
-    timeout: Duration,
-) -> Result<Waited, PublishError> {
-    let ipc_err = |source| PublishError::Ipc {
-        run: run.clone(),
-        source,
-    };
-    let config = run.config().map_err(ipc_err)?;
-    let name = NodeName::new("replay-publish-probe")
-        .map_err(ice("probe node name"))
-        .map_err(ipc_err)?;
-    let node = NodeBuilder::new()
-        .name(&name)
-        .config(&config)
-        // iceoryx2's own handler would replace ours, and Ctrl-C would go unseen.
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<ipc::Service>()
-        .map_err(ice("creating the subscriber probe node"))
-        .map_err(ipc_err)?;
-    let mut counts: Vec<(Topic, Count)> = Vec::with_capacity(topics.len());
-    for &t in topics {
-        let count = match t {
-            Topic::Sensors => counter::<Sensors>(&node, run, t),
-            Topic::Truth => counter::<Truth>(&node, run, t),
-            Topic::Estimate => counter::<Estimate>(&node, run, t),
-            Topic::WrenchAbs | Topic::WrenchRel => counter::<Wrench>(&node, run, t),
-            Topic::Supervision => counter::<Supervision>(&node, run, t),
-            Topic::Coils => counter::<Coils>(&node, run, t),
-            Topic::Heartbeat => counter::<Heartbeat>(&node, run, t),
-            Topic::Health => counter::<Health>(&node, run, t),
-            Topic::Trace => counter::<msgs::Trace>(&node, run, t),
-        }
-        .map_err(ipc_err)?;
-        counts.push((t, count));
-    }
-    let start = Instant::now();
-    loop {
-        let missing: Vec<Topic> = counts
-            .iter()
-            .filter(|(_, n)| n() == 0)
-            .map(|(t, _)| *t)
-            .collect();
-        if missing.is_empty() {
-            break;
-        }
-        if signalled() {
-            return Ok(Waited::Stopped);
-        }
-        let waited = start.elapsed();
-        if waited >= timeout {
-            return Err(PublishError::NoSubscribers {
-                run: run.clone(),
-                topics: missing,
-                waited,
-            });
-        }
-        std::thread::sleep(SUBSCRIBER_POLL.min(timeout - waited));
-    }
-    for &t in topics {
-        wake(&node, run, t).map_err(ipc_err)?;
-    }
-    let grace = 2 * HOUSEKEEPING_PERIOD.as_nanos() as u64;
-    if !sleep_until(mono_ns().saturating_add(grace)) {
-        return Ok(Waited::Stopped);
-    }
-    Ok(Waited::AllThere)
-}
-
-/// The service name `runtime::ipc` gives a topic, and its text for errors.
-fn service_name(run: &RunId, topic: Topic) -> Result<(String, ServiceName), IpcError> {
-    let service = run.service_name(topic.name())?;
-    Ok((service.to_string(), service))
-}
-
-fn counter<T: Message + Copy + std::fmt::Debug + 'static>(
-    node: &Node<ipc::Service>,
-    run: &RunId,
-    topic: Topic,
-) -> Result<Count, IpcError> {
-    let (name, service_name) = service_name(run, topic)?;
-    // Opening checks the payload and header types only: the settings are the
-    // publisher's, whatever they are.
-    let service = node
-        .service_builder(&service_name)
-        .publish_subscribe::<T>()
-        .user_header::<Stamp>()
-        .open()
-        .map_err(ice(format!("opening {name} to count its subscribers")))?;
-    Ok(Box::new(move || {
-        service.dynamic_config().number_of_subscribers()
-    }))
-}
-
-/// Notify `topic`'s event without a sample: its blocked readers wake, find
-/// nothing, and are attached to our publisher from then on.
-fn wake(node: &Node<ipc::Service>, run: &RunId, topic: Topic) -> Result<(), IpcError> {
-    let (name, service_name) = service_name(run, topic)?;
-    node.service_builder(&service_name)
-        .event()
-        .open()
-        .map_err(ice(format!("opening the event of {name}")))?
-        .notifier_builder()
-        .create()
-        .map_err(ice(format!("notifier on {name}")))?
-        .notify()
-        .map(|_| ())
-        .map_err(ice(format!("waking the readers of {name}")))
-}
-
-fn ice<E: std::fmt::Debug>(what: impl Into<String>) -> impl FnOnce(E) -> IpcError {
-    let what = what.into();
-    move |e| IpcError::Iceoryx {
-        what,
-        detail: format!("{e:?}"),
     }
 }
 
