@@ -2,7 +2,8 @@
 //! ([`Ports`]): its input ports in the order its process reads them, how its
 //! input is assembled from their messages, and its output port. The node
 //! processes are one generic loop over that declaration
-//! ([`crate::process::run_node`]).
+//! (`runtime::process::run_node`), and the one-thread and threads transports
+//! find their mailboxes and channels by it.
 
 use msgs::{Port, Stamped, Topic};
 
