@@ -1,0 +1,27 @@
+//! [`IpcError`]: what can go wrong in the transport.
+
+/// A failure of the transport, with the topic it concerns.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum IpcError {
+    #[error("iceoryx2: {what}: {detail}")]
+    Iceoryx { what: String, detail: String },
+    #[error("topic {topic}: expected tick {expected}, got tick {got}")]
+    WrongTick {
+        topic: &'static str,
+        expected: u64,
+        got: u64,
+    },
+    #[error("stopped (asked to stop, or the launcher went away)")]
+    Stopped,
+    #[error("run id `{0}`: must be 1–16 characters of a–z and 0–9")]
+    BadRunId(String),
+}
+
+/// An iceoryx2 error as an [`IpcError::Iceoryx`] about `what`.
+pub(super) fn ice<E: std::fmt::Debug>(what: impl Into<String>) -> impl FnOnce(E) -> IpcError {
+    let what = what.into();
+    move |e| IpcError::Iceoryx {
+        what,
+        detail: format!("{e:?}"),
+    }
+}
