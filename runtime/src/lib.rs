@@ -15,6 +15,7 @@
 //! message of tick k be consumed as tick j, drop a message silently, or leave
 //! a process or a file of a run behind.
 
+pub mod crew;
 pub mod ipc;
 pub mod process;
 
