@@ -9,7 +9,7 @@ use crate::ipc::{RunId, Wait};
 /// How the ticks of a run are paced.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Clock {
-    /// The plant is the clock: tick k+1 starts when coils[k] is back. Every
+    /// The plant is the clock: tick k+1 starts when `coils[k]` is back. Every
     /// transport gives the same bits.
     #[default]
     Lockstep,
