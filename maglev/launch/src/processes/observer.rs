@@ -1,0 +1,382 @@
+//! The launcher as observer of a run of processes: one subscriber per
+//! topic, each tick's record assembled once its coils are in (one wake-up
+//! per tick), the children and the supervisor's heartbeat watchdog checked
+//! between waits, and every message handed to the recorder.
+
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::{anyhow, bail};
+use msgs::{
+    port, Coils, Estimate, Health, Heartbeat, Sensors, Supervision, Topic, Truth, Wrench, PROCESSES,
+};
+use replay::background::IntoAny;
+use runtime::crew::Crew;
+use runtime::ipc::{self, In, Ipc, IpcError, RunId, Wait};
+use runtime::process::Clock;
+
+use crate::record::RunRecorder;
+use crate::sim::TickRecord;
+
+/// The message of tick `k` on `input`, once coils[k] is here: in lockstep it
+/// must be there; in real time it may have been dropped (`Stopped` then
+/// marks the tick incomplete).
+fn fetch<T>(input: &mut In<T>, k: u64, clock: Clock) -> Result<T, IpcError>
+where
+    T: runtime::ipc::Message + Copy + std::fmt::Debug + msgs::Stamped + 'static,
+{
+    match clock {
+        Clock::Lockstep => input.recv_tick(k, || Ok(())),
+        Clock::Realtime => input.take_tick(k)?.ok_or(IpcError::Stopped),
+    }
+}
+
+/// The observer's subscribers, one per topic.
+pub(super) struct Observer {
+    sensors: In<Sensors>,
+    truth: In<Truth>,
+    estimate: In<Estimate>,
+    abs: In<Wrench>,
+    rel: In<Wrench>,
+    supervision: In<Supervision>,
+    coils: In<Coils>,
+    /// Real time: what each node step read (replay needs it).
+    trace: In<msgs::Trace>,
+    health: ipc::LossyIn<Health>,
+    heartbeats: ipc::LossyIn<Heartbeat>,
+}
+
+/// Hand `r` every message `input` received since the last call, with the
+/// publisher's stamp.
+fn record_tap<T>(r: &mut RunRecorder, input: &mut In<T>, topic: Topic)
+where
+    T: runtime::ipc::Message + IntoAny + msgs::Stamped,
+{
+    input.drain_tap(|m, stamp| {
+        let t = r.log_time_ns(m.tick());
+        r.record(topic, 0, stamp.seq, t, stamp.sent_mono_ns, m);
+    });
+}
+
+impl Observer {
+    fn tap_all(&mut self) {
+        self.sensors.enable_tap();
+        self.truth.enable_tap();
+        self.estimate.enable_tap();
+        self.abs.enable_tap();
+        self.rel.enable_tap();
+        self.supervision.enable_tap();
+        self.coils.enable_tap();
+        self.trace.enable_tap();
+    }
+
+    /// Record what every subscriber received since the last call, and the
+    /// heartbeats and health reports drained meanwhile (`k`: the newest tick).
+    fn record(
+        &mut self,
+        r: &mut RunRecorder,
+        beats: &mut Vec<(Heartbeat, ipc::Stamp)>,
+        health: &mut Vec<(Health, ipc::Stamp)>,
+        k: u64,
+    ) {
+        record_tap(r, &mut self.sensors, Topic::Sensors);
+        record_tap(r, &mut self.truth, Topic::Truth);
+        record_tap(r, &mut self.estimate, Topic::Estimate);
+        record_tap(r, &mut self.abs, Topic::WrenchAbs);
+        record_tap(r, &mut self.rel, Topic::WrenchRel);
+        record_tap(r, &mut self.supervision, Topic::Supervision);
+        record_tap(r, &mut self.coils, Topic::Coils);
+        // Several publishers on one topic: each process's sequence apart.
+        self.trace.drain_tap(|m, stamp| {
+            let t = r.log_time_ns(m.tick);
+            r.record(
+                Topic::Trace,
+                m.process as usize,
+                stamp.seq,
+                t,
+                stamp.sent_mono_ns,
+                m,
+            );
+        });
+        for (b, stamp) in beats.drain(..) {
+            // A heartbeat's logical time: how far its process has got.
+            let t = r.log_time_ns(b.ticks_done);
+            r.record(
+                Topic::Heartbeat,
+                b.process as usize,
+                stamp.seq,
+                t,
+                stamp.sent_mono_ns,
+                &b,
+            );
+        }
+        for (h, stamp) in health.drain(..) {
+            let t = r.log_time_ns(k);
+            r.record(Topic::Health, 0, stamp.seq, t, stamp.sent_mono_ns, &h);
+        }
+    }
+}
+
+/// The observer's marker that a real-time run is over.
+#[derive(Debug)]
+struct RunEnded;
+
+impl std::fmt::Display for RunEnded {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("the run ended")
+    }
+}
+
+impl std::error::Error for RunEnded {}
+
+/// What the observer keeps between waits: the newest heartbeat of each
+/// process, and (when recording) the heartbeats and health reports drained
+/// since the last tick.
+struct Watch {
+    clock: Clock,
+    recording: bool,
+    last_health: Instant,
+    newest_beat: [Option<Heartbeat>; PROCESSES.len()],
+    beats_seen: Vec<(Heartbeat, ipc::Stamp)>,
+    health_seen: Vec<(Health, ipc::Stamp)>,
+    /// Real time: when the plant was seen to have finished.
+    plant_done: Option<Instant>,
+}
+
+impl Watch {
+    /// Between two waits: Ctrl-C, a child that died, a silent process the
+    /// supervisor's watchdog names; the heartbeats; in real time, the end of
+    /// the run once the plant is done and the loop has gone quiet.
+    fn between_waits(
+        &mut self,
+        crew: &mut Crew,
+        health: &mut ipc::LossyIn<Health>,
+        beats: &mut ipc::LossyIn<Heartbeat>,
+    ) -> anyhow::Result<()> {
+        if ipc::signalled() {
+            bail!("interrupted");
+        }
+        crew.check(false)?;
+        if self.last_health.elapsed() >= Duration::from_millis(50) {
+            self.last_health = Instant::now();
+            self.check_health(health)?;
+        }
+        self.drain_beats(beats)?;
+        if self.clock == Clock::Realtime && crew.members()[0].status.is_some() {
+            let since = *self.plant_done.get_or_insert_with(Instant::now);
+            if since.elapsed() > Duration::from_millis(300) {
+                bail!(RunEnded);
+            }
+        }
+        Ok(())
+    }
+
+    fn check_health(&mut self, health: &mut ipc::LossyIn<Health>) -> anyhow::Result<()> {
+        let mut silent = 0u32;
+        let mut longest = 0u32;
+        let recording = self.recording;
+        let seen = &mut self.health_seen;
+        health.drain_stamped(|h, stamp| {
+            silent = h.silent_mask;
+            longest = h.longest_silence_ms;
+            if recording {
+                seen.push((h, stamp));
+            }
+        })?;
+        if silent != 0 {
+            let names: Vec<&str> = PROCESSES
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| silent & (1 << i) != 0)
+                .map(|(_, n)| *n)
+                .collect();
+            bail!(
+                "the supervisor reports no heartbeat from {} for {:.1} s",
+                names.join(", "),
+                longest as f64 / 1000.0
+            );
+        }
+        Ok(())
+    }
+
+    fn drain_beats(&mut self, beats: &mut ipc::LossyIn<Heartbeat>) -> Result<(), IpcError> {
+        let recording = self.recording;
+        let (newest, seen) = (&mut self.newest_beat, &mut self.beats_seen);
+        beats.drain_stamped(|b, stamp| {
+            if let Some(slot) = newest.get_mut(b.process as usize) {
+                *slot = Some(b);
+            }
+            if recording {
+                seen.push((b, stamp));
+            }
+        })
+    }
+}
+
+/// What the observer saw of a run: per process its deadline misses, the
+/// plant's overflows, the ticks that came incomplete.
+pub(super) struct Observed {
+    pub deadline_misses: Vec<(&'static str, u64)>,
+    pub overflows: u64,
+    pub incomplete_ticks: u64,
+}
+
+impl Observer {
+    /// The observer's subscribers on run `run`; it always blocks, whatever
+    /// the nodes do: it is not in the loop.
+    pub(super) fn open(run: &RunId, recording: bool) -> Result<Observer, IpcError> {
+        let stop = Arc::new(AtomicBool::new(false));
+        let ipc = Ipc::new(run, "launcher", Wait::Block, stop)?;
+        let buffered = ipc::OBSERVER_BUFFER;
+        let mut obs = Observer {
+            sensors: ipc.subscriber_with_buffer(port::SENSORS, buffered)?,
+            truth: ipc.subscriber_with_buffer(port::TRUTH, buffered)?,
+            estimate: ipc.subscriber_with_buffer(port::ESTIMATE, buffered)?,
+            abs: ipc.subscriber_with_buffer(port::WRENCH_ABS, buffered)?,
+            rel: ipc.subscriber_with_buffer(port::WRENCH_REL, buffered)?,
+            supervision: ipc.subscriber_with_buffer(port::SUPERVISION, buffered)?,
+            coils: ipc.subscriber_with_buffer(port::COILS, buffered)?,
+            trace: ipc.subscriber_with_buffer(port::TRACE, buffered)?,
+            health: ipc.lossy_subscriber(port::HEALTH)?,
+            heartbeats: ipc.lossy_subscriber(port::HEARTBEAT)?,
+        };
+        if recording {
+            obs.tap_all();
+        }
+        Ok(obs)
+    }
+
+    /// Tick k's messages other than the coils; `None` in real time when one
+    /// was dropped on its way.
+    fn tick_record(&mut self, k: u64, coils: Coils, clock: Clock) -> Result<TickRecord, IpcError> {
+        Ok(TickRecord {
+            sensors: fetch(&mut self.sensors, k, clock)?,
+            truth: fetch(&mut self.truth, k, clock)?,
+            estimate: fetch(&mut self.estimate, k, clock)?,
+            wrench_abs: fetch(&mut self.abs, k, clock)?,
+            wrench_rel: fetch(&mut self.rel, k, clock)?,
+            supervision: fetch(&mut self.supervision, k, clock)?,
+            coils,
+        })
+    }
+
+    /// Observe every tick of the run, handing each whole tick's record to
+    /// `observe` and every message to `recorder`; then wait for the
+    /// children to end.
+    pub(super) fn observe_run(
+        &mut self,
+        crew: &mut Crew,
+        ticks: u64,
+        clock: Clock,
+        mut recorder: Option<&mut RunRecorder>,
+        mut observe: impl FnMut(&TickRecord),
+    ) -> anyhow::Result<Observed> {
+        let mut watch = Watch {
+            clock,
+            recording: recorder.is_some(),
+            last_health: Instant::now(),
+            newest_beat: [None; PROCESSES.len()],
+            beats_seen: Vec::new(),
+            health_seen: Vec::new(),
+            plant_done: None,
+        };
+        let mut incomplete_ticks = 0u64;
+        let mut k = 0u64;
+        while k < ticks {
+            let mut failure: Option<anyhow::Error> = None;
+            let (coils_in, health, beats) =
+                (&mut self.coils, &mut self.health, &mut self.heartbeats);
+            let wait_tick = || {
+                watch.between_waits(crew, health, beats).map_err(|e| {
+                    failure = Some(e);
+                    IpcError::Stopped
+                })
+            };
+            // coils[k] is the last message of tick k: wait for it first and the
+            // others are there already (one wake-up per tick, not seven).
+            let waited = match clock {
+                Clock::Lockstep => coils_in.recv_tick(k, wait_tick),
+                Clock::Realtime => coils_in.recv_at_least(k, wait_tick),
+            };
+            let coils = match waited {
+                Ok(c) => c,
+                Err(e) => match failure.take() {
+                    Some(f) if f.is::<RunEnded>() => break,
+                    Some(f) => return Err(f),
+                    None => return Err(anyhow!(e)),
+                },
+            };
+            // Real time: ticks whose coils never came (the loop skipped them).
+            incomplete_ticks += coils.tick - k;
+            k = coils.tick;
+            let rec = self.tick_record(k, coils, clock);
+            // Traces are read whether recorded or not: a full reader would make
+            // the nodes count overflows.
+            while self.trace.try_recv()?.is_some() {}
+            if let Some(r) = recorder.as_deref_mut() {
+                self.record(r, &mut watch.beats_seen, &mut watch.health_seen, k);
+            }
+            match rec {
+                Ok(r) => observe(&r),
+                Err(IpcError::Stopped) => incomplete_ticks += 1,
+                Err(e) => return Err(anyhow!(e)),
+            }
+            k += 1;
+        }
+        self.wind_down(crew, &mut watch, ticks, recorder)?;
+        Ok(Observed {
+            deadline_misses: PROCESSES
+                .iter()
+                .zip(&watch.newest_beat)
+                .map(|(n, b)| (*n, b.map(|b| b.deadline_misses).unwrap_or(0)))
+                .collect(),
+            overflows: watch
+                .newest_beat
+                .iter()
+                .flatten()
+                .map(|b| b.overflows)
+                .sum(),
+            incomplete_ticks,
+        })
+    }
+
+    /// Every tick observed: the children end on their own (in real time, a
+    /// node still waiting for a tick the plant dropped is told to stop); what
+    /// came after the last tick observed (real time: late messages) is
+    /// recorded.
+    fn wind_down(
+        &mut self,
+        crew: &mut Crew,
+        watch: &mut Watch,
+        ticks: u64,
+        recorder: Option<&mut RunRecorder>,
+    ) -> anyhow::Result<()> {
+        let grace = match watch.clock {
+            Clock::Lockstep => Duration::from_secs(5),
+            Clock::Realtime => Duration::from_secs(1),
+        };
+        let deadline = Instant::now() + grace;
+        while !crew.all_exited() {
+            if Instant::now() > deadline {
+                if watch.clock == Clock::Lockstep {
+                    bail!("the processes did not end within 5 s of the last tick");
+                }
+                crew.stop_all(Duration::from_millis(600));
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        crew.check(false)?;
+        watch.drain_beats(&mut self.heartbeats)?;
+        while self.trace.try_recv()?.is_some() {}
+        if let Some(r) = recorder {
+            self.record(
+                r,
+                &mut watch.beats_seen,
+                &mut watch.health_seen,
+                ticks.saturating_sub(1),
+            );
+        }
+        Ok(())
+    }
+}
