@@ -71,6 +71,21 @@ impl Common {
     }
 }
 
+/// The configuration, its overrides and a JSON output: what `linearize`
+/// and `stability` take.
+#[derive(clap::Args)]
+pub struct ConfigJson {
+    /// Configuration file (default: the built-in config/paper.toml).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<String>,
+    /// Override a configuration or scenario key, e.g. --set control.abs.k1=200.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub sets: Vec<String>,
+    /// Write the JSON here (default: standard output).
+    #[arg(long, value_name = "F.json")]
+    pub json: Option<PathBuf>,
+}
+
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum TransportArg {
     InProcess,

@@ -39,7 +39,7 @@ enum Command {
     /// run's) and plots.
     Report(cmd::report::ReportArgs),
     /// Write the passive plant linearised about rest: M, C, K, modes.
-    Linearize(cmd::linearize::LinearizeArgs),
+    Linearize(cli::ConfigJson),
     /// Eigenvalues of the whole closed loop linearised about rest (plant,
     /// amplifier, hold, observer, both loops' filters): is it stable, and how slow.
     Stability(cmd::stability::StabilityArgs),

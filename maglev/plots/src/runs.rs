@@ -75,6 +75,31 @@ fn dof_panels<'a>(
         .collect()
 }
 
+/// A run and the six columns of one of its series.
+type RunColumns<'a> = (&'a RunResult, &'a Vec<Vec<f64>>);
+
+/// Panel `i`'s time lines: the run's (label, run, its six columns) and, with
+/// a control-off run, that one's too.
+fn time_lines<'a>(
+    (label, on, on_cols): (&'a str, &'a RunResult, &'a [Vec<f64>]),
+    (off_label, off): (&'a str, Option<RunColumns<'a>>),
+    i: usize,
+) -> Vec<Line<'a>> {
+    let mut lines = vec![Line {
+        label,
+        x: &on.analysis.history.t_s,
+        y: &on_cols[i],
+    }];
+    if let Some((o, c)) = off {
+        lines.push(Line {
+            label: off_label,
+            x: &o.analysis.history.t_s,
+            y: &c[i],
+        });
+    }
+    lines
+}
+
 /// Figures 7–9 and 12–13 for a run, and its ⅓-octave plot; the paths written.
 pub fn write_run_plots(
     dir: &Path,
@@ -119,18 +144,11 @@ fn write_history_plot(
         .map(|i| format!("{} ({})", kind.what, kind.units[usize::from(i >= 3)]))
         .collect();
     let panels = dof_panels(&y_labels, |i| {
-        let mut lines = vec![Line {
-            label: control_label,
-            x: &h_on.t_s,
-            y: &cols_on[i],
-        }];
-        if let (Some(o), Some(c)) = (off, &cols_off) {
-            lines.push(Line {
-                label: "platform, control off",
-                x: &o.analysis.history.t_s,
-                y: &c[i],
-            });
-        }
+        let mut lines = time_lines(
+            (control_label, on, &cols_on),
+            ("platform, control off", off.zip(cols_off.as_ref())),
+            i,
+        );
         if let Some(b) = &cols_base {
             lines.push(Line {
                 label: "base",
@@ -170,19 +188,11 @@ fn write_relative_plot(
         })
         .collect();
     let mut panels = dof_panels(&y_labels, |i| {
-        let mut lines = vec![Line {
-            label: control_label,
-            x: &h_on.t_s,
-            y: &rel[i],
-        }];
-        if let (Some(o), Some(r)) = (off, &rel_off) {
-            lines.push(Line {
-                label: "control off",
-                x: &o.analysis.history.t_s,
-                y: &r[i],
-            });
-        }
-        lines
+        time_lines(
+            (control_label, on, &rel),
+            ("control off", off.zip(rel_off.as_ref())),
+            i,
+        )
     });
     panels.push(Panel {
         title: "gap use (1 = contact)",

@@ -1,27 +1,22 @@
 //! `maglev stability`: the eigenvalues of the whole sampled closed loop
 //! linearised about rest, at every centring weight.
 
-use std::path::PathBuf;
-
 use maglev_analysis::stability::{analyse, EstimatorModel};
 
-use crate::cli::{check_writable, load, say, usage, write_json, Outcome};
+use crate::cli::{check_writable, load, say, usage, write_json, ConfigJson, Outcome};
 
 #[derive(clap::Args)]
 pub struct StabilityArgs {
+    /// The scenario whose configuration is analysed (its gains may differ).
     #[arg(long, default_value = "table2")]
     pub scenario: String,
-    #[arg(long, value_name = "FILE")]
-    pub config: Option<String>,
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    pub sets: Vec<String>,
-    #[arg(long, value_name = "F.json")]
-    pub json: Option<PathBuf>,
+    #[command(flatten)]
+    pub out: ConfigJson,
 }
 
 pub fn run(a: StabilityArgs) -> Outcome {
-    let cfg = load(&a.config, &a.scenario, &a.sets).map_err(usage)?;
-    check_writable(&a.json)?;
+    let cfg = load(&a.out.config, &a.scenario, &a.out.sets).map_err(usage)?;
+    check_writable(&a.out.json)?;
     let est = EstimatorModel::from_config(&cfg).map_err(|e| usage(format!("{e:#}")))?;
     let r = analyse(&cfg.name, &cfg.params, &cfg.config.control, &est);
     let mut text = format!(
@@ -38,8 +33,8 @@ pub fn run(a: StabilityArgs) -> Outcome {
         text += &format!(" {:.2}", p.time_constant_s);
     }
     say(&(text + "\n"));
-    if a.json.is_some() {
-        write_json(&a.json, &r)?;
+    if a.out.json.is_some() {
+        write_json(&a.out.json, &r)?;
     }
     if r.stable {
         Ok(Ok(()))
