@@ -33,9 +33,7 @@
 use model::{Params, Vec6};
 use msgs::{port, Estimate, Port, Supervision, Wrench};
 use runtime::{Node, Tick};
-use smc::{
-    finite6, model_terms, sliding_accel, Blend, ControlFile, CrossoverFilter6, SlidingGains,
-};
+use smc::{finite6, model_terms, sliding_accel, Blend, ControlFile, CrossoverBank, SlidingGains};
 
 /// What the absolute loop reads on one tick.
 pub type AbsInput = smc::LoopInput;
@@ -45,9 +43,9 @@ pub type AbsInput = smc::LoopInput;
 #[derive(Debug, Clone)]
 struct HighPassedLoop {
     /// Crossover filters on the platform's 6-DOF acceleration.
-    acc: CrossoverFilter6,
+    acc: CrossoverBank,
     /// Crossover filters on the cable-cancellation wrench.
-    model: CrossoverFilter6,
+    model: CrossoverBank,
     /// Band-limited displacement (m, rad) at the last tick the capture law
     /// had authority: the inertial reference is re-anchored there.
     anchor: [f64; 6],
@@ -67,8 +65,8 @@ impl HighPassedLoop {
             ),
         };
         HighPassedLoop {
-            acc: CrossoverFilter6::for_blend(control, blend),
-            model: CrossoverFilter6::for_blend(control, blend),
+            acc: CrossoverBank::for_blend(control, blend),
+            model: CrossoverBank::for_blend(control, blend),
             anchor: [0.0; 6],
             anchor_decay: std::array::from_fn(|i| {
                 let f = if i < 3 { t_hz } else { r_hz };
@@ -88,28 +86,24 @@ impl HighPassedLoop {
         captured: bool,
         sliding: &mut [f64; 6],
     ) -> (Vec6, [f64; 6]) {
-        let band = self.acc.update(acc);
+        self.acc.update(acc);
+        let (disp, vel) = self.acc.band();
         for i in 0..6 {
             if captured {
-                self.anchor[i] = band[i].high_over_s2;
+                self.anchor[i] = disp[i];
             } else {
                 self.anchor[i] *= self.anchor_decay[i];
             }
         }
-        let cancel_hp = self.model.update(cancel);
+        self.model.update(cancel);
         let mut a_band = Vec6::zeros();
         for i in 0..6 {
             // Eq. (31): e_a = X₀ᴰ − Xᴰ with the target X₀ᴰ = 0 in the band.
-            let (a, s) = sliding_accel(
-                gains,
-                self.anchor[i] - band[i].high_over_s2,
-                -band[i].high_over_s,
-                0.0,
-            );
+            let (a, s) = sliding_accel(gains, self.anchor[i] - disp[i], -vel[i], 0.0);
             a_band[i] = a;
             sliding[i] = s;
         }
-        (a_band, std::array::from_fn(|i| cancel_hp[i].high))
+        (a_band, self.model.high())
     }
 }
 

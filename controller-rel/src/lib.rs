@@ -17,8 +17,7 @@ use model::{Params, Vec6};
 use msgs::{port, Estimate, Port, Supervision, Wrench};
 use runtime::{Node, Tick};
 use smc::{
-    finite6, model_terms, sliding_accel, Blend, ControlFile, CrossoverFilter6, LoopInput,
-    SlidingGains,
+    finite6, model_terms, sliding_accel, Blend, ControlFile, CrossoverBank, LoopInput, SlidingGains,
 };
 
 /// One complementary blend's low-pass half: the loop's memory of where the
@@ -27,25 +26,26 @@ use smc::{
 struct LowPassedLoop {
     /// Low-pass on the feedback part of eq. (42), M_x·Ẍ_cmd: cleared while
     /// the capture law acts (bumpless transfer).
-    feedback: CrossoverFilter6,
+    feedback: CrossoverBank,
     /// Low-pass on the model part, C_x Ẋ + K_x X: never cleared, so that with
     /// the absolute loop's high-pass the cables stay cancelled exactly.
-    model: CrossoverFilter6,
+    model: CrossoverBank,
 }
 
 impl LowPassedLoop {
     fn new(control: &ControlFile, blend: Blend) -> Self {
         LowPassedLoop {
-            feedback: CrossoverFilter6::for_blend(control, blend),
-            model: CrossoverFilter6::for_blend(control, blend),
+            feedback: CrossoverBank::for_blend(control, blend),
+            model: CrossoverBank::for_blend(control, blend),
         }
     }
 
     #[inline]
     fn update(&mut self, feedback: &[f64; 6], model: &[f64; 6]) -> [f64; 6] {
-        let fb = self.feedback.update(feedback);
-        let m = self.model.update(model);
-        std::array::from_fn(|i| fb[i].low + m[i].low)
+        self.feedback.update(feedback);
+        self.model.update(model);
+        let (fb, m) = (self.feedback.low(), self.model.low());
+        std::array::from_fn(|i| fb[i] + m[i])
     }
 }
 

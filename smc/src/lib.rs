@@ -19,6 +19,9 @@ use model::{Params, Vec6};
 use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
+mod bank;
+pub use bank::{CrossoverBank, CrossoverFilter6};
+
 /// Gains of one sliding-mode loop, in the paper's names. Section 4 writes
 /// `k` and `m` for eq. (34)'s `k₁` and `k₂`.
 #[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq)]
@@ -334,63 +337,6 @@ impl LowPass2 {
         self.x = [u, self.x[0]];
         self.y = [y, self.y[0]];
         y
-    }
-}
-
-/// Six crossover filters, one per DOF.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct CrossoverFilter6 {
-    pub channels: [CrossoverFilter; 6],
-}
-
-impl CrossoverFilter6 {
-    /// Translations (x, y, z) cross over at `translation_hz`, rotations at
-    /// `rotation_hz`, both binomial.
-    pub fn new(translation_hz: f64, rotation_hz: f64, dt_s: f64) -> Self {
-        let t = CrossoverFilter::new(translation_hz, dt_s);
-        let r = CrossoverFilter::new(rotation_hz, dt_s);
-        CrossoverFilter6 {
-            channels: [t, t, t, r, r, r],
-        }
-    }
-
-    /// The isolation blend (`Blend::Isolation`: the shaped translation
-    /// crossover of `[control]`) or the centring blend (`Blend::Centring`:
-    /// the same shape at `centring_crossover_hz` for the translations,
-    /// binomial at `centring_rotation_crossover_hz` for the rotations) of a
-    /// control table.
-    pub fn for_blend(control: &ControlFile, blend: Blend) -> Self {
-        let dt = 1.0 / control.rate_hz;
-        let (t, r) = match blend {
-            Blend::Isolation => (
-                CrossoverFilter::shaped(control.translation_shape(), dt),
-                CrossoverFilter::new(control.rotation_crossover_hz, dt),
-            ),
-            Blend::Centring => (
-                CrossoverFilter::shaped(
-                    CrossoverShape {
-                        pair_hz: control.centring_crossover_hz,
-                        ..control.translation_shape()
-                    },
-                    dt,
-                ),
-                CrossoverFilter::new(control.centring_rotation_crossover_hz, dt),
-            ),
-        };
-        CrossoverFilter6 {
-            channels: [t, t, t, r, r, r],
-        }
-    }
-
-    #[inline]
-    pub fn update(&mut self, u: &[f64; 6]) -> [CrossoverOutput; 6] {
-        std::array::from_fn(|i| self.channels[i].update(u[i]))
-    }
-
-    pub fn reset(&mut self) {
-        for c in &mut self.channels {
-            c.reset();
-        }
     }
 }
 
