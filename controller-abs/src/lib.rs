@@ -30,6 +30,7 @@
 //!
 //! What it must never do: read the wall clock, do I/O, allocate in `step`.
 
+use model::dynamics::PaperModel;
 use model::{Params, Vec6};
 use msgs::{port, Estimate, Port, Supervision, Wrench};
 use runtime::{Node, Tick};
@@ -110,7 +111,8 @@ impl HighPassedLoop {
 /// The absolute sliding-mode controller.
 #[derive(Debug, Clone)]
 pub struct ControllerAbs {
-    params: Params,
+    /// M_x, C_x, K_x of eq. (30), their constant blocks computed once.
+    model: PaperModel,
     gains: SlidingGains,
     /// The isolation blend's high-pass half.
     isolation: HighPassedLoop,
@@ -126,7 +128,7 @@ impl ControllerAbs {
 
     pub fn new(params: Params, control: &ControlFile) -> Self {
         ControllerAbs {
-            params,
+            model: PaperModel::new(&params),
             gains: control.abs,
             isolation: HighPassedLoop::new(control, Blend::Isolation),
             centring: HighPassedLoop::new(control, Blend::Centring),
@@ -160,7 +162,7 @@ impl Node for ControllerAbs {
         let rel_pose = finite6(&est.rel_pose);
         let rel_vel = finite6(&est.rel_vel);
         let acc = finite6(&est.platform_acc);
-        let (mx, cancel) = model_terms(&self.params, &rel_pose, &rel_vel);
+        let (mx, cancel) = model_terms(&self.model, &rel_pose, &rel_vel);
         let captured = !input.isolating();
         let cancel_arr: [f64; 6] = std::array::from_fn(|i| cancel[i]);
         let mut sliding = [0.0; 6];
@@ -175,10 +177,12 @@ impl Node for ControllerAbs {
             captured,
             &mut sliding_centring,
         );
-        let filtered = mx * a_iso + Vec6::from_row_slice(&cancel_iso);
+        // M_x·Ẍ of the isolation command, for both of its wrenches.
+        let inertial_iso = mx * a_iso;
+        let filtered = inertial_iso + Vec6::from_row_slice(&cancel_iso);
         let centring = mx * a_cen + Vec6::from_row_slice(&cancel_cen);
         // Eq. (39) whole: the isolation command with the cable terms not high-passed.
-        let unfiltered = mx * a_iso + cancel;
+        let unfiltered = inertial_iso + cancel;
         Wrench {
             tick: tick.index,
             filtered: std::array::from_fn(|i| filtered[i]),

@@ -13,6 +13,7 @@
 //!
 //! What it must never do: read the wall clock, do I/O, allocate in `step`.
 
+use model::dynamics::PaperModel;
 use model::{Params, Vec6};
 use msgs::{port, Estimate, Port, Supervision, Wrench};
 use runtime::{Node, Tick};
@@ -52,7 +53,8 @@ impl LowPassedLoop {
 /// The relative sliding-mode controller and the capture law.
 #[derive(Debug, Clone)]
 pub struct ControllerRel {
-    params: Params,
+    /// M_x, C_x, K_x of eq. (30), their constant blocks computed once.
+    model: PaperModel,
     gains: SlidingGains,
     capture: SlidingGains,
     feedforward: bool,
@@ -70,7 +72,7 @@ impl ControllerRel {
 
     pub fn new(params: Params, control: &ControlFile) -> Self {
         ControllerRel {
-            params,
+            model: PaperModel::new(&params),
             gains: control.rel,
             capture: control.capture,
             feedforward: control.base_accel_feedforward,
@@ -108,7 +110,7 @@ impl Node for ControllerRel {
         }
         let rel_pose = finite6(&est.rel_pose);
         let rel_vel = finite6(&est.rel_vel);
-        let (mx, model) = model_terms(&self.params, &rel_pose, &rel_vel);
+        let (mx, model) = model_terms(&self.model, &rel_pose, &rel_vel);
         let mut a_nom = Vec6::zeros();
         let mut a_cap = Vec6::zeros();
         let mut sliding = [0.0; 6];

@@ -13,7 +13,7 @@
 //! they use. This crate must never do I/O or allocate in `step`-path functions.
 
 use glam::DVec3;
-use model::dynamics::paper_matrices_trig;
+use model::dynamics::PaperModel;
 use model::kinematics::EulerTrig;
 use model::{Params, Vec6};
 use nalgebra::{SMatrix, SVector};
@@ -149,13 +149,13 @@ pub fn finite6(v: &[f64; 6]) -> [f64; 6] {
 /// estimated relative pose and rate.
 #[inline]
 pub fn model_terms(
-    params: &Params,
+    model: &PaperModel,
     rel_pose: &[f64; 6],
     rel_vel: &[f64; 6],
 ) -> (model::Mat6, Vec6) {
     let trig = EulerTrig::new(DVec3::new(rel_pose[3], rel_pose[4], rel_pose[5]));
     let omega = trig.rate_matrix_body() * DVec3::new(rel_vel[3], rel_vel[4], rel_vel[5]);
-    let (mx, cx, kx) = paper_matrices_trig(params, &trig, omega);
+    let (mx, cx, kx) = model.matrices(&trig, omega);
     let x = Vec6::from_row_slice(rel_pose);
     let xd = Vec6::from_row_slice(rel_vel);
     (mx, cx * xd + kx * x)
