@@ -16,15 +16,15 @@
 //! wall clock, do I/O, allocate after construction, or draw randomness from
 //! anything but its seeded generator.
 
+mod excitation;
+mod passive;
 pub mod sensors;
 pub mod signal;
 
 use glam::{DMat3, DVec3};
-use model::cables::{cable_load, BaseMotion};
+use model::cables::{cable_anchors, cable_load_anchored, BaseMotion, CableAnchor, PlatformMotion};
 use model::dynamics::{rigid_body_accelerations, Loads, PlatformState};
-use model::kinematics::{
-    attitude_matrix, euler_from_matrix, euler_rates_from_body_rate, EulerTrig,
-};
+use model::kinematics::{attitude_matrix, euler_from_matrix, EulerTrig};
 use model::sensors::SensorGeometry;
 use model::{Params, N_COILS};
 use msgs::{Coils, Sensors, Truth};
@@ -33,59 +33,10 @@ use rand_chacha::ChaCha8Rng;
 use runtime::{Node, Tick};
 use serde::{Deserialize, Serialize};
 
+pub use excitation::{Excitation, PlantFile};
+pub use passive::passive_acceleration;
 pub use sensors::{SensorErrors, SensorNoiseFile};
 pub use signal::{Component, Sample, Signal};
-
-/// `[plant]` of `config/paper.toml`.
-#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct PlantFile {
-    /// Runge–Kutta 4 sub-steps per control tick.
-    pub substeps: u32,
-}
-
-/// Base motion per DOF (m or rad) and the direct disturbance per platform axis (N).
-#[derive(Debug, Clone, Default, PartialEq, Deserialize, Serialize)]
-pub struct Excitation {
-    pub base: [Signal; 6],
-    /// f_d of eq. (26), platform frame, acting at r_d.
-    pub force: [Signal; 3],
-    /// Fade-in of sines and sweeps (s).
-    pub ramp_s: f64,
-}
-
-impl Excitation {
-    /// No base motion and no direct force at any time.
-    pub fn is_still(&self) -> bool {
-        self.base.iter().chain(&self.force).all(Signal::is_zero)
-    }
-
-    /// Section 5's base vibration (`config/scenarios/table2.toml`): Table 2's
-    /// peak-to-peak accelerations at 5 Hz in all six DOF, phases 60° apart,
-    /// faded in over `ramp_s`; no direct force. For tests and benches.
-    pub fn table2(ramp_s: f64) -> Excitation {
-        let sine = |accel_pp: f64, phase_deg: f64| Signal {
-            components: vec![Component::Sine {
-                amplitude: None,
-                accel_pp: Some(accel_pp),
-                freq_hz: 5.0,
-                phase_deg,
-            }],
-        };
-        Excitation {
-            base: [
-                sine(1.06069, 0.0),
-                sine(1.56210, 60.0),
-                sine(1.11178, 120.0),
-                sine(2.684, 180.0),
-                sine(3.051, 240.0),
-                sine(2.906, 300.0),
-            ],
-            force: Default::default(),
-            ramp_s,
-        }
-    }
-}
 
 /// Everything the plant is built from.
 #[derive(Debug, Clone)]
@@ -163,6 +114,10 @@ struct Surroundings {
     c_base: DMat3,
     /// Direct disturbance f_d (N, platform frame).
     force_n: DVec3,
+    /// Its moment about the centre of mass, (r_d − r_c) × f_d (eq. 27).
+    force_moment_n_m: DVec3,
+    /// The cables' anchors on the base.
+    anchors: [CableAnchor; 2],
 }
 
 /// The platform's attitude in one evaluation of the equations of motion.
@@ -198,6 +153,13 @@ pub struct Plant {
     dt_s: f64,
     substeps: u32,
     gravity: DVec3,
+    /// The weight m·g (N, inertial).
+    weight_n: DVec3,
+    /// Per sub-step j, the rise `1 − e^{−u/τ}` of the coil currents at
+    /// u = j·h, j·h + h/2 and j·h + h: the same at every tick.
+    rise: Vec<[f64; 3]>,
+    /// The rise at the end of the tick, u = dt.
+    rise_end: f64,
     /// The surroundings of a base that never moves and no direct force: the
     /// same at every instant, so they are evaluated once.
     still: Option<Surroundings>,
@@ -207,6 +169,9 @@ pub struct Plant {
     /// The derivative the last sampling computed, at the state, currents and
     /// surroundings that start the next tick: its first Runge–Kutta stage.
     sampled_deriv: Option<Deriv>,
+    /// The ideal base accelerometer channels of a still base: the same at
+    /// every tick.
+    still_base_accel: Option<[f64; 6]>,
 }
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -230,8 +195,20 @@ impl Plant {
         setup.noise.validate()?;
         let mut rng = ChaCha8Rng::seed_from_u64(setup.seed);
         let errors = setup.noise.build(setup.rate_hz, &mut rng, setup.noise_on);
+        let gravity = DVec3::new(0.0, 0.0, -setup.params.gravity_m_per_s2);
+        let dt_s = 1.0 / setup.rate_hz;
+        let tau = setup.params.amplifier_time_constant_s;
+        let h = dt_s / setup.substeps as f64;
         let mut plant = Plant {
-            gravity: DVec3::new(0.0, 0.0, -setup.params.gravity_m_per_s2),
+            gravity,
+            weight_n: gravity * setup.params.mass_kg,
+            rise: (0..setup.substeps)
+                .map(|j| {
+                    let u0 = j as f64 * h;
+                    [u0, u0 + 0.5 * h, u0 + h].map(|u| Self::rise(u, tau))
+                })
+                .collect(),
+            rise_end: Self::rise(dt_s, tau),
             params: setup.params,
             geometry: setup.geometry,
             errors,
@@ -239,14 +216,17 @@ impl Plant {
             excitation: setup.excitation,
             state: PlatformState::default(),
             current_a: setup.initial_current_a,
-            dt_s: 1.0 / setup.rate_hz,
+            dt_s,
             substeps: setup.substeps,
             still: None,
             env_end: None,
             sampled_deriv: None,
+            still_base_accel: None,
         };
         if plant.excitation.is_still() {
-            plant.still = Some(plant.surroundings(0.0));
+            let env = plant.surroundings(0.0);
+            plant.still = Some(env);
+            plant.still_base_accel = Some(plant.base_accel(&env));
         }
         let base = plant.base_motion(0.0);
         let r = setup.initial_rel_pose;
@@ -332,14 +312,18 @@ impl Plant {
         let (base, c_base) = self.base_motion_and_attitude(t);
         let ramp = self.excitation.ramp_s;
         let f = &self.excitation.force;
+        let p = &self.params;
+        let force_n = DVec3::new(
+            f[0].eval(t, ramp).x,
+            f[1].eval(t, ramp).x,
+            f[2].eval(t, ramp).x,
+        );
         Surroundings {
             c_base,
             base,
-            force_n: DVec3::new(
-                f[0].eval(t, ramp).x,
-                f[1].eval(t, ramp).x,
-                f[2].eval(t, ramp).x,
-            ),
+            force_n,
+            force_moment_n_m: (p.disturbance_point_m - p.com_offset_m).cross(force_n),
+            anchors: cable_anchors(p, &base, c_base),
         }
     }
 
@@ -375,25 +359,19 @@ impl Plant {
         }
         let (f_act_body, m_act_body) = model::actuators::body_wrench(p, &f0, theta_rel);
         // Eq. (21)–(25): cables.
-        let cab = cable_load(
-            p,
+        let platform = PlatformMotion {
             c,
-            s.pos_m,
-            s.vel_mps,
-            s.omega_body_radps,
-            base,
-            c_b,
-            theta_rel,
+            pos_m: s.pos_m,
+            vel_mps: s.vel_mps,
+            omega_body: s.omega_body_radps,
+            theta_rel_rad: theta_rel,
             omega_rel_body,
-        );
+        };
+        let cab = cable_load_anchored(p, &platform, &env.anchors, c_b);
         // Eq. (26)–(27): direct disturbance f_d at r_d.
-        let fd = env.force_n;
-        let m_d = (p.disturbance_point_m - p.com_offset_m).cross(fd);
         let loads = Loads {
-            force_inertial_n: c * (f_act_body + fd)
-                + cab.force_inertial_n
-                + self.gravity * p.mass_kg,
-            moment_body_n_m: m_act_body + cab.moment_body_n_m + m_d,
+            force_inertial_n: c * (f_act_body + env.force_n) + cab.force_inertial_n + self.weight_n,
+            moment_body_n_m: m_act_body + cab.moment_body_n_m + env.force_moment_n_m,
         };
         let (acc, omega_dot) = rigid_body_accelerations(p, c, s.omega_body_radps, &loads);
         let d = Deriv {
@@ -422,13 +400,18 @@ impl Plant {
         }
     }
 
-    /// Coil currents at `u` seconds into the tick: the exact first-order response
-    /// `i(u) = i_c + (i_0 − i_c) e^{−u/τ}` toward the limited command `i_c`.
+    /// 1 − e^{−u/τ} of the coil currents `u` seconds into the tick, exactly 0
+    /// at u = 0 so that i(0) is i₀ to the bit: the first stage of a tick is
+    /// then the derivative the sampling computed.
+    fn rise(u: f64, tau: f64) -> f64 {
+        -(-u / tau).exp_m1()
+    }
+
+    /// Coil currents where the current has risen by `rise` ([`Self::rise`]):
+    /// the exact first-order response `i(u) = i_c + (i_0 − i_c) e^{−u/τ}`
+    /// toward the limited command `i_c`.
     #[inline]
-    fn currents_at(&self, i0: &[f64; N_COILS], ic: &[f64; N_COILS], u: f64) -> [f64; N_COILS] {
-        // 1 − e^{−u/τ}, exactly 0 at u = 0 so that i(0) is i₀ to the bit: the
-        // first stage of a tick is then the derivative the sampling computed.
-        let rise = -(-u / self.params.amplifier_time_constant_s).exp_m1();
+    fn currents_at(i0: &[f64; N_COILS], ic: &[f64; N_COILS], rise: f64) -> [f64; N_COILS] {
         std::array::from_fn(|a| i0[a] + (ic[a] - i0[a]) * rise)
     }
 
@@ -458,9 +441,10 @@ impl Plant {
         for j in 0..self.substeps {
             let u0 = j as f64 * h;
             let t = t0 + u0;
-            let ia = self.currents_at(&i0, &ic, u0);
-            let im = self.currents_at(&i0, &ic, u0 + 0.5 * h);
-            let ib = self.currents_at(&i0, &ic, u0 + h);
+            let [ra, rm, rb] = self.rise[j as usize];
+            let ia = Self::currents_at(&i0, &ic, ra);
+            let im = Self::currents_at(&i0, &ic, rm);
+            let ib = Self::currents_at(&i0, &ic, rb);
             let env_mid = self.surroundings(t + 0.5 * h);
             let env_end = if j + 1 == self.substeps {
                 self.surroundings(t_end)
@@ -485,9 +469,21 @@ impl Plant {
             };
         }
         self.state = s;
-        self.current_a = self.currents_at(&i0, &ic, self.dt_s);
+        self.current_a = Self::currents_at(&i0, &ic, self.rise_end);
         self.env_end = Some((t_end, env_start));
         env_start
+    }
+
+    /// The ideal base accelerometer channels in surroundings `env`.
+    fn base_accel(&self, env: &Surroundings) -> [f64; 6] {
+        let (base, c_b) = (&env.base, env.c_base);
+        self.geometry.accel_channels(
+            c_b,
+            base.acc_mps2,
+            c_b.transpose() * base.omega_radps,
+            c_b.transpose() * base.alpha_radps2,
+            self.gravity,
+        )
     }
 
     /// Sensors and truth of tick `k` at the current state, in surroundings `env`
@@ -511,13 +507,10 @@ impl Plant {
         let p_ideal =
             self.geometry
                 .accel_channels(c, d.vel, s.omega_body_radps, d.omega, self.gravity);
-        let b_ideal = self.geometry.accel_channels(
-            c_b,
-            base.acc_mps2,
-            c_b.transpose() * base.omega_radps,
-            c_b.transpose() * base.alpha_radps2,
-            self.gravity,
-        );
+        let b_ideal = match self.still_base_accel {
+            Some(b) => b,
+            None => self.base_accel(env),
+        };
         let psd_ideal = self.geometry.psd_channels(r_rel, c_rel);
         let e = &self.errors;
         let rng = &mut self.rng;
@@ -586,52 +579,6 @@ impl Node for Plant {
     }
 }
 
-/// The plant's acceleration function for the linearisation test: generalized
-/// acceleration [a_origin; θ̈] of the passive platform (no currents, base at rest)
-/// at pose `q` and rate `qd` (θ̇), plus an applied force/moment about the origin.
-pub fn passive_acceleration(
-    params: &Params,
-    q: [f64; 6],
-    qd: [f64; 6],
-    applied_origin: [f64; 6],
-) -> [f64; 6] {
-    let setup_theta = DVec3::new(q[3], q[4], q[5]);
-    let thd = DVec3::new(qd[3], qd[4], qd[5]);
-    let omega_body = model::kinematics::rate_matrix_body(setup_theta) * thd;
-    let s = PlatformState {
-        pos_m: DVec3::new(q[0], q[1], q[2]),
-        theta_rad: setup_theta,
-        vel_mps: DVec3::new(qd[0], qd[1], qd[2]),
-        omega_body_radps: omega_body,
-    };
-    let c = attitude_matrix(s.theta_rad);
-    let base = BaseMotion::default();
-    let cab = cable_load(
-        params,
-        c,
-        s.pos_m,
-        s.vel_mps,
-        s.omega_body_radps,
-        &base,
-        DMat3::IDENTITY,
-        euler_from_matrix(c),
-        s.omega_body_radps,
-    );
-    // Applied moment about the origin → about the CoM: M_cm = M_o − (C r_c) × F.
-    let f_app = DVec3::new(applied_origin[0], applied_origin[1], applied_origin[2]);
-    let m_app_o = DVec3::new(applied_origin[3], applied_origin[4], applied_origin[5]);
-    let m_app_cm = m_app_o - (c * params.com_offset_m).cross(f_app);
-    let loads = Loads {
-        force_inertial_n: cab.force_inertial_n + f_app,
-        moment_body_n_m: cab.moment_body_n_m + c.transpose() * m_app_cm,
-    };
-    let (acc, omega_dot) = rigid_body_accelerations(params, c, s.omega_body_radps, &loads);
-    // θ̈ = E⁻¹(ω̇ − Ė θ̇): at rest the second term vanishes to first order; keep the
-    // exact inverse for the first term.
-    let thdd = euler_rates_from_body_rate(s.theta_rad, omega_dot);
-    [acc.x, acc.y, acc.z, thdd.x, thdd.y, thdd.z]
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -666,12 +613,24 @@ mod tests {
             let mut reusing = plant(excitation.clone(), substeps);
             let mut fresh = plant(excitation, substeps);
             assert_eq!(reusing.still.is_some(), still);
+            assert_eq!(reusing.still_base_accel.is_some(), still);
+            let (tau, h) = (
+                reusing.params.amplifier_time_constant_s,
+                reusing.dt_s / substeps as f64,
+            );
+            for (j, rise) in reusing.rise.iter().enumerate() {
+                let u0 = j as f64 * h;
+                let fresh_rise = [u0, u0 + 0.5 * h, u0 + h].map(|u| -(-u / tau).exp_m1());
+                assert_eq!(rise.map(f64::to_bits), fresh_rise.map(f64::to_bits));
+            }
+            assert_eq!(reusing.rise_end, -(-reusing.dt_s / tau).exp_m1());
             assert_eq!(reusing.initial_output(), fresh.initial_output());
             let clock = runtime::LockstepClock::new(5000.0, 1.0);
             for k in 0..400u64 {
                 fresh.still = None;
                 fresh.env_end = None;
                 fresh.sampled_deriv = None;
+                fresh.still_base_accel = None;
                 let mut coils = Coils {
                     tick: k,
                     saturation_scale: 1.0,

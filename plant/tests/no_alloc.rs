@@ -28,17 +28,6 @@ const RATE_HZ: f64 = 5000.0;
 const WARM_UP: u64 = 10;
 const MEASURED: u64 = 3000;
 
-fn sine(accel_pp: f64, phase_deg: f64) -> Signal {
-    Signal {
-        components: vec![Component::Sine {
-            amplitude: None,
-            accel_pp: Some(accel_pp),
-            freq_hz: 5.0,
-            phase_deg,
-        }],
-    }
-}
-
 /// `[sensor_noise]` of `config/paper.toml`.
 fn paper_noise() -> SensorNoiseFile {
     SensorNoiseFile::paper()
@@ -48,14 +37,6 @@ fn plant() -> Plant {
     let excitation = Excitation {
         // Table 2 (config/scenarios/table2.toml), faded in over 0.1 s so the
         // measured steps run both inside and past the ramp.
-        base: [
-            sine(1.06069, 0.0),
-            sine(1.56210, 60.0),
-            sine(1.11178, 120.0),
-            sine(2.684, 180.0),
-            sine(3.051, 240.0),
-            sine(2.906, 300.0),
-        ],
         force: [
             Signal {
                 components: vec![Component::Chirp {
@@ -75,7 +56,7 @@ fn plant() -> Plant {
                 }],
             },
         ],
-        ramp_s: 0.1,
+        ..Excitation::table2(0.1)
     };
     Plant::new(PlantSetup {
         params: Params::paper(),
