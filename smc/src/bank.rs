@@ -108,6 +108,8 @@ impl CrossoverBank {
 
     /// Feed one sample per channel: `z ← φz + γu` as [`CrossoverFilter::update`].
     /// Read the outputs with [`Self::low`], [`Self::high`], [`Self::band`].
+    // `φ_ij z_j + y` keeps nalgebra's operand order (which NaN payload wins).
+    #[allow(clippy::assign_op_pattern)]
     #[inline]
     pub fn update(&mut self, u: &[f64; N]) {
         let (phi, gamma, z) = (&self.phi, &self.gamma, self.z);
