@@ -30,12 +30,11 @@
 //!
 //! What it must never do: read the wall clock, do I/O, allocate in `step`.
 
+use model::dynamics::PaperModel;
 use model::{Params, Vec6};
 use msgs::{port, Estimate, Port, Supervision, Wrench};
 use runtime::{Node, Tick};
-use smc::{
-    finite6, model_terms, sliding_accel, Blend, ControlFile, CrossoverFilter6, SlidingGains,
-};
+use smc::{finite6, model_terms, sliding_accel, Blend, ControlFile, CrossoverBank, SlidingGains};
 
 /// What the absolute loop reads on one tick.
 pub type AbsInput = smc::LoopInput;
@@ -45,9 +44,9 @@ pub type AbsInput = smc::LoopInput;
 #[derive(Debug, Clone)]
 struct HighPassedLoop {
     /// Crossover filters on the platform's 6-DOF acceleration.
-    acc: CrossoverFilter6,
+    acc: CrossoverBank,
     /// Crossover filters on the cable-cancellation wrench.
-    model: CrossoverFilter6,
+    model: CrossoverBank,
     /// Band-limited displacement (m, rad) at the last tick the capture law
     /// had authority: the inertial reference is re-anchored there.
     anchor: [f64; 6],
@@ -67,8 +66,8 @@ impl HighPassedLoop {
             ),
         };
         HighPassedLoop {
-            acc: CrossoverFilter6::for_blend(control, blend),
-            model: CrossoverFilter6::for_blend(control, blend),
+            acc: CrossoverBank::for_blend(control, blend),
+            model: CrossoverBank::for_blend(control, blend),
             anchor: [0.0; 6],
             anchor_decay: std::array::from_fn(|i| {
                 let f = if i < 3 { t_hz } else { r_hz };
@@ -88,35 +87,32 @@ impl HighPassedLoop {
         captured: bool,
         sliding: &mut [f64; 6],
     ) -> (Vec6, [f64; 6]) {
-        let band = self.acc.update(acc);
+        self.acc.update(acc);
+        let (disp, vel) = self.acc.band();
         for i in 0..6 {
             if captured {
-                self.anchor[i] = band[i].high_over_s2;
+                self.anchor[i] = disp[i];
             } else {
                 self.anchor[i] *= self.anchor_decay[i];
             }
         }
-        let cancel_hp = self.model.update(cancel);
+        self.model.update(cancel);
         let mut a_band = Vec6::zeros();
         for i in 0..6 {
             // Eq. (31): e_a = X₀ᴰ − Xᴰ with the target X₀ᴰ = 0 in the band.
-            let (a, s) = sliding_accel(
-                gains,
-                self.anchor[i] - band[i].high_over_s2,
-                -band[i].high_over_s,
-                0.0,
-            );
+            let (a, s) = sliding_accel(gains, self.anchor[i] - disp[i], -vel[i], 0.0);
             a_band[i] = a;
             sliding[i] = s;
         }
-        (a_band, std::array::from_fn(|i| cancel_hp[i].high))
+        (a_band, self.model.high())
     }
 }
 
 /// The absolute sliding-mode controller.
 #[derive(Debug, Clone)]
 pub struct ControllerAbs {
-    params: Params,
+    /// M_x, C_x, K_x of eq. (30), their constant blocks computed once.
+    model: PaperModel,
     gains: SlidingGains,
     /// The isolation blend's high-pass half.
     isolation: HighPassedLoop,
@@ -132,7 +128,7 @@ impl ControllerAbs {
 
     pub fn new(params: Params, control: &ControlFile) -> Self {
         ControllerAbs {
-            params,
+            model: PaperModel::new(&params),
             gains: control.abs,
             isolation: HighPassedLoop::new(control, Blend::Isolation),
             centring: HighPassedLoop::new(control, Blend::Centring),
@@ -166,7 +162,7 @@ impl Node for ControllerAbs {
         let rel_pose = finite6(&est.rel_pose);
         let rel_vel = finite6(&est.rel_vel);
         let acc = finite6(&est.platform_acc);
-        let (mx, cancel) = model_terms(&self.params, &rel_pose, &rel_vel);
+        let (mx, cancel) = model_terms(&self.model, &rel_pose, &rel_vel);
         let captured = !input.isolating();
         let cancel_arr: [f64; 6] = std::array::from_fn(|i| cancel[i]);
         let mut sliding = [0.0; 6];
@@ -181,10 +177,12 @@ impl Node for ControllerAbs {
             captured,
             &mut sliding_centring,
         );
-        let filtered = mx * a_iso + Vec6::from_row_slice(&cancel_iso);
+        // M_x·Ẍ of the isolation command, for both of its wrenches.
+        let inertial_iso = mx * a_iso;
+        let filtered = inertial_iso + Vec6::from_row_slice(&cancel_iso);
         let centring = mx * a_cen + Vec6::from_row_slice(&cancel_cen);
         // Eq. (39) whole: the isolation command with the cable terms not high-passed.
-        let unfiltered = mx * a_iso + cancel;
+        let unfiltered = inertial_iso + cancel;
         Wrench {
             tick: tick.index,
             filtered: std::array::from_fn(|i| filtered[i]),
