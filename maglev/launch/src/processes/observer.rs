@@ -13,21 +13,27 @@ use msgs::{
 };
 use replay::background::IntoAny;
 use runtime::crew::Crew;
-use runtime::ipc::{self, In, Ipc, IpcError, RunId, Wait};
+use runtime::ipc::{self, Housekeeping, In, Ipc, IpcError, RunId, Wait};
 use runtime::process::Clock;
 
 use crate::record::RunRecorder;
 use crate::sim::TickRecord;
 
 /// The message of tick `k` on `input`, once coils[k] is here: in lockstep it
-/// must be there; in real time it may have been dropped (`Stopped` then
-/// marks the tick incomplete).
-fn fetch<T>(input: &mut In<T>, k: u64, clock: Clock) -> Result<T, IpcError>
+/// must come (a node that died after publishing part of tick k is caught by
+/// `hk` while waiting); in real time it may have been dropped (`Stopped`
+/// then marks the tick incomplete).
+fn fetch<T>(
+    input: &mut In<T>,
+    k: u64,
+    clock: Clock,
+    hk: &mut impl Housekeeping,
+) -> Result<T, IpcError>
 where
     T: runtime::ipc::Message + Copy + std::fmt::Debug + msgs::Stamped + 'static,
 {
     match clock {
-        Clock::Lockstep => input.recv_tick(k, || Ok(())),
+        Clock::Lockstep => input.recv_tick(k, &mut *hk),
         Clock::Realtime => input.take_tick(k)?.ok_or(IpcError::Stopped),
     }
 }
@@ -249,14 +255,20 @@ impl Observer {
 
     /// Tick k's messages other than the coils; `None` in real time when one
     /// was dropped on its way.
-    fn tick_record(&mut self, k: u64, coils: Coils, clock: Clock) -> Result<TickRecord, IpcError> {
+    fn tick_record(
+        &mut self,
+        k: u64,
+        coils: Coils,
+        clock: Clock,
+        hk: &mut impl Housekeeping,
+    ) -> Result<TickRecord, IpcError> {
         Ok(TickRecord {
-            sensors: fetch(&mut self.sensors, k, clock)?,
-            truth: fetch(&mut self.truth, k, clock)?,
-            estimate: fetch(&mut self.estimate, k, clock)?,
-            wrench_abs: fetch(&mut self.abs, k, clock)?,
-            wrench_rel: fetch(&mut self.rel, k, clock)?,
-            supervision: fetch(&mut self.supervision, k, clock)?,
+            sensors: fetch(&mut self.sensors, k, clock, hk)?,
+            truth: fetch(&mut self.truth, k, clock, hk)?,
+            estimate: fetch(&mut self.estimate, k, clock, hk)?,
+            wrench_abs: fetch(&mut self.abs, k, clock, hk)?,
+            wrench_rel: fetch(&mut self.rel, k, clock, hk)?,
+            supervision: fetch(&mut self.supervision, k, clock, hk)?,
             coils,
         })
     }
@@ -310,7 +322,21 @@ impl Observer {
             // Real time: ticks whose coils never came (the loop skipped them).
             incomplete_ticks += coils.tick - k;
             k = coils.tick;
-            let rec = self.tick_record(k, coils, clock);
+            let mut died: Option<anyhow::Error> = None;
+            let mut alive = || {
+                let checked = match ipc::signalled() {
+                    true => Err(anyhow!("interrupted")),
+                    false => crew.check(false).map_err(anyhow::Error::from),
+                };
+                checked.map_err(|e| {
+                    died = Some(e);
+                    IpcError::Stopped
+                })
+            };
+            let rec = self.tick_record(k, coils, clock, &mut alive);
+            if let Some(e) = died {
+                return Err(e);
+            }
             // Traces are read whether recorded or not: a full reader would make
             // the nodes count overflows.
             while self.trace.try_recv()?.is_some() {}

@@ -110,7 +110,14 @@ pub(super) fn handshake(crew: &mut Crew, timeout: Duration) -> anyhow::Result<()
                         .unwrap_or_else(|| "unknown status".into())
                 );
             }
-            Err(_) => crew.check(true)?,
+            // An end seen before its closed stdout: named the same way.
+            Err(_) => crew.check(true).map_err(|e| {
+                anyhow::anyhow!(
+                    "process {} ended during start-up with {}",
+                    e.name,
+                    describe_status(e.status)
+                )
+            })?,
         }
     }
     Ok(())
