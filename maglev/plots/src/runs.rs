@@ -110,17 +110,23 @@ pub fn write_run_plots(
         .with_context(|| format!("cannot create plot directory {}", dir.display()))?;
     let name = &on.summary.scenario;
     let control_label = format!("platform, control {}", on.summary.control);
+    let figures = Figures {
+        name,
+        control_label: &control_label,
+        on,
+        off,
+    };
     let mut written = Vec::new();
     for kind in &HISTORY_PLOTS {
         let path = dir.join(format!("{name}-{}.png", kind.file));
-        write_history_plot(&path, name, &control_label, kind, on, off)?;
+        write_history_plot(&path, &figures, kind)?;
         written.push(path.display().to_string());
     }
     let path = dir.join(format!("{name}-relative.png"));
-    write_relative_plot(&path, name, &control_label, on, off)?;
+    write_relative_plot(&path, &figures)?;
     written.push(path.display().to_string());
     let path = dir.join(format!("{name}-spectrum.png"));
-    write_spectrum_plot(&path, name, &control_label, on, off)?;
+    write_spectrum_plot(&path, &figures)?;
     written.push(path.display().to_string());
     let path = dir.join(format!("{name}-third_octave.png"));
     write_third_octave_plot(&path, name, &on.summary.metrics.third_octave)?;
@@ -128,14 +134,17 @@ pub fn write_run_plots(
     Ok(written)
 }
 
-fn write_history_plot(
-    path: &Path,
-    name: &str,
-    control_label: &str,
-    kind: &HistoryPlot,
-    on: &RunResult,
-    off: Option<&RunResult>,
-) -> anyhow::Result<()> {
+/// The runs one set of figures compares: the run, and the same run with
+/// control off if it was made.
+struct Figures<'a> {
+    name: &'a str,
+    control_label: &'a str,
+    on: &'a RunResult,
+    off: Option<&'a RunResult>,
+}
+
+fn write_history_plot(path: &Path, f: &Figures, kind: &HistoryPlot) -> anyhow::Result<()> {
+    let (name, control_label, on, off) = (f.name, f.control_label, f.on, f.off);
     let h_on = &on.analysis.history;
     let cols_on = columns((kind.platform)(h_on));
     let cols_off = off.map(|o| columns((kind.platform)(&o.analysis.history)));
@@ -169,13 +178,8 @@ fn write_history_plot(
 }
 
 /// Relative displacement and gap use.
-fn write_relative_plot(
-    path: &Path,
-    name: &str,
-    control_label: &str,
-    on: &RunResult,
-    off: Option<&RunResult>,
-) -> anyhow::Result<()> {
+fn write_relative_plot(path: &Path, f: &Figures) -> anyhow::Result<()> {
+    let (name, control_label, on, off) = (f.name, f.control_label, f.on, f.off);
     let h_on = &on.analysis.history;
     let rel = columns(&h_on.rel_pose);
     let rel_off = off.map(|o| columns(&o.analysis.history.rel_pose));
@@ -214,13 +218,8 @@ fn write_relative_plot(
 }
 
 /// Figure 13: amplitude spectra over the analysis window.
-fn write_spectrum_plot(
-    path: &Path,
-    name: &str,
-    control_label: &str,
-    on: &RunResult,
-    off: Option<&RunResult>,
-) -> anyhow::Result<()> {
+fn write_spectrum_plot(path: &Path, f: &Figures) -> anyhow::Result<()> {
+    let (name, control_label, on, off) = (f.name, f.control_label, f.on, f.off);
     let dt = on.analysis.dt_s();
     let spectra = |v: &[[f64; 6]]| -> Vec<(Vec<f64>, Vec<f64>)> {
         (0..6)
