@@ -7,7 +7,7 @@
 //! real-time budget. This test wraps the system allocator in one that counts
 //! allocations and reallocations made on the calling thread while a `step` is
 //! running (per-thread, so other test threads cannot pollute the count), builds
-//! allocators through `Allocator::new` as `maglev::sim::Nodes::new` does — the
+//! allocators through `Allocator::new` as `maglev_launch::sim::Nodes::new` does — the
 //! paper's (in orbit, all coils: the Cholesky solve), a ground test (the
 //! weight-carrying bias) and one with a failed coil (the SVD pseudo-inverse) —
 //! warms them up, then requires exactly zero allocations over a few thousand

@@ -8,7 +8,7 @@
 //! allocations and reallocations made on the calling thread while a `step` is
 //! running (per-thread, so other test threads cannot pollute the count), builds
 //! the controller through `ControllerAbs::new` with the paper's `[control]`
-//! as `maglev::sim::Nodes::new` does, warms it up, then requires exactly zero
+//! as `maglev_launch::sim::Nodes::new` does, warms it up, then requires exactly zero
 //! allocations over a few thousand further steps on a moving estimate (small
 //! nonzero poses, velocities and accelerations, the power reaching law
 //! active), through Levitate, Isolate (with and without centring authority),

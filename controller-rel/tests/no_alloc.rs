@@ -8,7 +8,7 @@
 //! allocations and reallocations made on the calling thread while a `step` is
 //! running (per-thread, so other test threads cannot pollute the count), builds
 //! the controller through `ControllerRel::new` with the paper's `[control]`
-//! as `maglev::sim::Nodes::new` does (and once more with the base-acceleration
+//! as `maglev_launch::sim::Nodes::new` does (and once more with the base-acceleration
 //! feed-forward on), warms it up, then requires exactly zero allocations over a
 //! few thousand further steps on a moving estimate (small nonzero poses,
 //! velocities and accelerations), through Levitate, Isolate (with and without

@@ -18,7 +18,7 @@ pub const INITIAL_VEL_SIGMA: f64 = 1e-3;
 /// The sensor error model v2's Kalman filter assumes: the numbers of
 /// `[sensor_noise]` (`plant::SensorNoiseFile`, which generates the errors in
 /// simulation) that the estimator needs, in the same units. The estimator does
-/// not depend on the simulator; `maglev::sim::NodeSpecs::new` copies them.
+/// not depend on the simulator; `maglev_launch::sim::NodeSpecs::new` copies them.
 #[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct EstimatorNoise {

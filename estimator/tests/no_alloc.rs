@@ -7,7 +7,7 @@
 //! real-time budget. This test wraps the system allocator in one that counts
 //! allocations and reallocations made on the calling thread while a `step` is
 //! running (per-thread, so other test threads cannot pollute the count), builds
-//! the estimator through `Estimator::new` as `maglev::sim::Nodes::new` does,
+//! the estimator through `Estimator::new` as `maglev_launch::sim::Nodes::new` does,
 //! warms it up, then requires exactly zero allocations over a few thousand
 //! further steps. Its inputs are the sensor messages of a real `Plant` under
 //! Table 2's six-DOF base vibration with noise on, all produced before counting

@@ -7,7 +7,7 @@
 //! real-time budget. This test wraps the system allocator in one that counts
 //! allocations and reallocations made on the calling thread while a `step` is
 //! running (per-thread, so other test threads cannot pollute the count), builds
-//! the plant through `Plant::new` as `maglev::sim::Nodes::new` does, warms it
+//! the plant through `Plant::new` as `maglev_launch::sim::Nodes::new` does, warms it
 //! up, then requires exactly zero allocations over a few thousand further
 //! steps on a non-trivial excitation: a six-DOF sinusoidal base vibration
 //! (Table 2's amplitudes) fading in, a chirp and a step of direct force,

@@ -8,7 +8,7 @@
 //! allocations and reallocations made on the calling thread while a `step` is
 //! running (per-thread, so other test threads cannot pollute the count), builds
 //! the supervisor through `Supervisor::new` with the paper's `[supervisor]` as
-//! `maglev::sim::Nodes::new` does (and once with control off), warms it up,
+//! `maglev_launch::sim::Nodes::new` does (and once with control off), warms it up,
 //! then requires exactly zero allocations over a few thousand further steps on
 //! a moving estimate that walks it through every mode: Levitate, Isolate,
 //! the soft zone, Capture with its hysteresis, a collision, invalid estimates
