@@ -155,6 +155,7 @@ impl<'a> Run<'a> {
 
     /// Make the run, handing every tick's record to `observe` in tick order.
     pub fn go(self, mut observe: impl FnMut(&TickRecord)) -> anyhow::Result<Finished> {
+        let ticks = self.ticks();
         let Run {
             cfg,
             opts,
@@ -162,8 +163,6 @@ impl<'a> Run<'a> {
             show_progress,
             mut recorder,
         } = self;
-        let ticks =
-            runtime::LockstepClock::new(cfg.config.control.rate_hz, cfg.scenario.duration_s).ticks;
         let label = format!(
             "{} (control {})",
             cfg.name,
