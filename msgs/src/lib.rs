@@ -306,32 +306,66 @@ impl std::fmt::Display for Value {
 /// A field, or an element of an array field, of a message.
 pub trait Scalars {
     fn scalars(&self, name: &'static str, f: &mut dyn FnMut(&'static str, usize, Value));
+
+    /// Every scalar's value, in the order of [`Scalars::scalars`], to a
+    /// closure the compiler can inline (the recorder's encoder and the
+    /// digests, once per message: a call through `dyn` per scalar cost the
+    /// recorder more than the loop it records).
+    #[inline(always)]
+    fn values<F: FnMut(Value)>(&self, f: &mut F)
+    where
+        Self: Sized,
+    {
+        self.scalars("", &mut |_, _, v| f(v))
+    }
 }
 
 impl Scalars for u64 {
     fn scalars(&self, name: &'static str, f: &mut dyn FnMut(&'static str, usize, Value)) {
         f(name, 0, Value::U64(*self))
     }
+    #[inline(always)]
+    fn values<F: FnMut(Value)>(&self, f: &mut F) {
+        f(Value::U64(*self))
+    }
 }
 impl Scalars for u32 {
     fn scalars(&self, name: &'static str, f: &mut dyn FnMut(&'static str, usize, Value)) {
         f(name, 0, Value::U32(*self))
+    }
+    #[inline(always)]
+    fn values<F: FnMut(Value)>(&self, f: &mut F) {
+        f(Value::U32(*self))
     }
 }
 impl Scalars for f64 {
     fn scalars(&self, name: &'static str, f: &mut dyn FnMut(&'static str, usize, Value)) {
         f(name, 0, Value::F64(*self))
     }
+    #[inline(always)]
+    fn values<F: FnMut(Value)>(&self, f: &mut F) {
+        f(Value::F64(*self))
+    }
 }
 impl Scalars for Mode {
     fn scalars(&self, name: &'static str, f: &mut dyn FnMut(&'static str, usize, Value)) {
         f(name, 0, Value::Mode(*self))
+    }
+    #[inline(always)]
+    fn values<F: FnMut(Value)>(&self, f: &mut F) {
+        f(Value::Mode(*self))
     }
 }
 impl<const N: usize> Scalars for [u64; N] {
     fn scalars(&self, name: &'static str, f: &mut dyn FnMut(&'static str, usize, Value)) {
         for (i, v) in self.iter().enumerate() {
             f(name, i, Value::U64(*v))
+        }
+    }
+    #[inline(always)]
+    fn values<F: FnMut(Value)>(&self, f: &mut F) {
+        for v in self {
+            f(Value::U64(*v))
         }
     }
 }
@@ -341,6 +375,12 @@ impl<const N: usize> Scalars for [f64; N] {
             f(name, i, Value::F64(*v))
         }
     }
+    #[inline(always)]
+    fn values<F: FnMut(Value)>(&self, f: &mut F) {
+        for v in self {
+            f(Value::F64(*v))
+        }
+    }
 }
 
 /// Every scalar of a message, in field order, with its field name and index:
@@ -348,6 +388,13 @@ impl<const N: usize> Scalars for [f64; N] {
 /// raw bytes, whose padding is undefined).
 pub trait Fields {
     fn fields(&self, f: &mut dyn FnMut(&'static str, usize, Value));
+
+    /// Every scalar's value in the order of [`Fields::fields`], without the
+    /// names, through a closure the compiler inlines (see
+    /// [`Scalars::values`]). A test checks that both walks agree.
+    fn values<F: FnMut(Value)>(&self, f: &mut F)
+    where
+        Self: Sized;
 }
 
 /// A place to write one scalar of a message (decoding a recording).
@@ -451,6 +498,10 @@ macro_rules! fields {
             fn fields(&self, f: &mut dyn FnMut(&'static str, usize, Value)) {
                 $(Scalars::scalars(&self.$field, stringify!($field), f);)*
             }
+            #[inline]
+            fn values<F: FnMut(Value)>(&self, f: &mut F) {
+                $(Scalars::values(&self.$field, f);)*
+            }
         }
         impl FieldsMut for $t {
             fn fields_mut(&mut self, f: &mut dyn FnMut(&'static str, usize, Slot<'_>)) {
@@ -479,6 +530,24 @@ fields! {
     Trace { process, defaulted, tick, inputs, count }
 }
 
+/// A message whose scalars all differ from their neighbours (the n-th is n
+/// in its type; modes cycle): what tests of a walk or a codec need, since a
+/// default message cannot tell two fields apart.
+pub fn distinct_scalars<T: FieldsMut + Default>() -> T {
+    let mut m = T::default();
+    let mut n = 0u32;
+    m.fields_mut(&mut |_, _, slot| {
+        n += 1;
+        match slot {
+            Slot::U64(x) => *x = (u64::from(n) << 40) | 7,
+            Slot::U32(x) => *x = n,
+            Slot::F64(x) => *x = f64::from(n) * -1.5,
+            Slot::Mode(x) => *x = Mode::ALL[n as usize % Mode::ALL.len()],
+        }
+    });
+    m
+}
+
 /// A running 64-bit FNV-1a digest over messages' scalars.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Digest(pub u64);
@@ -492,7 +561,7 @@ impl Default for Digest {
 impl Digest {
     pub fn add(&mut self, msg: &impl Fields) {
         let mut h = self.0;
-        msg.fields(&mut |_, _, v| {
+        msg.values(&mut |v| {
             for b in v.bits().to_le_bytes() {
                 h ^= b as u64;
                 h = h.wrapping_mul(0x0000_0100_0000_01b3);
@@ -534,6 +603,36 @@ mod tests {
             }
         });
         n
+    }
+
+    /// The named walk and the inlined one give the same values in the same
+    /// order, for every message type, on a message with every scalar distinct.
+    #[test]
+    fn values_walk_the_fields_in_their_order() {
+        fn check<T: Fields + FieldsMut + Default>() {
+            let m: T = distinct_scalars();
+            let mut named = Vec::new();
+            m.fields(&mut |_, _, v| named.push(v.bits()));
+            let mut plain = Vec::new();
+            m.values(&mut |v| plain.push(v.bits()));
+            assert_eq!(named, plain, "{}", std::any::type_name::<T>());
+            let mut unique = named.clone();
+            unique.sort_unstable();
+            unique.dedup();
+            assert!(
+                unique.len() > named.len() / 2,
+                "the test's message is not varied"
+            );
+        }
+        check::<Sensors>();
+        check::<Truth>();
+        check::<Estimate>();
+        check::<Wrench>();
+        check::<Supervision>();
+        check::<Coils>();
+        check::<Heartbeat>();
+        check::<Health>();
+        check::<Trace>();
     }
 
     /// A field left out of `fields!` would escape every digest and diff.

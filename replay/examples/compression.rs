@@ -67,11 +67,8 @@ fn main() {
     let n = rec.message_count();
     println!("{n} messages, {} ticks", rec.messages.coils.len());
     let mut raw = 0;
-    for (name, c) in [
-        ("none", Compression::None),
-        ("lz4", Compression::Lz4),
-        ("zstd", Compression::Zstd),
-    ] {
+    for c in Compression::ALL {
+        let name = c.name();
         let out = std::env::temp_dir().join(format!("maglev-compression-{name}.mcap"));
         let (bytes, s) = rerecord(&rec, c, &out);
         if raw == 0 {

@@ -111,25 +111,49 @@ pub fn ros2msg_schema<T: Recordable>() -> String {
     text
 }
 
+/// Bytes the largest message's CDR payload may take, header included (the
+/// largest, Estimate, takes 516; a test checks every type fits).
+const MAX_ENCODED: usize = 1024;
+
 /// Append a message in CDR to `out` (cleared first). Never allocates once
 /// `out` has grown to the largest message.
 pub fn encode<T: Recordable>(msg: &T, out: &mut Vec<u8>) {
-    out.clear();
-    out.extend_from_slice(&CDR_LE);
-    msg.fields(&mut |_, _, v| {
-        // CDR aligns each primitive to its size, counted from after the
-        // encapsulation header.
-        let (size, bytes) = match v {
-            Value::U64(x) => (8, x.to_le_bytes()),
-            Value::F64(x) => (8, x.to_bits().to_le_bytes()),
-            Value::U32(x) => (4, (x as u64).to_le_bytes()),
-            Value::Mode(m) => (4, (m as u64).to_le_bytes()),
-        };
-        while !(out.len() - CDR_LE.len()).is_multiple_of(size) {
-            out.push(0);
-        }
-        out.extend_from_slice(&bytes[..size]);
+    // The scalars go into a zeroed buffer on the stack at their aligned
+    // offsets (the padding stays zero), then into `out` in one copy: a push
+    // per scalar into the vector cost the recorder's thread more than
+    // the loop it records.
+    let mut buf = [0u8; MAX_ENCODED];
+    buf[..CDR_LE.len()].copy_from_slice(&CDR_LE);
+    let mut body = Cdr {
+        buf: &mut buf[CDR_LE.len()..],
+        len: 0,
+    };
+    msg.values(&mut |v| match v {
+        Value::U64(x) => body.put(x.to_le_bytes()),
+        Value::F64(x) => body.put(x.to_bits().to_le_bytes()),
+        Value::U32(x) => body.put(x.to_le_bytes()),
+        Value::Mode(m) => body.put((m as u32).to_le_bytes()),
     });
+    let len = CDR_LE.len() + body.len;
+    out.clear();
+    out.extend_from_slice(&buf[..len]);
+}
+
+/// A CDR body being written: what follows the encapsulation header.
+struct Cdr<'a> {
+    buf: &'a mut [u8],
+    len: usize,
+}
+
+impl Cdr<'_> {
+    /// CDR aligns each primitive to its size, counted from the body's start.
+    #[inline(always)]
+    fn put<const N: usize>(&mut self, bytes: [u8; N]) {
+        // N is 4 or 8: rounding up is a mask.
+        let at = (self.len + N - 1) & !(N - 1);
+        self.buf[at..at + N].copy_from_slice(&bytes);
+        self.len = at + N;
+    }
 }
 
 /// Why a payload could not be decoded.
@@ -263,6 +287,61 @@ mod tests {
         );
         assert_eq!(encoded_len::<Estimate>(), 4 + 8 + 62 * 8 + 4 + 4);
         assert_eq!(encoded_len::<Heartbeat>(), 4 + 4 + 4 + 8 * 4);
+    }
+
+    /// The encoder's bytes are those of the plain rule, scalar by scalar
+    /// through the named walk: each value little-endian, aligned to its size
+    /// after the header with zeros. Recordings made before the encoder was
+    /// made faster hold these bytes.
+    #[test]
+    fn bytes_are_the_plain_cdr_of_every_scalar() {
+        fn reference<T: Recordable>(msg: &T) -> Vec<u8> {
+            let mut out = CDR_LE.to_vec();
+            msg.fields(&mut |_, _, v| {
+                let bytes = v.bits().to_le_bytes();
+                let size = match v {
+                    Value::U32(_) | Value::Mode(_) => 4,
+                    Value::U64(_) | Value::F64(_) => 8,
+                };
+                while !(out.len() - 4).is_multiple_of(size) {
+                    out.push(0);
+                }
+                out.extend_from_slice(&bytes[..size]);
+            });
+            out
+        }
+        fn check<T: Recordable>() {
+            let msg: T = msgs::distinct_scalars();
+            let mut buf = vec![0xaa; 3];
+            encode(&msg, &mut buf);
+            assert_eq!(buf, reference(&msg), "{}", T::TYPE);
+        }
+        check::<Sensors>();
+        check::<Truth>();
+        check::<Estimate>();
+        check::<Wrench>();
+        check::<Supervision>();
+        check::<Coils>();
+        check::<Heartbeat>();
+        check::<Health>();
+        check::<Trace>();
+    }
+
+    #[test]
+    fn every_type_fits_the_encoders_buffer() {
+        for len in [
+            encoded_len::<Sensors>(),
+            encoded_len::<Truth>(),
+            encoded_len::<Estimate>(),
+            encoded_len::<Wrench>(),
+            encoded_len::<Supervision>(),
+            encoded_len::<Coils>(),
+            encoded_len::<Heartbeat>(),
+            encoded_len::<Health>(),
+            encoded_len::<Trace>(),
+        ] {
+            assert!(len <= MAX_ENCODED, "{len} bytes");
+        }
     }
 
     #[test]

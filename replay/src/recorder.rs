@@ -23,15 +23,42 @@ use msgs::Topic;
 /// Most publishers one topic has (heartbeats: one per process).
 pub const MAX_SOURCES: usize = msgs::PROCESSES.len();
 
-/// How chunks are compressed.
+/// How chunks are compressed. Doubles of noisy signals barely compress, and
+/// compression on the recorder's thread costs more than the loop it records
+/// (docs/replay.md, "Measured"), so by default chunks are stored as they are.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Compression {
-    None,
-    /// 1.22× on a table2 recording for 0.28 µs more per message; Zstandard
-    /// 1.32× for 1.9 µs more (docs/replay.md, `examples/compression.rs`).
+    /// table2, 20 s: 209.4 MB, 1.29 µs per message (`examples/compression.rs`).
     #[default]
+    None,
+    /// 174.2 MB (×1.20), 2.38 µs per message.
     Lz4,
+    /// 161.6 MB (×1.30), 7.26 µs per message.
     Zstd,
+}
+
+impl Compression {
+    pub const ALL: [Compression; 3] = [Compression::None, Compression::Lz4, Compression::Zstd];
+
+    /// The name MCAP tools show for the chunks (`""` for none), and the
+    /// command line's.
+    pub fn name(self) -> &'static str {
+        match self {
+            Compression::None => "none",
+            Compression::Lz4 => "lz4",
+            Compression::Zstd => "zstd",
+        }
+    }
+
+    /// Bytes of a recording per one-thread tick (the seven loop topics),
+    /// measured on table2 at 5 kHz: what a long run is warned it will need.
+    pub fn bytes_per_tick(self) -> f64 {
+        match self {
+            Compression::None => 2094.0,
+            Compression::Lz4 => 1742.0,
+            Compression::Zstd => 1616.0,
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]

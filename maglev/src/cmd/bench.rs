@@ -22,28 +22,77 @@ pub enum BenchWhat {
         #[arg(long, value_name = "F.json")]
         json: Option<PathBuf>,
     },
+    /// What recording costs one-thread throughput: table2 as `maglev run`
+    /// makes it, unrecorded and recorded with each chunk compression,
+    /// alternated round by round; median wall times and their cost.
+    /// Example: `maglev bench record --seconds 20 --rounds 5`.
+    Record {
+        /// Seconds of table2 per run.
+        #[arg(long, default_value_t = 20.0)]
+        seconds: f64,
+        /// Rounds (each runs every variant once).
+        #[arg(long, default_value_t = 5)]
+        rounds: usize,
+        /// Write the figures as JSON here.
+        #[arg(long, value_name = "F.json")]
+        json: Option<PathBuf>,
+    },
+}
+
+fn check_seconds(seconds: f64) -> Result<(), crate::cli::Usage> {
+    if seconds.is_finite() && seconds > 0.0 && seconds <= 3600.0 {
+        Ok(())
+    } else {
+        Err(usage(format!(
+            "--seconds: must be in (0, 3600], got {seconds}"
+        )))
+    }
 }
 
 pub fn run(what: BenchWhat) -> Outcome {
-    let BenchWhat::Latency {
-        wait,
-        seconds,
-        rate,
-        json,
-    } = what;
+    let progress = |m: &str| eprintln!("bench: {m}");
+    let (wait, seconds, rate, json) = match what {
+        BenchWhat::Latency {
+            wait,
+            seconds,
+            rate,
+            json,
+        } => (wait, seconds, rate, json),
+        BenchWhat::Record {
+            seconds,
+            rounds,
+            json,
+        } => return record(seconds, rounds, json, &progress),
+    };
     if !(rate.is_finite() && (1.0..=100_000.0).contains(&rate)) {
         return Err(usage(format!(
             "--rate: must be in [1, 100000] Hz, got {rate}"
         )));
     }
-    if !(seconds.is_finite() && seconds > 0.0 && seconds <= 3600.0) {
+    check_seconds(seconds)?;
+    check_writable(&json)?;
+    let b = match crate::bench::latency(wait.into(), seconds, rate, &progress) {
+        Ok(b) => b,
+        Err(e) => return Ok(Err(e)),
+    };
+    say(&b.table());
+    if json.is_some() {
+        write_json(&json, &b)?;
+    }
+    Ok(Ok(()))
+}
+
+fn record(seconds: f64, rounds: usize, json: Option<PathBuf>, progress: &dyn Fn(&str)) -> Outcome {
+    check_seconds(seconds)?;
+    if !(1..=1000).contains(&rounds) {
         return Err(usage(format!(
-            "--seconds: must be in (0, 3600], got {seconds}"
+            "--rounds: must be in [1, 1000], got {rounds}"
         )));
     }
     check_writable(&json)?;
-    let progress = |m: &str| eprintln!("bench: {m}");
-    let b = match crate::bench::latency(wait.into(), seconds, rate, &progress) {
+    let b = crate::bench::table2(seconds, None)
+        .and_then(|cfg| crate::bench::record::record(&cfg, rounds, progress));
+    let b = match b {
         Ok(b) => b,
         Err(e) => return Ok(Err(e)),
     };

@@ -7,6 +7,7 @@ use maglev_analysis::Analysed;
 use maglev_launch::record::{default_path, RunRecorder};
 use maglev_launch::sim::{RunOptions, Transport};
 use maglev_launch::Run;
+use replay::recorder::{Compression, RecorderOptions};
 
 use crate::cli::{
     check_writable, load, say, usage, write_json, write_plots, ClockArg, Common, Outcome,
@@ -48,6 +49,28 @@ pub struct RunArgs {
     /// Do not record.
     #[arg(long)]
     pub no_record: bool,
+    /// Chunk compression of the recording: none (the fastest; doubles
+    /// barely compress), lz4 (×1.2 smaller, about twice the recorder's
+    /// work) or zstd (×1.3 smaller, slower still).
+    #[arg(long, value_enum, default_value_t = CompressionArg::None)]
+    pub compression: CompressionArg,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum CompressionArg {
+    None,
+    Lz4,
+    Zstd,
+}
+
+impl From<CompressionArg> for Compression {
+    fn from(c: CompressionArg) -> Self {
+        match c {
+            CompressionArg::None => Compression::None,
+            CompressionArg::Lz4 => Compression::Lz4,
+            CompressionArg::Zstd => Compression::Zstd,
+        }
+    }
 }
 
 impl Default for RunArgs {
@@ -63,14 +86,13 @@ impl Default for RunArgs {
             clock: None,
             record: None,
             no_record: false,
+            compression: CompressionArg::None,
         }
     }
 }
 
 /// Runs longer than this (s) are told how large their recording will be.
 const LONG_RECORDING_S: f64 = 600.0;
-/// Bytes of MCAP per recorded tick: 153.5 MB for table2's 100,000 ticks.
-const RECORDED_BYTES_PER_TICK: f64 = 1535.0;
 
 fn transport(a: &RunArgs) -> Result<Transport, Usage> {
     Ok(match (a.transport, a.wait, a.clock) {
@@ -101,20 +123,29 @@ pub fn run(a: RunArgs) -> Outcome {
         (false, Some(p)) => Some(p.clone()),
         (false, None) => Some(default_path(&cfg.name)),
     };
+    let compression = Compression::from(a.compression);
     if record_path.is_some() && cfg.scenario.duration_s > LONG_RECORDING_S {
-        // 153.5 MB per 100,000 ticks of table2 (README, "What the output means").
         let ticks = cfg.scenario.duration_s * cfg.config.control.rate_hz;
         eprintln!(
             "note: recording {:.0} s at {:.0} Hz makes a file of about {:.1} GB (--no-record not to)",
             cfg.scenario.duration_s,
             cfg.config.control.rate_hz,
-            ticks * RECORDED_BYTES_PER_TICK / 1e9
+            ticks * compression.bytes_per_tick() / 1e9
         );
     }
     let recorder = match &record_path {
         Some(p) => Some(
-            RunRecorder::create(p, &cfg, opts, transport, Default::default())
-                .map_err(|e| usage(format!("{e:#}")))?,
+            RunRecorder::create(
+                p,
+                &cfg,
+                opts,
+                transport,
+                RecorderOptions {
+                    compression,
+                    ..Default::default()
+                },
+            )
+            .map_err(|e| usage(format!("{e:#}")))?,
         ),
         None => None,
     };

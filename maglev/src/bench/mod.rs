@@ -11,6 +11,8 @@
 //!   compared with five baseline hops.
 //! - Throughput of the same scenario on threads and in one thread.
 
+pub mod record;
+
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -196,7 +198,7 @@ fn ticks_per_s(ticks: u64, wall_s: f64) -> f64 {
     ticks as f64 / wall_s.max(1e-9)
 }
 
-fn table2(seconds: f64, rate_hz: Option<f64>) -> anyhow::Result<Loaded> {
+pub(crate) fn table2(seconds: f64, rate_hz: Option<f64>) -> anyhow::Result<Loaded> {
     let mut sets = vec![
         format!("duration_s={seconds}"),
         format!("analysis_window_s=[0.0, {seconds}]"),
