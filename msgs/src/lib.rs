@@ -530,6 +530,23 @@ fields! {
     Trace { process, defaulted, tick, inputs, count }
 }
 
+/// `$f::<T>()` for every message type `T`, in the order of the topics'
+/// types (what a test of every type runs over).
+#[macro_export]
+macro_rules! for_each_message_type {
+    ($f:ident) => {
+        $f::<$crate::Sensors>();
+        $f::<$crate::Truth>();
+        $f::<$crate::Estimate>();
+        $f::<$crate::Wrench>();
+        $f::<$crate::Supervision>();
+        $f::<$crate::Coils>();
+        $f::<$crate::Heartbeat>();
+        $f::<$crate::Health>();
+        $f::<$crate::Trace>();
+    };
+}
+
 /// A message whose scalars all differ from their neighbours (the n-th is n
 /// in its type; modes cycle): what tests of a walk or a codec need, since a
 /// default message cannot tell two fields apart.
@@ -624,15 +641,7 @@ mod tests {
                 "the test's message is not varied"
             );
         }
-        check::<Sensors>();
-        check::<Truth>();
-        check::<Estimate>();
-        check::<Wrench>();
-        check::<Supervision>();
-        check::<Coils>();
-        check::<Heartbeat>();
-        check::<Health>();
-        check::<Trace>();
+        for_each_message_type!(check);
     }
 
     /// A field left out of `fields!` would escape every digest and diff.

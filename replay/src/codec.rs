@@ -316,32 +316,16 @@ mod tests {
             encode(&msg, &mut buf);
             assert_eq!(buf, reference(&msg), "{}", T::TYPE);
         }
-        check::<Sensors>();
-        check::<Truth>();
-        check::<Estimate>();
-        check::<Wrench>();
-        check::<Supervision>();
-        check::<Coils>();
-        check::<Heartbeat>();
-        check::<Health>();
-        check::<Trace>();
+        msgs::for_each_message_type!(check);
     }
 
     #[test]
     fn every_type_fits_the_encoders_buffer() {
-        for len in [
-            encoded_len::<Sensors>(),
-            encoded_len::<Truth>(),
-            encoded_len::<Estimate>(),
-            encoded_len::<Wrench>(),
-            encoded_len::<Supervision>(),
-            encoded_len::<Coils>(),
-            encoded_len::<Heartbeat>(),
-            encoded_len::<Health>(),
-            encoded_len::<Trace>(),
-        ] {
-            assert!(len <= MAX_ENCODED, "{len} bytes");
+        fn fits<T: Recordable>() {
+            let len = encoded_len::<T>();
+            assert!(len <= MAX_ENCODED, "{}: {len} bytes", T::TYPE);
         }
+        msgs::for_each_message_type!(fits);
     }
 
     #[test]

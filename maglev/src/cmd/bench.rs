@@ -71,13 +71,23 @@ pub fn run(what: BenchWhat) -> Outcome {
     }
     check_seconds(seconds)?;
     check_writable(&json)?;
-    let b = match crate::bench::latency(wait.into(), seconds, rate, &progress) {
+    let b = crate::bench::latency(wait.into(), seconds, rate, &progress);
+    report(b, |b| b.table(), &json)
+}
+
+/// Print a bench's table and write its JSON, or hand on its failure.
+fn report<B: serde::Serialize>(
+    made: anyhow::Result<B>,
+    table: impl Fn(&B) -> String,
+    json: &Option<PathBuf>,
+) -> Outcome {
+    let b = match made {
         Ok(b) => b,
         Err(e) => return Ok(Err(e)),
     };
-    say(&b.table());
+    say(&table(&b));
     if json.is_some() {
-        write_json(&json, &b)?;
+        write_json(json, &b)?;
     }
     Ok(Ok(()))
 }
@@ -92,13 +102,5 @@ fn record(seconds: f64, rounds: usize, json: Option<PathBuf>, progress: &dyn Fn(
     check_writable(&json)?;
     let b = crate::bench::table2(seconds, None)
         .and_then(|cfg| crate::bench::record::record(&cfg, rounds, progress));
-    let b = match b {
-        Ok(b) => b,
-        Err(e) => return Ok(Err(e)),
-    };
-    say(&b.table());
-    if json.is_some() {
-        write_json(&json, &b)?;
-    }
-    Ok(Ok(()))
+    report(b, |b| b.table(), &json)
 }
