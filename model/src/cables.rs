@@ -134,11 +134,7 @@ pub fn cable_load_anchored(
         // that it is exactly conservative; to first order it is eq. (25)'s −K_r θ.
         let k_theta = cable.torsion_stiffness_n_m_per_rad * theta_rel_rad;
         if k_theta != DVec3::ZERO {
-            let inv = *e_inv_t.get_or_insert_with(|| {
-                crate::kinematics::rate_matrix_body(theta_rel_rad)
-                    .transpose()
-                    .inverse()
-            });
+            let inv = *e_inv_t.get_or_insert_with(|| torsion_e_inv_t(theta_rel_rad));
             moment_body -= inv * k_theta;
         }
         moment_body -= cable.torsion_damping_n_m_s_per_rad * m.omega_rel_body;
@@ -147,6 +143,18 @@ pub fn cable_load_anchored(
         force_inertial_n: force,
         moment_body_n_m: moment_body,
     }
+}
+
+/// E⁻ᵀ at the relative attitude `theta_rel_rad`, for the torsion springs of
+/// eq. (25). Not inlined: inlined, the compiler hoists its sines out of the
+/// `k_theta != 0` branch (sines have no side effects), and the paper's
+/// cables, which have no torsion stiffness, paid two `sin` per evaluation
+/// for nothing.
+#[inline(never)]
+fn torsion_e_inv_t(theta_rel_rad: DVec3) -> DMat3 {
+    crate::kinematics::rate_matrix_body(theta_rel_rad)
+        .transpose()
+        .inverse()
 }
 
 /// `[I, −(r)~]` of eq. (21) as a 3×6 matrix (rows) for an attachment point `r_m`.
