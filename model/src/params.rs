@@ -87,15 +87,29 @@ pub struct Actuator {
     pub axis: usize,
     /// +1 or −1: the sign of C_a in eq. (3)–(5) (C5 = −C1, C7 = −C3, C4 = C8 = −C2).
     pub sign: f64,
+    /// [`Self::direction`], built once from `axis` and `sign`: the plant asks
+    /// for it eight times per evaluation of the equations of motion.
+    direction: DVec3,
 }
 
 impl Actuator {
-    /// Unit pushing direction in the platform frame at zero attitude.
+    fn new(position_m: DVec3, lever_from_com_m: DVec3, axis: usize, sign: f64) -> Self {
+        let mut direction = DVec3::ZERO;
+        direction[axis] = sign;
+        Actuator {
+            position_m,
+            lever_from_com_m,
+            axis,
+            sign,
+            direction,
+        }
+    }
+
+    /// Unit pushing direction in the platform frame at zero attitude: `sign`
+    /// on `axis`, 0 on the others.
     #[inline]
     pub fn direction(&self) -> DVec3 {
-        let mut d = DVec3::ZERO;
-        d[self.axis] = self.sign;
-        d
+        self.direction
     }
 }
 
@@ -278,12 +292,7 @@ impl ActuatorsFile {
         std::array::from_fn(|i| {
             let base = if i % 2 == 0 { r1 } else { r2 };
             let lever = turn_cw(base, i / 2);
-            Actuator {
-                position_m: lever + com,
-                lever_from_com_m: lever,
-                axis: AXIS[i],
-                sign: SIGN[i],
-            }
+            Actuator::new(lever + com, lever, AXIS[i], SIGN[i])
         })
     }
 }
