@@ -63,6 +63,23 @@ pub struct AllocatorInput {
     pub supervision: Supervision,
 }
 
+/// The coil forces (N) of minimum norm that produce a wrench with one
+/// matrix B: `Bᵀ(BBᵀ)⁻¹W` by Cholesky, or the SVD pseudo-inverse when coils
+/// have failed or BBᵀ is singular.
+enum MinNorm<'b> {
+    Cholesky(&'b Mat6x8, nalgebra::Cholesky<f64, nalgebra::U6>),
+    PseudoInverse(nalgebra::SMatrix<f64, N_COILS, 6>),
+}
+
+impl MinNorm<'_> {
+    fn solve(&self, w: &Vec6) -> Vec8 {
+        match self {
+            MinNorm::Cholesky(b, ch) => b.transpose() * ch.solve(w),
+            MinNorm::PseudoInverse(pinv) => pinv * w,
+        }
+    }
+}
+
 /// The allocator node.
 #[derive(Debug, Clone)]
 pub struct Allocator {
@@ -108,22 +125,24 @@ impl Allocator {
         for (a, m) in self.mask.iter().enumerate() {
             b.column_mut(a).scale_mut(*m);
         }
-        let i = self.min_norm(&b, &self.weight_wrench) / self.params.force_constant_n_per_a;
+        let i = self.min_norm(&b).solve(&self.weight_wrench) / self.params.force_constant_n_per_a;
         std::array::from_fn(|a| i[a])
     }
 
-    /// The coil forces (N) of minimum norm that produce `w` with matrix `b`.
-    fn min_norm(&self, b: &Mat6x8, w: &Vec6) -> Vec8 {
+    /// The minimum-norm solver of matrix `b`, factored once for every
+    /// wrench solved with it (on the ground: the dynamic wrench and the
+    /// weight).
+    fn min_norm<'b>(&self, b: &'b Mat6x8) -> MinNorm<'b> {
         if self.all_working {
             let bbt: Mat6 = b * b.transpose();
             if let Some(ch) = bbt.cholesky() {
-                return b.transpose() * ch.solve(w);
+                return MinNorm::Cholesky(b, ch);
             }
         }
-        let pinv = b
-            .pseudo_inverse(1e-12)
-            .unwrap_or_else(|_| nalgebra::SMatrix::zeros());
-        pinv * w
+        MinNorm::PseudoInverse(
+            b.pseudo_inverse(1e-12)
+                .unwrap_or_else(|_| nalgebra::SMatrix::zeros()),
+        )
     }
 
     /// The blended wrench request of this tick (N, N·m), before allocation:
@@ -231,9 +250,10 @@ impl Node for Allocator {
         }
         let w = Vec6::from_row_slice(&requested);
         let kf = self.params.force_constant_n_per_a;
-        let i_dyn = self.min_norm(&b, &w) / kf;
+        let solver = self.min_norm(&b);
+        let i_dyn = solver.solve(&w) / kf;
         let i_bias = if self.weight_wrench[2] != 0.0 {
-            self.min_norm(&b, &self.weight_wrench) / kf
+            solver.solve(&self.weight_wrench) / kf
         } else {
             Vec8::zeros()
         };
