@@ -27,6 +27,7 @@ pub const SCHEMA_VERSION: u32 = schema_version!();
 
 mod topic;
 pub use topic::{port, Port, Topic};
+pub mod per_topic;
 
 /// The processes of the process graph, in the order of [`Heartbeat::process`]
 /// and of the bits of [`Health::silent_mask`].
