@@ -36,7 +36,7 @@ use runtime::ipc::{
     install_signal_handlers, mono_ns, signalled, Delivery, Ipc, IpcError, RunId, Wait,
 };
 
-use crate::reader::{Messages, Recording, Series};
+use crate::reader::Recording;
 use msgs::Topic;
 
 use ports::Ports;
@@ -203,7 +203,7 @@ fn plan(rec: &Recording, skip: &[Topic]) -> Result<Vec<Step>, PublishError> {
         if skip.contains(&topic) || topic == Topic::Trace {
             continue;
         }
-        let Some(log_time_ns) = log_time(m, topic, index as usize) else {
+        let Some(log_time_ns) = m.header(topic, index as usize).map(|e| e.log_time_ns) else {
             return Err(PublishError::BadOrder {
                 position,
                 topic,
@@ -218,25 +218,6 @@ fn plan(rec: &Recording, skip: &[Topic]) -> Result<Vec<Step>, PublishError> {
         });
     }
     Ok(steps)
-}
-
-fn entry_time<T>(s: &Series<T>, i: usize) -> Option<u64> {
-    s.entries.get(i).map(|e| e.log_time_ns)
-}
-
-fn log_time(m: &Messages, topic: Topic, i: usize) -> Option<u64> {
-    match topic {
-        Topic::Sensors => entry_time(&m.sensors, i),
-        Topic::Truth => entry_time(&m.truth, i),
-        Topic::Estimate => entry_time(&m.estimate, i),
-        Topic::WrenchAbs => entry_time(&m.wrench_abs, i),
-        Topic::WrenchRel => entry_time(&m.wrench_rel, i),
-        Topic::Supervision => entry_time(&m.supervision, i),
-        Topic::Coils => entry_time(&m.coils, i),
-        Topic::Heartbeat => entry_time(&m.heartbeat, i),
-        Topic::Health => entry_time(&m.health, i),
-        Topic::Trace => entry_time(&m.trace, i),
-    }
 }
 
 /// Everything iceoryx2 happens in here, so that every port and node is

@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 
 use mcap::records::{Channel, Record};
 use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader};
-use msgs::{Coils, Estimate, Health, Heartbeat, Sensors, Supervision, Trace, Truth, Wrench};
+use msgs::per_topic::{EveryTopic, Holds, TopicMessage, Visit, VisitMut};
 
 use crate::codec::{self, Recordable};
 use crate::info::{self, RunEnd, RunInfo};
@@ -108,79 +108,78 @@ impl<T: Copy + msgs::Stamped> Series<T> {
     }
 }
 
-/// Every channel of a recording.
-#[derive(Debug, Clone, PartialEq, Default)]
-pub struct Messages {
-    pub sensors: Series<Sensors>,
-    pub truth: Series<Truth>,
-    pub estimate: Series<Estimate>,
-    pub wrench_abs: Series<Wrench>,
-    pub wrench_rel: Series<Wrench>,
-    pub supervision: Series<Supervision>,
-    pub coils: Series<Coils>,
-    pub heartbeat: Series<Heartbeat>,
-    pub health: Series<Health>,
-    /// Real time: every node step's inputs, all processes in one series.
-    pub trace: Series<Trace>,
+/// A recorded series per topic.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct SeriesOf;
+
+impl Holds for SeriesOf {
+    type Of<T: TopicMessage> = Series<T>;
 }
 
-impl Messages {
-    pub fn count(&self, topic: Topic) -> usize {
-        match topic {
-            Topic::Sensors => self.sensors.len(),
-            Topic::Truth => self.truth.len(),
-            Topic::Estimate => self.estimate.len(),
-            Topic::WrenchAbs => self.wrench_abs.len(),
-            Topic::WrenchRel => self.wrench_rel.len(),
-            Topic::Supervision => self.supervision.len(),
-            Topic::Coils => self.coils.len(),
-            Topic::Heartbeat => self.heartbeat.len(),
-            Topic::Health => self.health.len(),
-            Topic::Trace => self.trace.len(),
-        }
+/// Every channel of a recording: `messages.coils`, `messages.heartbeat`…
+/// read through `Deref` as the fields of [`EveryTopic`].
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Messages(pub EveryTopic<SeriesOf>);
+
+impl std::ops::Deref for Messages {
+    type Target = EveryTopic<SeriesOf>;
+    fn deref(&self) -> &EveryTopic<SeriesOf> {
+        &self.0
+    }
+}
+
+impl std::ops::DerefMut for Messages {
+    fn deref_mut(&mut self) -> &mut EveryTopic<SeriesOf> {
+        &mut self.0
     }
 }
 
 /// A message type whose series a recording holds, found by its port.
-pub trait Recorded: Sized {
-    fn series(m: &Messages, port: Port<Self>) -> &Series<Self>;
+pub use msgs::per_topic::TopicMessage as Recorded;
+
+/// A series' length, or its entry's header fields (the message left out).
+struct Look {
+    index: usize,
+    len: usize,
+    header: Option<Entry<()>>,
 }
 
-macro_rules! recorded {
-    ($($t:ident => $field:ident),*) => {$(
-        impl Recorded for $t {
-            fn series(m: &Messages, _: Port<$t>) -> &Series<$t> {
-                &m.$field
-            }
-        }
-    )*};
-}
-recorded!(
-    Sensors => sensors,
-    Truth => truth,
-    Estimate => estimate,
-    Supervision => supervision,
-    Coils => coils,
-    Heartbeat => heartbeat,
-    Health => health,
-    Trace => trace
-);
-
-/// Two topics carry wrenches: the port says which.
-impl Recorded for Wrench {
-    fn series(m: &Messages, port: Port<Wrench>) -> &Series<Wrench> {
-        if port.topic == Topic::WrenchRel {
-            &m.wrench_rel
-        } else {
-            &m.wrench_abs
-        }
+impl<T: TopicMessage> Visit<SeriesOf, T> for Look {
+    fn visit(&mut self, _: Port<T>, s: &Series<T>) {
+        self.len = s.len();
+        self.header = s.entries.get(self.index).map(|e| Entry {
+            msg: (),
+            log_time_ns: e.log_time_ns,
+            publish_time_ns: e.publish_time_ns,
+            seq: e.seq,
+        });
     }
 }
 
 impl Messages {
+    /// Messages recorded on `topic`.
+    pub fn count(&self, topic: Topic) -> usize {
+        self.look(topic, 0).len
+    }
+
+    /// The MCAP header fields of `topic`'s message `i`, if there is one.
+    pub fn header(&self, topic: Topic, i: usize) -> Option<Entry<()>> {
+        self.look(topic, i).header
+    }
+
+    fn look(&self, topic: Topic, index: usize) -> Look {
+        let mut look = Look {
+            index,
+            len: 0,
+            header: None,
+        };
+        self.0.visit_topic(topic, &mut look);
+        look
+    }
+
     /// The series of `port`'s messages.
     pub fn series<T: Recorded>(&self, port: Port<T>) -> &Series<T> {
-        T::series(self, port)
+        self.0.get(port)
     }
 }
 
@@ -233,19 +232,25 @@ struct Builder {
     seen_header: bool,
 }
 
-fn push<T: Recordable>(
-    series: &mut Series<T>,
-    header: &mcap::records::MessageHeader,
-    data: &[u8],
-) -> Result<u32, codec::DecodeError> {
-    let msg = codec::decode::<T>(data)?;
-    series.entries.push(Entry {
-        msg,
-        log_time_ns: header.log_time,
-        publish_time_ns: header.publish_time,
-        seq: header.sequence,
-    });
-    Ok((series.entries.len() - 1) as u32)
+/// One message decoded onto its topic's series: where it went, or why not.
+struct Push<'a> {
+    header: &'a mcap::records::MessageHeader,
+    data: &'a [u8],
+    at: Option<Result<u32, codec::DecodeError>>,
+}
+
+impl<T: TopicMessage + Recordable> VisitMut<SeriesOf, T> for Push<'_> {
+    fn visit_mut(&mut self, _: Port<T>, series: &mut Series<T>) {
+        self.at = Some(codec::decode::<T>(self.data).map(|msg| {
+            series.entries.push(Entry {
+                msg,
+                log_time_ns: self.header.log_time,
+                publish_time_ns: self.header.publish_time,
+                seq: self.header.sequence,
+            });
+            (series.entries.len() - 1) as u32
+        }));
+    }
 }
 
 /// What stops reading: a hard error, or damage after which the readable
@@ -270,20 +275,13 @@ impl Builder {
                     self.foreign += 1;
                     return Ok(());
                 };
-                let m = &mut self.messages;
-                let at = match topic {
-                    Topic::Sensors => push(&mut m.sensors, &header, &data),
-                    Topic::Truth => push(&mut m.truth, &header, &data),
-                    Topic::Estimate => push(&mut m.estimate, &header, &data),
-                    Topic::WrenchAbs => push(&mut m.wrench_abs, &header, &data),
-                    Topic::WrenchRel => push(&mut m.wrench_rel, &header, &data),
-                    Topic::Supervision => push(&mut m.supervision, &header, &data),
-                    Topic::Coils => push(&mut m.coils, &header, &data),
-                    Topic::Heartbeat => push(&mut m.heartbeat, &header, &data),
-                    Topic::Health => push(&mut m.health, &header, &data),
-                    Topic::Trace => push(&mut m.trace, &header, &data),
+                let mut push = Push {
+                    header: &header,
+                    data: &data,
+                    at: None,
                 };
-                match at {
+                self.messages.0.visit_topic_mut(topic, &mut push);
+                match push.at.expect("the topic's series is visited") {
                     Ok(i) => self.order.push((topic, i)),
                     Err(e) => {
                         return Err(Stop::Damaged(format!(

@@ -3,107 +3,96 @@
 
 use std::collections::BTreeMap;
 
-use msgs::{port, Coils, Estimate, Health, Heartbeat, Sensors, Supervision, Topic, Truth, Wrench};
-use runtime::ipc::{Ipc, IpcError, LossyOut, Message, Out};
+use msgs::per_topic::{EveryTopic, Holds, Make, TopicMessage, Visit, VisitMut};
+use msgs::{Port, Topic};
+use runtime::ipc::{Ipc, IpcError, LossyOut, Out};
 
-use crate::reader::{Messages, Series};
+use crate::reader::Messages;
+
+/// A topic's publisher, of the kind the live node's is: per-tick topics
+/// deliver every message (or count the loss), liveness ones keep the newest.
+// Ten of them, made once: the lossy one's unused bytes cost nothing.
+#[allow(clippy::large_enum_variant)]
+enum Publisher<T: TopicMessage> {
+    PerTick(Out<T>),
+    Lossy(LossyOut<T>),
+}
+
+/// A publisher per topic, if the plan sends on it.
+struct Publishers;
+
+impl Holds for Publishers {
+    type Of<T: TopicMessage> = Option<Publisher<T>>;
+}
 
 /// One publisher per topic with something to send.
-#[derive(Default)]
-pub(super) struct Ports {
-    sensors: Option<Out<Sensors>>,
-    truth: Option<Out<Truth>>,
-    estimate: Option<Out<Estimate>>,
-    wrench_abs: Option<Out<Wrench>>,
-    wrench_rel: Option<Out<Wrench>>,
-    supervision: Option<Out<Supervision>>,
-    coils: Option<Out<Coils>>,
-    heartbeat: Option<LossyOut<Heartbeat>>,
-    health: Option<LossyOut<Health>>,
+pub(super) struct Ports(EveryTopic<Publishers>);
+
+/// The publishers of `topics`; the trace is never sent (its readers are
+/// replays, which read the file).
+struct Open<'a> {
+    ipc: &'a Ipc,
+    topics: &'a [Topic],
+}
+
+impl<T: TopicMessage> Make<Publishers, T> for Open<'_> {
+    type Error = IpcError;
+    fn make(&mut self, port: Port<T>) -> Result<Option<Publisher<T>>, IpcError> {
+        let t = port.topic;
+        if !self.topics.contains(&t) || t == Topic::Trace {
+            return Ok(None);
+        }
+        Ok(Some(match t.is_lossy() {
+            true => Publisher::Lossy(self.ipc.lossy_publisher(port)?),
+            false => Publisher::PerTick(self.ipc.publisher(port)?),
+        }))
+    }
+}
+
+/// Message `i` of a topic's series, sent on its publisher.
+struct SendOne<'a> {
+    m: &'a Messages,
+    i: usize,
+    sent: Result<(), IpcError>,
+}
+
+impl<T: TopicMessage> VisitMut<Publishers, T> for SendOne<'_> {
+    fn visit_mut(&mut self, port: Port<T>, out: &mut Option<Publisher<T>>) {
+        // A port is missing only for a topic the plan never sends on: nothing to do.
+        self.sent = match (out, self.m.get(port).entries.get(self.i)) {
+            (Some(Publisher::PerTick(out)), Some(e)) => out.send(e.msg).map(|_| ()),
+            (Some(Publisher::Lossy(out)), Some(e)) => out.send(e.msg),
+            _ => Ok(()),
+        };
+    }
+}
+
+/// The losses of every per-tick publisher.
+struct Overflows(BTreeMap<Topic, u64>);
+
+impl<T: TopicMessage> Visit<Publishers, T> for Overflows {
+    fn visit(&mut self, port: Port<T>, out: &Option<Publisher<T>>) {
+        if let Some(Publisher::PerTick(out)) = out {
+            self.0.insert(port.topic, out.overflows());
+        }
+    }
 }
 
 impl Ports {
     pub(super) fn open(ipc: &Ipc, topics: &[Topic]) -> Result<Ports, IpcError> {
-        let mut p = Ports::default();
-        for &t in topics {
-            match t {
-                Topic::Sensors => p.sensors = Some(ipc.publisher(port::SENSORS)?),
-                Topic::Truth => p.truth = Some(ipc.publisher(port::TRUTH)?),
-                Topic::Estimate => p.estimate = Some(ipc.publisher(port::ESTIMATE)?),
-                Topic::WrenchAbs => p.wrench_abs = Some(ipc.publisher(port::WRENCH_ABS)?),
-                Topic::WrenchRel => p.wrench_rel = Some(ipc.publisher(port::WRENCH_REL)?),
-                Topic::Supervision => p.supervision = Some(ipc.publisher(port::SUPERVISION)?),
-                Topic::Coils => p.coils = Some(ipc.publisher(port::COILS)?),
-                Topic::Heartbeat => p.heartbeat = Some(ipc.lossy_publisher(port::HEARTBEAT)?),
-                Topic::Health => p.health = Some(ipc.lossy_publisher(port::HEALTH)?),
-                Topic::Trace => {}
-            }
-        }
-        Ok(p)
+        EveryTopic::try_make(&mut Open { ipc, topics }).map(Ports)
     }
 
     pub(super) fn send(&mut self, m: &Messages, topic: Topic, i: usize) -> Result<(), IpcError> {
-        match topic {
-            Topic::Sensors => send(&mut self.sensors, &m.sensors, i),
-            Topic::Truth => send(&mut self.truth, &m.truth, i),
-            Topic::Estimate => send(&mut self.estimate, &m.estimate, i),
-            Topic::WrenchAbs => send(&mut self.wrench_abs, &m.wrench_abs, i),
-            Topic::WrenchRel => send(&mut self.wrench_rel, &m.wrench_rel, i),
-            Topic::Supervision => send(&mut self.supervision, &m.supervision, i),
-            Topic::Coils => send(&mut self.coils, &m.coils, i),
-            Topic::Heartbeat => send_lossy(&mut self.heartbeat, &m.heartbeat, i),
-            Topic::Health => send_lossy(&mut self.health, &m.health, i),
-            Topic::Trace => Ok(()),
-        }
+        let mut send = SendOne { m, i, sent: Ok(()) };
+        self.0.visit_topic_mut(topic, &mut send);
+        send.sent
     }
 
     /// Messages a full reader lost, per per-tick topic published.
     pub(super) fn overflows(&self) -> BTreeMap<Topic, u64> {
-        let mut out = BTreeMap::new();
-        let mut put = |t: Topic, n: Option<u64>| {
-            if let Some(n) = n {
-                out.insert(t, n);
-            }
-        };
-        put(Topic::Sensors, self.sensors.as_ref().map(Out::overflows));
-        put(Topic::Truth, self.truth.as_ref().map(Out::overflows));
-        put(Topic::Estimate, self.estimate.as_ref().map(Out::overflows));
-        put(
-            Topic::WrenchAbs,
-            self.wrench_abs.as_ref().map(Out::overflows),
-        );
-        put(
-            Topic::WrenchRel,
-            self.wrench_rel.as_ref().map(Out::overflows),
-        );
-        put(
-            Topic::Supervision,
-            self.supervision.as_ref().map(Out::overflows),
-        );
-        put(Topic::Coils, self.coils.as_ref().map(Out::overflows));
-        out
-    }
-}
-
-// A port is missing only for a topic the plan never sends on: nothing to do.
-fn send<T: Message + Copy + std::fmt::Debug + 'static>(
-    out: &mut Option<Out<T>>,
-    s: &Series<T>,
-    i: usize,
-) -> Result<(), IpcError> {
-    match (out, s.entries.get(i)) {
-        (Some(out), Some(e)) => out.send(e.msg).map(|_| ()),
-        _ => Ok(()),
-    }
-}
-
-fn send_lossy<T: Message + Copy + std::fmt::Debug + 'static>(
-    out: &mut Option<LossyOut<T>>,
-    s: &Series<T>,
-    i: usize,
-) -> Result<(), IpcError> {
-    match (out, s.entries.get(i)) {
-        (Some(out), Some(e)) => out.send(e.msg),
-        _ => Ok(()),
+        let mut o = Overflows(BTreeMap::new());
+        self.0.each(&mut o);
+        o.0
     }
 }
