@@ -14,7 +14,10 @@ use allocator::{Allocator, AllocatorSpec};
 use controller_abs::ControllerAbs;
 use controller_rel::ControllerRel;
 use estimator::{Estimator, EstimatorSpec};
-use msgs::{port, Coils, Estimate, Port, Sensors, Stamped, Supervision, Topic, Truth, Wrench};
+use std::convert::Infallible;
+
+use msgs::per_topic::{Holds, LoopMessage, Make, PerTopic, Plain, TopicMessage};
+use msgs::{Port, Topic};
 use plant::{Excitation, Plant, PlantSpec, Signal};
 use runtime::ports::{InputPorts, Msg};
 use runtime::{DeliveryError, LockstepClock, Mailbox, Node, Ports, Tick};
@@ -24,18 +27,8 @@ use supervisor::SupervisorSpec;
 
 use crate::config::Loaded;
 
-/// Everything that was said on one tick.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct TickRecord {
-    pub sensors: Sensors,
-    /// The true state at tick k (the plant's output of the previous step).
-    pub truth: Truth,
-    pub estimate: Estimate,
-    pub wrench_abs: Wrench,
-    pub wrench_rel: Wrench,
-    pub supervision: Supervision,
-    pub coils: Coils,
-}
+/// Everything that was said on one tick: one message per loop topic.
+pub type TickRecord = PerTopic<Plain>;
 
 /// Run options that are not part of the configuration.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -87,47 +80,41 @@ pub struct ClosedLoop {
     pub clock: LockstepClock,
     nodes: Nodes,
     bus: Bus,
-    truth: Truth,
+}
+
+/// A tick-bound mailbox per topic.
+struct Mailboxes;
+
+impl Holds for Mailboxes {
+    type Of<T: TopicMessage> = Mailbox<T>;
 }
 
 /// One tick-bound mailbox per topic of the loop: the one-thread transport.
-/// A node's declared ports ([`Ports`]) find their mailboxes here.
-#[derive(Debug, Clone)]
-struct Bus {
-    sensors: Mailbox<Sensors>,
-    estimate: Mailbox<Estimate>,
-    wrench_abs: Mailbox<Wrench>,
-    wrench_rel: Mailbox<Wrench>,
-    supervision: Mailbox<Supervision>,
-    coils: Mailbox<Coils>,
+/// A node's declared ports ([`Ports`]) find their mailboxes here; the
+/// truth's carries the plant's true state from one step to the next tick.
+type Bus = PerTopic<Mailboxes>;
+
+/// The bus's empty mailboxes, each named by its topic.
+struct EmptyMailboxes;
+
+impl<T: LoopMessage> Make<Mailboxes, T> for EmptyMailboxes {
+    type Error = Infallible;
+    fn make(&mut self, port: Port<T>) -> Result<Mailbox<T>, Infallible> {
+        Ok(Mailbox::new(port.name()))
+    }
 }
 
-/// A message type with a mailbox on the [`Bus`], found by its port.
-trait OnBus: Copy + Stamped + Sized {
-    fn mailbox(bus: &mut Bus, port: Port<Self>) -> &mut Mailbox<Self>;
+/// Tick k's message of every topic, taken off the bus: the tick's record.
+struct TakeTick<'a> {
+    bus: &'a mut Bus,
+    k: u64,
 }
 
-macro_rules! on_bus {
-    ($($t:ident => $field:ident),*) => {$(
-        impl OnBus for $t {
-            #[inline]
-            fn mailbox(bus: &mut Bus, _: Port<$t>) -> &mut Mailbox<$t> {
-                &mut bus.$field
-            }
-        }
-    )*};
-}
-on_bus!(Sensors => sensors, Estimate => estimate, Supervision => supervision, Coils => coils);
-
-/// Two topics carry wrenches: the port says which.
-impl OnBus for Wrench {
+impl<T: LoopMessage> Make<Plain, T> for TakeTick<'_> {
+    type Error = DeliveryError;
     #[inline]
-    fn mailbox(bus: &mut Bus, port: Port<Wrench>) -> &mut Mailbox<Wrench> {
-        if port.topic == Topic::WrenchRel {
-            &mut bus.wrench_rel
-        } else {
-            &mut bus.wrench_abs
-        }
+    fn make(&mut self, port: Port<T>) -> Result<T, DeliveryError> {
+        self.bus.get_mut(port).take(self.k)
     }
 }
 
@@ -138,10 +125,10 @@ trait FromBus: InputPorts {
 
 macro_rules! from_bus {
     ($($t:ident $i:tt),+) => {
-        impl<$($t: Msg + OnBus),+> FromBus for ($(Port<$t>,)+) {
+        impl<$($t: Msg + LoopMessage),+> FromBus for ($(Port<$t>,)+) {
             #[inline]
             fn peek(&self, bus: &mut Bus, k: u64) -> Result<Self::Msgs, DeliveryError> {
-                Ok(($($t::mailbox(bus, self.$i).peek(k)?,)+))
+                Ok(($(bus.get(self.$i).peek(k)?,)+))
             }
         }
     };
@@ -158,11 +145,11 @@ fn step_node<N>(node: &mut N, bus: &mut Bus, tick: Tick) -> Result<(), DeliveryE
 where
     N: Ports,
     N::Inputs: FromBus,
-    N::Output: OnBus,
+    N::Output: LoopMessage,
 {
     let input = N::assemble(N::INPUTS.peek(bus, tick.index)?);
     let out = node.step(tick, &input);
-    N::Output::mailbox(bus, N::OUTPUT).publish(out)
+    bus.get_mut(N::OUTPUT).publish(out)
 }
 
 /// The nodes that one tick steps before the plant, in the order they step:
@@ -328,20 +315,13 @@ impl ClosedLoop {
     pub fn new(cfg: &Loaded, opts: RunOptions) -> anyhow::Result<ClosedLoop> {
         let mut nodes = Nodes::new(cfg, opts)?;
         let first = nodes.plant.initial_output();
-        let mut bus = Bus {
-            sensors: Mailbox::new(port::SENSORS.name()),
-            estimate: Mailbox::new(port::ESTIMATE.name()),
-            wrench_abs: Mailbox::new(port::WRENCH_ABS.name()),
-            wrench_rel: Mailbox::new(port::WRENCH_REL.name()),
-            supervision: Mailbox::new(port::SUPERVISION.name()),
-            coils: Mailbox::new(port::COILS.name()),
-        };
+        let mut bus = Bus::make(&mut EmptyMailboxes);
         bus.sensors.publish(first.sensors)?;
+        bus.truth.publish(first.truth)?;
         Ok(ClosedLoop {
             clock: nodes.clock,
             nodes,
             bus,
-            truth: first.truth,
         })
     }
 
@@ -359,18 +339,10 @@ impl ClosedLoop {
                 Stage::Allocator => step_node(&mut n.allocator, bus, tick)?,
             }
         }
-        let record = TickRecord {
-            sensors: bus.sensors.take(k)?,
-            truth: self.truth,
-            estimate: bus.estimate.take(k)?,
-            wrench_abs: bus.wrench_abs.take(k)?,
-            wrench_rel: bus.wrench_rel.take(k)?,
-            supervision: bus.supervision.take(k)?,
-            coils: bus.coils.take(k)?,
-        };
+        let record = TickRecord::try_make(&mut TakeTick { bus, k })?;
         let out = n.plant.step(tick, &record.coils);
-        self.truth = out.truth;
         bus.sensors.publish(out.sensors)?;
+        bus.truth.publish(out.truth)?;
         Ok(record)
     }
 
