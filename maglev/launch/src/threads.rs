@@ -7,9 +7,12 @@
 //! declared ports (`runtime::Ports`): a channel per (topic, reader), made as
 //! the reader subscribes.
 
+use std::convert::Infallible;
+
 use crossbeam_channel::{bounded, Receiver, Sender};
-use msgs::{port, Coils, Estimate, Port, Sensors, Stamped, Supervision, Topic, Truth, Wrench};
-use runtime::ports::{InputPorts, Msg};
+use msgs::per_topic::{Holds, LoopMessage, Make, PerTopic, Plain, TopicMessage};
+use msgs::{port, Port, Stamped};
+use runtime::ports::InputPorts;
 use runtime::{Node, Ports, Tick};
 
 use crate::config::Loaded;
@@ -35,60 +38,59 @@ fn send<T>(tx: &Sender<T>, m: T, topic: &'static str) -> anyhow::Result<()> {
         .map_err(|_| anyhow::anyhow!("topic {topic}: its reader stopped"))
 }
 
+/// The senders of a topic's channels, one per reader.
+struct Senders;
+
+impl Holds for Senders {
+    type Of<T: TopicMessage> = Vec<Sender<T>>;
+}
+
+/// A reader's end of a topic's channel.
+struct Receivers;
+
+impl Holds for Receivers {
+    type Of<T: TopicMessage> = Receiver<T>;
+}
+
 /// Every topic's channels: one per reader, each made when the reader
 /// subscribes; the writer then takes the senders of all of them.
-#[derive(Default)]
-struct Wires {
-    sensors: Vec<Sender<Sensors>>,
-    truth: Vec<Sender<Truth>>,
-    estimate: Vec<Sender<Estimate>>,
-    wrench_abs: Vec<Sender<Wrench>>,
-    wrench_rel: Vec<Sender<Wrench>>,
-    supervision: Vec<Sender<Supervision>>,
-    coils: Vec<Sender<Coils>>,
+type Wires = PerTopic<Senders>;
+
+/// A new reader of `port`.
+fn subscribe<T: LoopMessage>(w: &mut Wires, port: Port<T>) -> Receiver<T> {
+    let (tx, rx) = bounded(DEPTH);
+    w.get_mut(port).push(tx);
+    rx
 }
 
-/// A message type with channels in [`Wires`], found by its port.
-trait Wired: Msg + Send {
-    fn senders(w: &mut Wires, port: Port<Self>) -> &mut Vec<Sender<Self>>;
-}
-
-macro_rules! wired {
-    ($($t:ident => $field:ident),*) => {$(
-        impl Wired for $t {
-            fn senders(w: &mut Wires, _: Port<$t>) -> &mut Vec<Sender<$t>> {
-                &mut w.$field
-            }
-        }
-    )*};
-}
-wired!(Sensors => sensors, Truth => truth, Estimate => estimate, Supervision => supervision, Coils => coils);
-
-/// Two topics carry wrenches: the port says which.
-impl Wired for Wrench {
-    fn senders(w: &mut Wires, port: Port<Wrench>) -> &mut Vec<Sender<Wrench>> {
-        if port.topic == Topic::WrenchRel {
-            &mut w.wrench_rel
-        } else {
-            &mut w.wrench_abs
-        }
+/// The senders to every reader of `port`, for its writer.
+fn writer<T: LoopMessage>(w: &mut Wires, port: Port<T>) -> Writer<T> {
+    Writer {
+        topic: port.name(),
+        txs: std::mem::take(w.get_mut(port)),
     }
 }
 
-impl Wires {
-    /// A new reader of `port`.
-    fn subscribe<T: Wired>(&mut self, port: Port<T>) -> Receiver<T> {
-        let (tx, rx) = bounded(DEPTH);
-        T::senders(self, port).push(tx);
-        rx
-    }
+/// The observer subscribing to every topic.
+struct SubscribeAll<'a>(&'a mut Wires);
 
-    /// The senders to every reader of `port`, for its writer.
-    fn writer<T: Wired>(&mut self, port: Port<T>) -> Writer<T> {
-        Writer {
-            topic: port.name(),
-            txs: std::mem::take(T::senders(self, port)),
-        }
+impl<T: LoopMessage> Make<Receivers, T> for SubscribeAll<'_> {
+    type Error = Infallible;
+    fn make(&mut self, port: Port<T>) -> Result<Receiver<T>, Infallible> {
+        Ok(subscribe(self.0, port))
+    }
+}
+
+/// Tick k's message of every topic, received by the observer.
+struct RecvTick<'a> {
+    rxs: &'a PerTopic<Receivers>,
+    k: u64,
+}
+
+impl<T: LoopMessage> Make<Plain, T> for RecvTick<'_> {
+    type Error = anyhow::Error;
+    fn make(&mut self, port: Port<T>) -> anyhow::Result<T> {
+        recv(self.rxs.get(port), port.name(), self.k)
     }
 }
 
@@ -114,10 +116,10 @@ trait Channels: InputPorts {
 
 macro_rules! channels {
     ($($t:ident $i:tt),+) => {
-        impl<$($t: Wired),+> Channels for ($(Port<$t>,)+) {
+        impl<$($t: LoopMessage),+> Channels for ($(Port<$t>,)+) {
             type Rxs = ($(Receiver<$t>,)+);
             fn subscribe(&self, w: &mut Wires) -> Self::Rxs {
-                ($(w.subscribe(self.$i),)+)
+                ($(subscribe(w, self.$i),)+)
             }
             fn recv(&self, rxs: &Self::Rxs, k: u64) -> anyhow::Result<Self::Msgs> {
                 Ok(($(recv(&rxs.$i, self.$i.name(), k)?,)+))
@@ -144,7 +146,7 @@ impl<N> NodeThread<N>
 where
     N: Ports + Send,
     N::Inputs: Channels,
-    N::Output: Wired,
+    N::Output: LoopMessage,
 {
     fn wire(node: N, w: &mut Wires) -> Self {
         NodeThread {
@@ -159,7 +161,7 @@ where
 
     /// Once every reader has subscribed: the senders of its output.
     fn connect(&mut self, w: &mut Wires) {
-        self.output = w.writer(N::OUTPUT);
+        self.output = writer(w, N::OUTPUT);
     }
 
     fn run(mut self, ticks: u64, tick: impl Fn(u64) -> Tick) -> anyhow::Result<()> {
@@ -196,22 +198,16 @@ pub fn run_threads(
     let mut abs_n = NodeThread::wire(controller_abs, &mut w);
     let mut rel_n = NodeThread::wire(controller_rel, &mut w);
     let mut all_n = NodeThread::wire(allocator, &mut w);
-    let coils_rx = w.subscribe(port::COILS);
+    let coils_rx = subscribe(&mut w, port::COILS);
     // The observer reads every topic too.
-    let rec_sens_rx = w.subscribe(port::SENSORS);
-    let rec_truth_rx = w.subscribe(port::TRUTH);
-    let rec_est_rx = w.subscribe(port::ESTIMATE);
-    let rec_abs_rx = w.subscribe(port::WRENCH_ABS);
-    let rec_rel_rx = w.subscribe(port::WRENCH_REL);
-    let rec_sup_rx = w.subscribe(port::SUPERVISION);
-    let rec_coils_rx = w.subscribe(port::COILS);
+    let observer_rxs = PerTopic::<Receivers>::make(&mut SubscribeAll(&mut w));
     est_n.connect(&mut w);
     sup_n.connect(&mut w);
     abs_n.connect(&mut w);
     rel_n.connect(&mut w);
     all_n.connect(&mut w);
-    let sensors = w.writer(port::SENSORS);
-    let truth = w.writer(port::TRUTH);
+    let sensors = writer(&mut w, port::SENSORS);
+    let truth = writer(&mut w, port::TRUTH);
 
     std::thread::scope(|s| -> anyhow::Result<()> {
         let plant_t = s.spawn(move || -> anyhow::Result<()> {
@@ -236,17 +232,10 @@ pub fn run_threads(
         // The observer, on this thread: one record per tick, in tick order.
         let mut observed = Ok(());
         for k in 0..ticks {
-            let rec = (|| -> anyhow::Result<TickRecord> {
-                Ok(TickRecord {
-                    sensors: recv(&rec_sens_rx, "sensors", k)?,
-                    truth: recv(&rec_truth_rx, "truth", k)?,
-                    estimate: recv(&rec_est_rx, "estimate", k)?,
-                    wrench_abs: recv(&rec_abs_rx, "wrench/abs", k)?,
-                    wrench_rel: recv(&rec_rel_rx, "wrench/rel", k)?,
-                    supervision: recv(&rec_sup_rx, "supervision", k)?,
-                    coils: recv(&rec_coils_rx, "coils", k)?,
-                })
-            })();
+            let rec = TickRecord::try_make(&mut RecvTick {
+                rxs: &observer_rxs,
+                k,
+            });
             match rec {
                 Ok(r) => observe(&r),
                 Err(e) => {
@@ -256,15 +245,7 @@ pub fn run_threads(
             }
         }
         // Stop reading so a node blocked on a full channel sees it closed.
-        drop((
-            rec_sens_rx,
-            rec_truth_rx,
-            rec_est_rx,
-            rec_abs_rx,
-            rec_rel_rx,
-            rec_sup_rx,
-            rec_coils_rx,
-        ));
+        drop(observer_rxs);
         let mut first_error = observed.err();
         for (name, h) in [
             ("plant", plant_t),
