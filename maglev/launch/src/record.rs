@@ -155,17 +155,30 @@ impl RunRecorder {
 
     /// Record a whole tick as one observer saw it (one thread, threads).
     pub fn record_tick(&mut self, r: &TickRecord) {
+        use msgs::per_topic::{Plain, TopicMessage, Visit};
+        /// Every message of the tick, with the tick's stamps, in topic order.
+        struct Each<'a> {
+            rec: &'a mut RunRecorder,
+            seq: u64,
+            t: u64,
+            now: u64,
+        }
+        impl<T: TopicMessage + IntoAny> Visit<Plain, T> for Each<'_> {
+            #[inline]
+            fn visit(&mut self, port: msgs::Port<T>, msg: &T) {
+                let (seq, t, now) = (self.seq, self.t, self.now);
+                self.rec.record(port.topic, 0, seq, t, now, msg);
+            }
+        }
         let k = r.coils.tick;
         let t = self.log_time_ns(k);
         let now = runtime::ipc::mono_ns();
-        let seq = k + 1;
-        self.record(Topic::Sensors, 0, seq, t, now, &r.sensors);
-        self.record(Topic::Truth, 0, seq, t, now, &r.truth);
-        self.record(Topic::Estimate, 0, seq, t, now, &r.estimate);
-        self.record(Topic::WrenchAbs, 0, seq, t, now, &r.wrench_abs);
-        self.record(Topic::WrenchRel, 0, seq, t, now, &r.wrench_rel);
-        self.record(Topic::Supervision, 0, seq, t, now, &r.supervision);
-        self.record(Topic::Coils, 0, seq, t, now, &r.coils);
+        r.each(&mut Each {
+            rec: self,
+            seq: k + 1,
+            t,
+            now,
+        });
     }
 
     /// Write the end record and close the file.
