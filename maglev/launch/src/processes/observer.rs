@@ -8,9 +8,8 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail};
-use msgs::{
-    port, Coils, Estimate, Health, Heartbeat, Sensors, Supervision, Topic, Truth, Wrench, PROCESSES,
-};
+use msgs::per_topic::{Holds, LoopMessage, Make, PerTopic, TopicMessage, VisitMut};
+use msgs::{port, Coils, Health, Heartbeat, Port, Topic, PROCESSES};
 use replay::background::IntoAny;
 use runtime::crew::Crew;
 use runtime::ipc::{self, Housekeeping, In, Ipc, IpcError, RunId, Wait};
@@ -38,15 +37,21 @@ where
     }
 }
 
+/// A subscriber per topic.
+struct Inputs;
+
+impl Holds for Inputs {
+    type Of<T: TopicMessage> = In<T>;
+}
+
+/// A message type the observer subscribes to on the loop's topics.
+trait Tapped: LoopMessage + IntoAny {}
+impl<T: LoopMessage + IntoAny> Tapped for T {}
+
 /// The observer's subscribers, one per topic.
 pub(super) struct Observer {
-    sensors: In<Sensors>,
-    truth: In<Truth>,
-    estimate: In<Estimate>,
-    abs: In<Wrench>,
-    rel: In<Wrench>,
-    supervision: In<Supervision>,
-    coils: In<Coils>,
+    /// The loop's topics.
+    inputs: PerTopic<Inputs>,
     /// Real time: what each node step read (replay needs it).
     trace: In<msgs::Trace>,
     health: ipc::LossyIn<Health>,
@@ -65,15 +70,62 @@ where
     });
 }
 
+/// The loop's subscribers opened on a run, each buffering `buffered`.
+struct Subscribe<'a> {
+    ipc: &'a Ipc,
+    buffered: usize,
+}
+
+impl<T: Tapped> Make<Inputs, T> for Subscribe<'_> {
+    type Error = IpcError;
+    fn make(&mut self, port: Port<T>) -> Result<In<T>, IpcError> {
+        self.ipc.subscriber_with_buffer(port, self.buffered)
+    }
+}
+
+/// Every loop subscriber keeps what it receives for the recorder.
+struct EnableTap;
+
+impl<T: Tapped> VisitMut<Inputs, T> for EnableTap {
+    fn visit_mut(&mut self, _: Port<T>, input: &mut In<T>) {
+        input.enable_tap();
+    }
+}
+
+/// Every loop subscriber hands the recorder what it received.
+struct RecordTap<'a>(&'a mut RunRecorder);
+
+impl<T: Tapped> VisitMut<Inputs, T> for RecordTap<'_> {
+    fn visit_mut(&mut self, port: Port<T>, input: &mut In<T>) {
+        record_tap(self.0, input, port.topic);
+    }
+}
+
+/// Tick k's message of every loop topic but the coils, which are in
+/// already: the first failure is kept and the rest not read, as a `?` would.
+struct FetchTick<'a, H> {
+    rec: &'a mut TickRecord,
+    k: u64,
+    clock: Clock,
+    hk: &'a mut H,
+    failed: Option<IpcError>,
+}
+
+impl<T: Tapped, H: Housekeeping> VisitMut<Inputs, T> for FetchTick<'_, H> {
+    fn visit_mut(&mut self, port: Port<T>, input: &mut In<T>) {
+        if port.topic == Topic::Coils || self.failed.is_some() {
+            return;
+        }
+        match fetch(input, self.k, self.clock, &mut *self.hk) {
+            Ok(m) => *self.rec.get_mut(port) = m,
+            Err(e) => self.failed = Some(e),
+        }
+    }
+}
+
 impl Observer {
     fn tap_all(&mut self) {
-        self.sensors.enable_tap();
-        self.truth.enable_tap();
-        self.estimate.enable_tap();
-        self.abs.enable_tap();
-        self.rel.enable_tap();
-        self.supervision.enable_tap();
-        self.coils.enable_tap();
+        self.inputs.each_mut(&mut EnableTap);
         self.trace.enable_tap();
     }
 
@@ -86,13 +138,7 @@ impl Observer {
         health: &mut Vec<(Health, ipc::Stamp)>,
         k: u64,
     ) {
-        record_tap(r, &mut self.sensors, Topic::Sensors);
-        record_tap(r, &mut self.truth, Topic::Truth);
-        record_tap(r, &mut self.estimate, Topic::Estimate);
-        record_tap(r, &mut self.abs, Topic::WrenchAbs);
-        record_tap(r, &mut self.rel, Topic::WrenchRel);
-        record_tap(r, &mut self.supervision, Topic::Supervision);
-        record_tap(r, &mut self.coils, Topic::Coils);
+        self.inputs.each_mut(&mut RecordTap(r));
         // Several publishers on one topic: each process's sequence apart.
         self.trace.drain_tap(|m, stamp| {
             let t = r.log_time_ns(m.tick);
@@ -236,13 +282,10 @@ impl Observer {
         let ipc = Ipc::new(run, "launcher", Wait::Block, stop)?;
         let buffered = ipc::OBSERVER_BUFFER;
         let mut obs = Observer {
-            sensors: ipc.subscriber_with_buffer(port::SENSORS, buffered)?,
-            truth: ipc.subscriber_with_buffer(port::TRUTH, buffered)?,
-            estimate: ipc.subscriber_with_buffer(port::ESTIMATE, buffered)?,
-            abs: ipc.subscriber_with_buffer(port::WRENCH_ABS, buffered)?,
-            rel: ipc.subscriber_with_buffer(port::WRENCH_REL, buffered)?,
-            supervision: ipc.subscriber_with_buffer(port::SUPERVISION, buffered)?,
-            coils: ipc.subscriber_with_buffer(port::COILS, buffered)?,
+            inputs: PerTopic::try_make(&mut Subscribe {
+                ipc: &ipc,
+                buffered,
+            })?,
             trace: ipc.subscriber_with_buffer(port::TRACE, buffered)?,
             health: ipc.lossy_subscriber(port::HEALTH)?,
             heartbeats: ipc.lossy_subscriber(port::HEARTBEAT)?,
@@ -262,15 +305,22 @@ impl Observer {
         clock: Clock,
         hk: &mut impl Housekeeping,
     ) -> Result<TickRecord, IpcError> {
-        Ok(TickRecord {
-            sensors: fetch(&mut self.sensors, k, clock, hk)?,
-            truth: fetch(&mut self.truth, k, clock, hk)?,
-            estimate: fetch(&mut self.estimate, k, clock, hk)?,
-            wrench_abs: fetch(&mut self.abs, k, clock, hk)?,
-            wrench_rel: fetch(&mut self.rel, k, clock, hk)?,
-            supervision: fetch(&mut self.supervision, k, clock, hk)?,
+        let mut rec = TickRecord {
             coils,
-        })
+            ..TickRecord::default()
+        };
+        let mut each = FetchTick {
+            rec: &mut rec,
+            k,
+            clock,
+            hk,
+            failed: None,
+        };
+        self.inputs.each_mut(&mut each);
+        match each.failed {
+            Some(e) => Err(e),
+            None => Ok(rec),
+        }
     }
 
     /// Observe every tick of the run, handing each whole tick's record to
@@ -297,8 +347,11 @@ impl Observer {
         let mut k = 0u64;
         while k < ticks {
             let mut failure: Option<anyhow::Error> = None;
-            let (coils_in, health, beats) =
-                (&mut self.coils, &mut self.health, &mut self.heartbeats);
+            let (coils_in, health, beats) = (
+                &mut self.inputs.coils,
+                &mut self.health,
+                &mut self.heartbeats,
+            );
             let wait_tick = || {
                 watch.between_waits(crew, health, beats).map_err(|e| {
                     failure = Some(e);
