@@ -7,7 +7,10 @@
 //! (`maglev_analysis::recorded` measures them as a live run).
 
 use anyhow::{anyhow, Context};
+use msgs::per_topic::{LoopMessage, Make, Plain, Visit};
+use msgs::Port;
 use replay::info::{RunEnd, RunInfo};
+use replay::reader::{Messages, Series, SeriesOf};
 use replay::rerun::{self, NodeKind, Verdict};
 use replay::Recording;
 
@@ -109,22 +112,46 @@ pub fn replay_nodes(
     Ok(out)
 }
 
+/// The message of tick k of every topic of a recording, if it has one.
+struct AtTick<'a> {
+    m: &'a Messages,
+    k: u64,
+}
+
+impl<T: LoopMessage> Make<Plain, T> for AtTick<'_> {
+    type Error = ();
+    fn make(&mut self, port: Port<T>) -> Result<T, ()> {
+        self.m.get(port).at_tick(self.k).copied().ok_or(())
+    }
+}
+
 /// The ticks of a recording with every message of the tick present, in
 /// order (what the live observer handed the analysis).
 pub fn whole_ticks(rec: &Recording) -> impl Iterator<Item = TickRecord> + '_ {
     let m = &rec.messages;
     m.coils.messages().filter_map(move |c| {
-        let k = c.tick;
-        Some(TickRecord {
-            sensors: *m.sensors.at_tick(k)?,
-            truth: *m.truth.at_tick(k)?,
-            estimate: *m.estimate.at_tick(k)?,
-            wrench_abs: *m.wrench_abs.at_tick(k)?,
-            wrench_rel: *m.wrench_rel.at_tick(k)?,
-            supervision: *m.supervision.at_tick(k)?,
-            coils: *c,
-        })
+        let mut record = TickRecord::try_make(&mut AtTick { m, k: c.tick }).ok()?;
+        // This very entry, should a tick have been recorded twice.
+        record.coils = *c;
+        Some(record)
     })
+}
+
+/// Per loop topic: messages recorded, and missing by their sequence numbers.
+struct Tally<'a>(&'a mut RunEnd);
+
+impl<T: LoopMessage> Visit<SeriesOf, T> for Tally<'_> {
+    fn visit(&mut self, port: Port<T>, s: &Series<T>) {
+        let gaps = s
+            .entries
+            .windows(2)
+            .map(|w| u64::from(w[1].seq.wrapping_sub(w[0].seq).saturating_sub(1)))
+            .sum();
+        self.0.dropped.insert(port.name().to_string(), gaps);
+        self.0
+            .recorded
+            .insert(port.name().to_string(), s.len() as u64);
+    }
 }
 
 /// How the run went, for a recording without an end record (a killed run):
@@ -132,45 +159,15 @@ pub fn whole_ticks(rec: &Recording) -> impl Iterator<Item = TickRecord> + '_ {
 pub fn end_of_cut_run(rec: &Recording) -> RunEnd {
     let mut end = RunEnd::default();
     let stamps = rec.order.first().zip(rec.order.last());
-    let publish = |(t, i): &(msgs::Topic, u32)| -> u64 {
-        let m = &rec.messages;
-        let i = *i as usize;
-        match t {
-            msgs::Topic::Sensors => m.sensors.entries[i].publish_time_ns,
-            msgs::Topic::Truth => m.truth.entries[i].publish_time_ns,
-            msgs::Topic::Estimate => m.estimate.entries[i].publish_time_ns,
-            msgs::Topic::WrenchAbs => m.wrench_abs.entries[i].publish_time_ns,
-            msgs::Topic::WrenchRel => m.wrench_rel.entries[i].publish_time_ns,
-            msgs::Topic::Supervision => m.supervision.entries[i].publish_time_ns,
-            msgs::Topic::Coils => m.coils.entries[i].publish_time_ns,
-            msgs::Topic::Heartbeat => m.heartbeat.entries[i].publish_time_ns,
-            msgs::Topic::Health => m.health.entries[i].publish_time_ns,
-            msgs::Topic::Trace => m.trace.entries[i].publish_time_ns,
-        }
+    let publish = |&(t, i): &(msgs::Topic, u32)| -> u64 {
+        let e = rec.messages.header(t, i as usize);
+        e.expect("the recording's order points at its messages")
+            .publish_time_ns
     };
     if let Some((a, b)) = stamps {
         end.wall_s = publish(b).saturating_sub(publish(a)) as f64 * 1e-9;
     }
-    fn gaps<T>(s: &replay::reader::Series<T>) -> u64 {
-        s.entries
-            .windows(2)
-            .map(|w| u64::from(w[1].seq.wrapping_sub(w[0].seq).saturating_sub(1)))
-            .sum()
-    }
-    let m = &rec.messages;
-    for (t, n) in [
-        (msgs::Topic::Sensors, gaps(&m.sensors)),
-        (msgs::Topic::Truth, gaps(&m.truth)),
-        (msgs::Topic::Estimate, gaps(&m.estimate)),
-        (msgs::Topic::WrenchAbs, gaps(&m.wrench_abs)),
-        (msgs::Topic::WrenchRel, gaps(&m.wrench_rel)),
-        (msgs::Topic::Supervision, gaps(&m.supervision)),
-        (msgs::Topic::Coils, gaps(&m.coils)),
-    ] {
-        end.dropped.insert(t.name().to_string(), n);
-        end.recorded
-            .insert(t.name().to_string(), rec.messages.count(t) as u64);
-    }
+    rec.messages.loop_topics.each(&mut Tally(&mut end));
     end.ticks_observed = rec.messages.coils.len() as u64;
     end
 }
