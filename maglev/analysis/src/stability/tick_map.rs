@@ -5,6 +5,7 @@ use maglev_launch::sim::{Stage, STAGES};
 use model::kinematics::skew;
 use model::linear::linearize;
 use model::{Mat6, Params, Vec6};
+use msgs::Topic;
 use nalgebra::DMatrix;
 use smc::{Blend, ControlFile, CrossoverFilter6};
 
@@ -48,21 +49,21 @@ struct LinearEstimate {
     abs_acc: Vec6,
 }
 
-/// What the stages of one tick have published so far.
+/// The linear model's values of what the stages of one tick have published
+/// so far (the supervisor's output is the centring weight, held constant).
 #[derive(Default)]
 struct Published {
     estimate: Option<LinearEstimate>,
-    /// The supervisor's output: only that it was published (the centring
-    /// weight is held constant).
-    supervision: bool,
     /// Per blend, the absolute loop's wrench and the relative loop's.
     wrench_abs: Option<[Vec6; 2]>,
     wrench_rel: Option<[Vec6; 2]>,
     coils: Option<Vec6>,
 }
 
-fn read<T: Copy>(what: Option<T>, stage: Stage, topic: &str) -> Result<T, String> {
-    what.ok_or_else(|| format!("{stage:?} reads {topic} before it is published"))
+/// A value of the model whose topic a stage reads: there once the ports
+/// are checked, unless the model reads what its node does not declare.
+fn read<T: Copy>(what: Option<T>, stage: Stage) -> T {
+    what.unwrap_or_else(|| panic!("the model of {stage:?} reads beyond its declared ports"))
 }
 
 impl<'a> LinearLoop<'a> {
@@ -253,28 +254,29 @@ impl<'a> LinearLoop<'a> {
     fn step(&self, s: &[f64], stages: &[Stage]) -> Result<Vec<f64>, String> {
         let mut out = vec![0.0; self.n];
         let mut p = Published::default();
+        // The plant's sensors start the tick; each stage reads what its
+        // node declares (`runtime::Ports`) and publishes its output.
+        let mut published = vec![Topic::Sensors];
         for &stage in stages {
+            let (inputs, output) = stage.ports();
+            if let Some(t) = inputs.iter().find(|t| !published.contains(t)) {
+                return Err(format!("{stage:?} reads {t} before it is published"));
+            }
+            published.push(output);
             match stage {
                 Stage::Estimator => p.estimate = Some(self.estimator_step(s, &mut out)),
-                Stage::Supervisor => {
-                    read(p.estimate, stage, "estimate")?;
-                    p.supervision = true;
-                }
+                Stage::Supervisor => {}
                 Stage::ControllerAbs => {
-                    read(p.supervision.then_some(()), stage, "supervision")?;
-                    let e = read(p.estimate, stage, "estimate")?;
+                    let e = read(p.estimate, stage);
                     p.wrench_abs = Some(self.abs_step(&e, s, &mut out));
                 }
                 Stage::ControllerRel => {
-                    read(p.supervision.then_some(()), stage, "supervision")?;
-                    let e = read(p.estimate, stage, "estimate")?;
+                    let e = read(p.estimate, stage);
                     p.wrench_rel = Some(self.rel_step(&e, s, &mut out));
                 }
                 Stage::Allocator => {
-                    let abs = read(p.wrench_abs, stage, "wrench/abs")?;
-                    let rel = read(p.wrench_rel, stage, "wrench/rel")?;
-                    let e = read(p.estimate, stage, "estimate")?;
-                    read(p.supervision.then_some(()), stage, "supervision")?;
+                    let (abs, rel) = (read(p.wrench_abs, stage), read(p.wrench_rel, stage));
+                    let e = read(p.estimate, stage);
                     p.coils = Some(self.allocate(&e, &abs, &rel));
                 }
             }
