@@ -149,17 +149,25 @@ fn infallible<T>(r: Result<T, Infallible>) -> T {
     }
 }
 
-impl<H: Holds> PerTopic<H> {
-    /// The slot of `port`'s topic.
-    #[inline]
-    pub fn get<T: LoopMessage>(&self, port: Port<T>) -> &H::Of<T> {
-        T::slot(self, port)
-    }
+/// `get` and `get_mut`: the slot of a port's topic, where its message type
+/// says it is.
+macro_rules! by_port {
+    ($bound:ident, $slot:ident, $slot_mut:ident) => {
+        /// The slot of `port`'s topic.
+        #[inline]
+        pub fn get<T: $bound>(&self, port: Port<T>) -> &H::Of<T> {
+            T::$slot(self, port)
+        }
 
-    #[inline]
-    pub fn get_mut<T: LoopMessage>(&mut self, port: Port<T>) -> &mut H::Of<T> {
-        T::slot_mut(self, port)
-    }
+        #[inline]
+        pub fn get_mut<T: $bound>(&mut self, port: Port<T>) -> &mut H::Of<T> {
+            T::$slot_mut(self, port)
+        }
+    };
+}
+
+impl<H: Holds> PerTopic<H> {
+    by_port!(LoopMessage, slot, slot_mut);
 
     /// Every slot made by `m`, in the order of [`Topic::LOOP`]; the first
     /// failure stops it.
@@ -209,16 +217,7 @@ impl<H: Holds> PerTopic<H> {
 }
 
 impl<H: Holds> EveryTopic<H> {
-    /// The slot of `port`'s topic.
-    #[inline]
-    pub fn get<T: TopicMessage>(&self, port: Port<T>) -> &H::Of<T> {
-        T::every_slot(self, port)
-    }
-
-    #[inline]
-    pub fn get_mut<T: TopicMessage>(&mut self, port: Port<T>) -> &mut H::Of<T> {
-        T::every_slot_mut(self, port)
-    }
+    by_port!(TopicMessage, every_slot, every_slot_mut);
 
     /// Every slot made by `m`, in the order of [`Topic::ALL`]; the first
     /// failure stops it.
@@ -314,23 +313,25 @@ impl<H: Holds> std::ops::DerefMut for EveryTopic<H> {
     }
 }
 
-/// The loop types: one field each, but the wrench's two, which the port's
-/// topic tells apart.
-macro_rules! loop_message {
-    ($($t:ident => $field:ident),*) => {$(
-        impl LoopMessage for $t {
+/// Types with one field each in a container: the port has nothing to add.
+macro_rules! field_slots {
+    ($tr:ident for $c:ident: $slot:ident, $slot_mut:ident; $($t:ident => $field:ident),*) => {$(
+        impl $tr for $t {
             #[inline]
-            fn slot<H: Holds>(p: &PerTopic<H>, _: Port<$t>) -> &H::Of<$t> {
+            fn $slot<H: Holds>(p: &$c<H>, _: Port<$t>) -> &H::Of<$t> {
                 &p.$field
             }
             #[inline]
-            fn slot_mut<H: Holds>(p: &mut PerTopic<H>, _: Port<$t>) -> &mut H::Of<$t> {
+            fn $slot_mut<H: Holds>(p: &mut $c<H>, _: Port<$t>) -> &mut H::Of<$t> {
                 &mut p.$field
             }
         }
     )*};
 }
-loop_message!(
+
+// The loop types: one field each, but the wrench's two, which the port's
+// topic tells apart.
+field_slots!(LoopMessage for PerTopic: slot, slot_mut;
     Sensors => sensors,
     Truth => truth,
     Estimate => estimate,
@@ -355,35 +356,26 @@ impl LoopMessage for Wrench {
     }
 }
 
-/// Every topic's type: the loop's through their [`LoopMessage`] slot, the
-/// others' one field each.
-macro_rules! topic_message {
-    (loop: $($l:ident),*; other: $($t:ident => $field:ident),*) => {
-        $(impl TopicMessage for $l {
+/// The loop's types in every topic: where their [`LoopMessage`] slot is.
+macro_rules! in_the_loop {
+    ($($t:ident),*) => {$(
+        impl TopicMessage for $t {
             #[inline]
-            fn every_slot<H: Holds>(all: &EveryTopic<H>, port: Port<$l>) -> &H::Of<$l> {
+            fn every_slot<H: Holds>(all: &EveryTopic<H>, port: Port<$t>) -> &H::Of<$t> {
                 LoopMessage::slot(&all.loop_topics, port)
             }
             #[inline]
-            fn every_slot_mut<H: Holds>(all: &mut EveryTopic<H>, port: Port<$l>) -> &mut H::Of<$l> {
+            fn every_slot_mut<H: Holds>(all: &mut EveryTopic<H>, port: Port<$t>) -> &mut H::Of<$t> {
                 LoopMessage::slot_mut(&mut all.loop_topics, port)
             }
-        })*
-        $(impl TopicMessage for $t {
-            #[inline]
-            fn every_slot<H: Holds>(all: &EveryTopic<H>, _: Port<$t>) -> &H::Of<$t> {
-                &all.$field
-            }
-            #[inline]
-            fn every_slot_mut<H: Holds>(all: &mut EveryTopic<H>, _: Port<$t>) -> &mut H::Of<$t> {
-                &mut all.$field
-            }
-        })*
-    };
+        }
+    )*};
 }
-topic_message!(
-    loop: Sensors, Truth, Estimate, Wrench, Supervision, Coils;
-    other: Heartbeat => heartbeat, Health => health, Trace => trace
+in_the_loop!(Sensors, Truth, Estimate, Wrench, Supervision, Coils);
+field_slots!(TopicMessage for EveryTopic: every_slot, every_slot_mut;
+    Heartbeat => heartbeat,
+    Health => health,
+    Trace => trace
 );
 
 /// Clone, Copy, Debug, PartialEq and Default wherever every slot has them
