@@ -339,11 +339,15 @@ impl ClosedLoop {
                 Stage::Allocator => step_node(&mut n.allocator, bus, tick)?,
             }
         }
-        let record = TickRecord::try_make(&mut TakeTick { bus, k })?;
-        let out = n.plant.step(tick, &record.coils);
-        bus.sensors.publish(out.sensors)?;
-        bus.truth.publish(out.truth)?;
-        Ok(record)
+        // Returned as made, not unwrapped and wrapped again: two fewer
+        // copies of the whole record per tick.
+        let record = TickRecord::try_make(&mut TakeTick { bus, k });
+        if let Ok(r) = &record {
+            let out = n.plant.step(tick, &r.coils);
+            bus.sensors.publish(out.sensors)?;
+            bus.truth.publish(out.truth)?;
+        }
+        record
     }
 
     /// Run every tick, handing each record to `observe`.
