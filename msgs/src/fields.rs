@@ -38,6 +38,15 @@ impl std::fmt::Display for Value {
     }
 }
 
+/// A run of scalars that lie one after the other: a whole array field, or
+/// one scalar. The recorder's encoder writes an array in one go.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Run<'a> {
+    F64s(&'a [f64]),
+    U64s(&'a [u64]),
+    One(Value),
+}
+
 /// A field, or an element of an array field, of a message.
 pub trait Scalars {
     fn scalars(&self, name: &'static str, f: &mut dyn FnMut(&'static str, usize, Value));
@@ -52,6 +61,15 @@ pub trait Scalars {
         Self: Sized,
     {
         self.scalars("", &mut |_, _, v| f(v))
+    }
+
+    /// The scalars of [`Scalars::values`] as runs: an array is one run.
+    #[inline(always)]
+    fn runs<F: FnMut(Run<'_>)>(&self, f: &mut F)
+    where
+        Self: Sized,
+    {
+        self.values(&mut |v| f(Run::One(v)))
     }
 }
 
@@ -103,6 +121,10 @@ impl<const N: usize> Scalars for [u64; N] {
             f(Value::U64(*v))
         }
     }
+    #[inline(always)]
+    fn runs<F: FnMut(Run<'_>)>(&self, f: &mut F) {
+        f(Run::U64s(self))
+    }
 }
 impl<const N: usize> Scalars for [f64; N] {
     fn scalars(&self, name: &'static str, f: &mut dyn FnMut(&'static str, usize, Value)) {
@@ -116,6 +138,10 @@ impl<const N: usize> Scalars for [f64; N] {
             f(Value::F64(*v))
         }
     }
+    #[inline(always)]
+    fn runs<F: FnMut(Run<'_>)>(&self, f: &mut F) {
+        f(Run::F64s(self))
+    }
 }
 
 /// Every scalar of a message, in field order, with its field name and index:
@@ -128,6 +154,11 @@ pub trait Fields {
     /// names, through a closure the compiler inlines (see
     /// [`Scalars::values`]). A test checks that both walks agree.
     fn values<F: FnMut(Value)>(&self, f: &mut F)
+    where
+        Self: Sized;
+
+    /// The same scalars as [`Fields::values`], an array field as one run.
+    fn runs<F: FnMut(Run<'_>)>(&self, f: &mut F)
     where
         Self: Sized;
 }
@@ -220,6 +251,10 @@ macro_rules! fields {
             #[inline]
             fn values<F: FnMut(Value)>(&self, f: &mut F) {
                 $(Scalars::values(&self.$field, f);)*
+            }
+            #[inline]
+            fn runs<F: FnMut(Run<'_>)>(&self, f: &mut F) {
+                $(Scalars::runs(&self.$field, f);)*
             }
         }
         impl FieldsMut for $t {

@@ -289,7 +289,8 @@ impl Mode {
 
 mod fields;
 pub use fields::{
-    distinct_scalars, first_difference, Digest, Fields, FieldsMut, Scalars, ScalarsMut, Slot, Value,
+    distinct_scalars, first_difference, Digest, Fields, FieldsMut, Run, Scalars, ScalarsMut, Slot,
+    Value,
 };
 
 #[cfg(test)]
@@ -318,6 +319,13 @@ mod tests {
             let mut plain = Vec::new();
             m.values(&mut |v| plain.push(v.bits()));
             assert_eq!(named, plain, "{}", std::any::type_name::<T>());
+            let mut runs = Vec::new();
+            m.runs(&mut |r| match r {
+                Run::F64s(s) => runs.extend(s.iter().map(|x| x.to_bits())),
+                Run::U64s(s) => runs.extend_from_slice(s),
+                Run::One(v) => runs.push(v.bits()),
+            });
+            assert_eq!(named, runs, "{}", std::any::type_name::<T>());
             let mut unique = named.clone();
             unique.sort_unstable();
             unique.dedup();

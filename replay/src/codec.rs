@@ -11,8 +11,8 @@
 //! (Python: `mcap` with `mcap-ros2-support`).
 
 use msgs::{
-    Coils, Estimate, Fields, FieldsMut, Health, Heartbeat, Mode, Sensors, Slot, Supervision, Trace,
-    Truth, Value, Wrench,
+    Coils, Estimate, Fields, FieldsMut, Health, Heartbeat, Mode, Run, Sensors, Slot, Supervision,
+    Trace, Truth, Value, Wrench,
 };
 
 /// The schema encoding, message encoding and package of every channel.
@@ -118,6 +118,13 @@ const MAX_ENCODED: usize = 1024;
 /// Append a message in CDR to `out` (cleared first). Never allocates once
 /// `out` has grown to the largest message.
 pub fn encode<T: Recordable>(msg: &T, out: &mut Vec<u8>) {
+    out.clear();
+    append(msg, out);
+}
+
+/// [`encode`] onto the end of `out` (the recorder's open chunk).
+#[inline]
+pub fn append<T: Recordable>(msg: &T, out: &mut Vec<u8>) {
     // The scalars go into a zeroed buffer on the stack at their aligned
     // offsets (the padding stays zero), then into `out` in one copy: a push
     // per scalar into the vector cost the recorder's thread more than
@@ -128,14 +135,15 @@ pub fn encode<T: Recordable>(msg: &T, out: &mut Vec<u8>) {
         buf: &mut buf[CDR_LE.len()..],
         len: 0,
     };
-    msg.values(&mut |v| match v {
-        Value::U64(x) => body.put(x.to_le_bytes()),
-        Value::F64(x) => body.put(x.to_bits().to_le_bytes()),
-        Value::U32(x) => body.put(x.to_le_bytes()),
-        Value::Mode(m) => body.put((m as u32).to_le_bytes()),
+    msg.runs(&mut |r| match r {
+        Run::F64s(xs) => body.put_all(xs, |x| x.to_bits().to_le_bytes()),
+        Run::U64s(xs) => body.put_all(xs, |x| x.to_le_bytes()),
+        Run::One(Value::U64(x)) => body.put(x.to_le_bytes()),
+        Run::One(Value::F64(x)) => body.put(x.to_bits().to_le_bytes()),
+        Run::One(Value::U32(x)) => body.put(x.to_le_bytes()),
+        Run::One(Value::Mode(m)) => body.put((m as u32).to_le_bytes()),
     });
     let len = CDR_LE.len() + body.len;
-    out.clear();
     out.extend_from_slice(&buf[..len]);
 }
 
@@ -153,6 +161,18 @@ impl Cdr<'_> {
         let at = (self.len + N - 1) & !(N - 1);
         self.buf[at..at + N].copy_from_slice(&bytes);
         self.len = at + N;
+    }
+
+    /// An array of 8-byte scalars: aligned once, then one bounds check for
+    /// the whole run.
+    #[inline(always)]
+    fn put_all<T: Copy>(&mut self, xs: &[T], bytes: impl Fn(T) -> [u8; 8]) {
+        let at = (self.len + 7) & !7;
+        let end = at + 8 * xs.len();
+        for (d, &x) in self.buf[at..end].chunks_exact_mut(8).zip(xs) {
+            d.copy_from_slice(&bytes(x));
+        }
+        self.len = end;
     }
 }
 

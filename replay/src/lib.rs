@@ -19,6 +19,7 @@
 pub mod background;
 pub mod codec;
 pub mod info;
+pub mod mcap_write;
 pub mod publish;
 pub mod reader;
 pub mod recorder;

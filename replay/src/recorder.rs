@@ -18,6 +18,7 @@ use std::time::{Duration, Instant};
 
 use crate::codec::{self, Recordable};
 use crate::info::{self, RunEnd, RunInfo};
+use crate::mcap_write::{ChunkCompression, McapWriter};
 use msgs::Topic;
 
 /// Most publishers one topic has (heartbeats: one per process).
@@ -91,7 +92,7 @@ pub enum RecordError {
     #[error("writing {path}: {source}")]
     Write {
         path: PathBuf,
-        source: mcap::McapError,
+        source: std::io::Error,
     },
     #[error("recording {path}: the recorder thread could not be started or died")]
     Thread { path: PathBuf },
@@ -130,13 +131,12 @@ impl RecordingStats {
 
 pub struct Recorder {
     path: PathBuf,
-    writer: Option<mcap::Writer<BufWriter<File>>>,
+    writer: Option<McapWriter<BufWriter<File>>>,
     channel: [u16; Topic::ALL.len()],
     last_seq: [[u64; MAX_SOURCES]; Topic::ALL.len()],
     recorded: [u64; Topic::ALL.len()],
     dropped: [u64; Topic::ALL.len()],
     payload_bytes: u64,
-    buf: Vec<u8>,
     opts: RecorderOptions,
     last_flush: Instant,
     since_check: u32,
@@ -167,17 +167,18 @@ impl Recorder {
             source,
         };
         let compression = match opts.compression {
-            Compression::None => None,
-            Compression::Lz4 => Some(mcap::Compression::Lz4),
-            Compression::Zstd => Some(mcap::Compression::Zstd),
+            Compression::None => ChunkCompression::None,
+            Compression::Lz4 => ChunkCompression::Lz4,
+            Compression::Zstd => ChunkCompression::Zstd,
         };
-        let mut writer = mcap::WriteOptions::new()
-            .profile(info::PROFILE)
-            .library(format!("maglev {}", env!("CARGO_PKG_VERSION")))
-            .compression(compression)
-            .chunk_size(Some(opts.chunk_size))
-            .create(BufWriter::with_capacity(1 << 16, file))
-            .map_err(werr)?;
+        let mut writer = McapWriter::create(
+            BufWriter::with_capacity(1 << 16, file),
+            info::PROFILE,
+            &format!("maglev {}", env!("CARGO_PKG_VERSION")),
+            compression,
+            usize::try_from(opts.chunk_size).unwrap_or(usize::MAX),
+        )
+        .map_err(werr)?;
         let mut channel = [0u16; Topic::ALL.len()];
         let version = BTreeMap::from([(
             "maglev_schema_version".to_string(),
@@ -219,7 +220,6 @@ impl Recorder {
             recorded: [0; Topic::ALL.len()],
             dropped: [0; Topic::ALL.len()],
             payload_bytes: 0,
-            buf: Vec::with_capacity(512),
             opts,
             last_flush: Instant::now(),
             since_check: 0,
@@ -257,22 +257,26 @@ impl Recorder {
         }
         self.last_seq[t][source] = seq;
         self.recorded[t] += 1;
-        codec::encode(msg, &mut self.buf);
-        self.payload_bytes += self.buf.len() as u64;
-        let header = mcap::records::MessageHeader {
-            channel_id: self.channel[t],
-            // MCAP's sequence is 32 bits; 2^32 ticks are 9.9 days at 5 kHz.
-            sequence: seq as u32,
-            log_time: log_time_ns,
-            publish_time: publish_time_ns,
-        };
         let path = &self.path;
         if let Some(w) = self.writer.as_mut() {
-            w.write_to_known_channel(&header, &self.buf)
-                .map_err(|source| RecordError::Write {
-                    path: path.clone(),
-                    source,
-                })?;
+            let mut payload = 0;
+            // MCAP's sequence is 32 bits; 2^32 ticks are 9.9 days at 5 kHz.
+            w.message(
+                self.channel[t],
+                seq as u32,
+                log_time_ns,
+                publish_time_ns,
+                |out| {
+                    let before = out.len();
+                    codec::append(msg, out);
+                    payload = out.len() - before;
+                },
+            )
+            .map_err(|source| RecordError::Write {
+                path: path.clone(),
+                source,
+            })?;
+            self.payload_bytes += payload as u64;
         }
         // Look at the clock every 64 messages, not every one.
         self.since_check += 1;
@@ -330,8 +334,6 @@ impl Recorder {
             })
             .map_err(werr)?;
             w.finish().map_err(werr)?;
-            let mut inner = w.into_inner();
-            std::io::Write::flush(&mut inner).map_err(|e| werr(e.into()))?;
         }
         let file_bytes = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
         Ok(RecordingStats {
