@@ -63,15 +63,20 @@ struct Item {
     msg: AnyMessage,
 }
 
-/// Messages per batch, and batches in flight: 256 × 64 messages are about
-/// 2,300 ticks, half a second at 5 kHz of slack for a slow disk.
-const BATCH: usize = 256;
-const BATCHES_IN_FLIGHT: usize = 64;
+/// Messages per batch, and batches in flight: 2,048 × 8 messages are about
+/// 2,300 ticks, half a second at 5 kHz of slack for a slow disk. A batch is
+/// one wake-up of the writer: at 256 messages the futex calls alone cost
+/// the loop a few per cent of a fast run.
+const BATCH: usize = 2048;
+const BATCHES_IN_FLIGHT: usize = 8;
 
 /// A [`Recorder`] fed from another thread.
 pub struct BackgroundRecorder {
     batch: Vec<Item>,
     tx: Option<Sender<Vec<Item>>>,
+    /// Batches the writer has emptied, for the loop to fill again: new
+    /// memory would cost the loop a page fault every few ticks.
+    emptied: Receiver<Vec<Item>>,
     writer: Option<JoinHandle<Result<Recorder, RecordError>>>,
     path: std::path::PathBuf,
 }
@@ -100,14 +105,19 @@ fn write(rec: &mut Recorder, it: &Item) -> Result<(), RecordError> {
 fn run_writer(
     mut rec: Recorder,
     rx: Receiver<Vec<Item>>,
+    emptied: Sender<Vec<Item>>,
     flush_period: Duration,
 ) -> Result<Recorder, RecordError> {
     loop {
         match rx.recv_timeout(flush_period) {
-            Ok(batch) => {
+            Ok(mut batch) => {
                 for it in &batch {
                     write(&mut rec, it)?;
                 }
+                batch.clear();
+                // Full only if the loop stopped taking them back: then this
+                // one is freed here instead.
+                let _ = emptied.try_send(batch);
             }
             // The loop is quiet (stalled, or between runs): what came is
             // flushed now, not when the next message comes.
@@ -121,13 +131,15 @@ impl BackgroundRecorder {
     pub fn spawn(rec: Recorder, flush_period: Duration) -> BackgroundRecorder {
         let path = rec.path().to_path_buf();
         let (tx, rx) = bounded::<Vec<Item>>(BATCHES_IN_FLIGHT);
+        let (emptied_tx, emptied) = bounded::<Vec<Item>>(BATCHES_IN_FLIGHT);
         let writer = std::thread::Builder::new()
             .name("recorder".into())
-            .spawn(move || run_writer(rec, rx, flush_period));
+            .spawn(move || run_writer(rec, rx, emptied_tx, flush_period));
         match writer {
             Ok(handle) => BackgroundRecorder {
                 batch: Vec::with_capacity(BATCH),
                 tx: Some(tx),
+                emptied,
                 writer: Some(handle),
                 path,
             },
@@ -136,6 +148,7 @@ impl BackgroundRecorder {
             Err(_) => BackgroundRecorder {
                 batch: Vec::new(),
                 tx: None,
+                emptied: bounded(0).1,
                 writer: None,
                 path,
             },
@@ -173,7 +186,11 @@ impl BackgroundRecorder {
     }
 
     fn send(&mut self) -> bool {
-        let batch = std::mem::replace(&mut self.batch, Vec::with_capacity(BATCH));
+        let next = self
+            .emptied
+            .try_recv()
+            .unwrap_or_else(|_| Vec::with_capacity(BATCH));
+        let batch = std::mem::replace(&mut self.batch, next);
         match &self.tx {
             Some(tx) => tx.send(batch).is_ok(),
             None => false,

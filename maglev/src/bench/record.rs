@@ -88,6 +88,10 @@ fn one_run(cfg: &Loaded, variant: Variant, scratch: &Scratch) -> anyhow::Result<
         control_on: true,
         seed: 1,
     };
+    // The last round's file goes before the clock starts: freeing a 200 MB
+    // file's blocks takes 70–110 ms here, a cost of the file replaced, not
+    // of this recording (docs/replay.md).
+    let _ = std::fs::remove_file(&scratch.0);
     let start = Instant::now();
     let recorder = match variant.recorded {
         Some(compression) => Some(RunRecorder::create(
