@@ -5,7 +5,7 @@
 //! CDR payloads described by generated `ros2msg` schemas ([`codec`]: why CDR),
 //! log time = the tick's logical time, publish time = the source's stamp, the
 //! run's identity and outcome as metadata records and its configuration as
-//! attachments ([`info`]). The reader ([`reader`]) reads it back, checks it
+//! attachments ([`info`]), each chunk built in memory ([`mcap_write`]). The reader ([`reader`]) reads it back, checks it
 //! against this build's schemas and reads as far as a truncated file goes.
 //! Re-execution ([`rerun`]) feeds a fresh node the inputs it was recorded
 //! receiving and compares its outputs bit for bit. Playback ([`publish`])

@@ -24,17 +24,18 @@ use msgs::Topic;
 /// Most publishers one topic has (heartbeats: one per process).
 pub const MAX_SOURCES: usize = msgs::PROCESSES.len();
 
-/// How chunks are compressed. Doubles of noisy signals barely compress, and
-/// compression on the recorder's thread costs more than the loop it records
-/// (docs/replay.md, "Measured"), so by default chunks are stored as they are.
+/// How chunks are compressed. Doubles of noisy signals barely compress (LZ4
+/// saves 17 %) and compression takes the recorder's thread 4–12× the CPU
+/// of storing (docs/replay.md, "Measured"), CPU a loaded flight computer
+/// would rather keep, so by default chunks are stored as they are.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Compression {
-    /// table2, 20 s: 209.4 MB, 1.29 µs per message (`examples/compression.rs`).
+    /// table2, 20 s: 209.4 MB, 0.38 µs per message (`examples/compression.rs`).
     #[default]
     None,
-    /// 174.2 MB (×1.20), 2.38 µs per message.
+    /// 174.2 MB (×1.20), 1.41 µs per message.
     Lz4,
-    /// 161.6 MB (×1.30), 7.26 µs per message.
+    /// 161.6 MB (×1.30), 4.56 µs per message.
     Zstd,
 }
 
