@@ -179,7 +179,8 @@ impl<W: Write> McapWriter<W> {
             compression,
             chunk_size,
             chunk: OpenChunk {
-                records: Vec::with_capacity(chunk_size + 2048),
+                // A hint only: the vector grows past it if a chunk does.
+                records: Vec::with_capacity(chunk_size.min(1 << 24) + 2048),
                 index: vec![Vec::new()],
                 times: None,
             },
@@ -689,6 +690,15 @@ mod tests {
             matches!(failed, Some(mcap::McapError::BadChunkCrc { .. })),
             "{failed:?}"
         );
+    }
+
+    #[test]
+    fn an_unbounded_chunk_size_makes_one_chunk() {
+        let bytes = file(ChunkCompression::None, usize::MAX, 2000);
+        let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+        // One chunk each side of the flush halfway.
+        assert_eq!(summary.chunk_indexes.len(), 2);
+        assert_eq!(summary.stats.unwrap().message_count, 2000);
     }
 
     #[test]
