@@ -232,10 +232,11 @@ impl NodeSpecs {
         };
         Ok(NodeSpecs {
             clock: LockstepClock::new(rate, s.duration_s),
+            // The plant alone is built as it is, not as it was designed.
             plant: PlantSpec {
-                params: params.clone(),
-                sensor_geometry: c.sensor_geometry.clone(),
-                noise: c.sensor_noise.clone(),
+                params: cfg.truth.clone().params_file(),
+                sensor_geometry: cfg.truth.sensor_geometry.clone(),
+                noise: cfg.truth.sensor_noise.clone(),
                 rate_hz: rate,
                 substeps: c.plant.substeps,
                 excitation: Excitation {

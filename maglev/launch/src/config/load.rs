@@ -3,6 +3,7 @@
 //! and line.
 
 use super::keys::{deserialize, line_of_key, locate, merge, parse_table, parse_value, set_path};
+use super::truth;
 use super::{ConfigError, ConfigFile, Loaded, ScenarioFile, Source, SCENARIO_KEYS};
 
 /// A check that failed: the key and why. [`locate`] finds its file and line.
@@ -22,7 +23,8 @@ fn set_error(key: &str, message: impl Into<String>) -> ConfigError {
     }
 }
 
-/// A scenario's own keys, and the configuration tables it overrides.
+/// A scenario's own keys, and the configuration tables it overrides (its
+/// `[truth]` among them).
 fn split_scenario(
     scenario: &Source,
     cfg: &toml::Table,
@@ -30,7 +32,9 @@ fn split_scenario(
     let mut scen = toml::Table::new();
     let mut overrides = toml::Table::new();
     for (k, v) in parse_table(scenario)? {
-        if SCENARIO_KEYS.contains(&k.as_str()) {
+        if k == "truth" {
+            overrides.insert(k, v);
+        } else if SCENARIO_KEYS.contains(&k.as_str()) {
             scen.insert(k, v);
         } else if cfg.contains_key(&k) {
             overrides.insert(k, v);
@@ -49,11 +53,13 @@ fn split_scenario(
     Ok((scen, overrides))
 }
 
-/// Apply `--set KEY=VALUE`s to the scenario or the configuration; the keys set.
+/// Apply `--set KEY=VALUE`s to the scenario, the configuration or its
+/// `[truth]`; the keys set.
 fn apply_sets(
     sets: &[String],
     scen: &mut toml::Table,
     cfg: &mut toml::Table,
+    truth_table: &mut toml::Table,
 ) -> Result<Vec<String>, ConfigError> {
     let mut set_keys: Vec<String> = Vec::with_capacity(sets.len());
     for s in sets {
@@ -63,6 +69,10 @@ fn apply_sets(
         let (key, value) = (key.trim(), parse_value(value.trim()));
         set_keys.push(key.to_string());
         let top = key.split('.').next().unwrap_or("");
+        if let Some(path) = key.strip_prefix("truth.") {
+            truth::set(truth_table, path, value).map_err(|m| set_error(key, m))?;
+            continue;
+        }
         let target = if SCENARIO_KEYS.contains(&top) {
             // A scenario key left to its default is not in the file: add it.
             if !key.contains('.') && !scen.contains_key(top) {
@@ -155,6 +165,43 @@ fn check_config(c: &ConfigFile) -> Result<(model::Params, model::sensors::Sensor
     Ok((params, geometry))
 }
 
+/// The configuration's `[truth]` table, taken out of it (empty if none).
+fn take_truth(cfg: &mut toml::Table, sources: &[&Source]) -> Result<toml::Table, ConfigError> {
+    match cfg.remove("truth") {
+        None => Ok(toml::Table::new()),
+        Some(t) => as_truth_table(t, sources),
+    }
+}
+
+fn as_truth_table(value: toml::Value, sources: &[&Source]) -> Result<toml::Table, ConfigError> {
+    match value {
+        toml::Value::Table(t) => Ok(t),
+        _ => Err(locate(
+            sources,
+            &sources[0].name,
+            "truth",
+            "must be a table ([truth.cables], …)".into(),
+            &[],
+        )),
+    }
+}
+
+/// The plant's truth in SI, checked as the nominal physics is.
+fn check_truth(t: &ConfigFile) -> Result<(), Failed> {
+    let truth = |key: String, why: String| failed(format!("truth.{key}"), why);
+    t.clone()
+        .params_file()
+        .to_si()
+        .map_err(|e| truth(e.key.to_string(), e.reason.to_string()))?;
+    t.sensor_geometry
+        .to_si()
+        .map_err(|e| truth(format!("sensor_geometry.{}", e.key), e.reason.to_string()))?;
+    t.sensor_noise
+        .validate()
+        .map_err(|e| truth(format!("sensor_noise.{}", e.key), e.reason.to_string()))?;
+    Ok(())
+}
+
 /// The scenario's times, window, initial pose and signals, checked.
 fn check_scenario(s: &ScenarioFile) -> Result<(), Failed> {
     if !(s.duration_s.is_finite() && s.duration_s > 0.0 && s.duration_s <= 1.0e6) {
@@ -218,21 +265,34 @@ impl Loaded {
         sets: &[String],
     ) -> Result<Loaded, ConfigError> {
         let mut cfg = parse_table(config)?;
-        let (mut scen, overrides) = split_scenario(scenario, &cfg)?;
-        merge(&mut cfg, overrides);
-        let set_keys = apply_sets(sets, &mut scen, &mut cfg)?;
+        let (mut scen, mut overrides) = split_scenario(scenario, &cfg)?;
         let both = [scenario, config];
+        let mut truth_table = take_truth(&mut cfg, &both)?;
+        if let Some(t) = overrides.remove("truth") {
+            merge(&mut truth_table, as_truth_table(t, &both)?);
+        }
+        merge(&mut cfg, overrides);
+        let set_keys = apply_sets(sets, &mut scen, &mut cfg, &mut truth_table)?;
+        let located =
+            |(key, message): Failed| locate(&both, &scenario.name, &key, message, &set_keys);
+        truth::check_keys(&truth_table, &cfg).map_err(located)?;
+        let mut truth_cfg = cfg.clone();
+        merge(&mut truth_cfg, truth_table);
         let config_file: ConfigFile = deserialize(cfg, &both, &config.name, &set_keys)?;
+        // The nominal tables deserialised: what fails now is a truth value.
+        let truth_file: ConfigFile =
+            serde_path_to_error::deserialize(toml::Value::Table(truth_cfg))
+                .map_err(|e| located((format!("truth.{}", e.path()), e.inner().to_string())))?;
         let mut scenario_file: ScenarioFile =
             deserialize(scen, &[scenario], &scenario.name, &set_keys)?;
         let window_note = follow_duration(&mut scenario_file, &set_keys)?;
-        let located =
-            |(key, message): Failed| locate(&both, &scenario.name, &key, message, &set_keys);
         let (params, geometry) = check_config(&config_file).map_err(located)?;
+        check_truth(&truth_file).map_err(located)?;
         check_scenario(&scenario_file).map_err(located)?;
         Ok(Loaded {
             name: scenario_name(scenario),
             config: config_file,
+            truth: truth_file,
             scenario: scenario_file,
             params,
             geometry,

@@ -7,6 +7,10 @@
 //! `disturbance`) and may override any table of `config/paper.toml` (for
 //! example `[control.abs]`): the paper tuned its gains per scenario.
 //!
+//! A `[truth]` table (or `--set truth.<table>.<key>=…`) gives the plant alone
+//! other physics than the nominal every other node is built from
+//! (`truth.rs`).
+//!
 //! The analysis window follows the run: `--set duration_s=T` without
 //! `--set analysis_window_s=…` analyses from the scenario's own window start
 //! (the end of its start-up) to T, so a longer run is measured whole rather
@@ -16,8 +20,10 @@ use std::fmt;
 
 mod keys;
 mod load;
+mod truth;
 
 pub use keys::line_of_key;
+pub use truth::TRUTH_TABLES;
 
 use plant::Component;
 use serde::Deserialize;
@@ -231,7 +237,13 @@ const SCENARIO_KEYS: [&str; 8] = [
 pub struct Loaded {
     /// Scenario name: the built-in name or the file stem.
     pub name: String,
+    /// The nominal configuration: what every node but the plant is built
+    /// from.
     pub config: ConfigFile,
+    /// The plant as built: `config` with `[truth]` on top (equal to it when
+    /// there is no `[truth]`). Only its physics tables differ
+    /// ([`TRUTH_TABLES`]).
+    pub truth: ConfigFile,
     pub scenario: ScenarioFile,
     pub params: model::Params,
     pub geometry: model::sensors::SensorGeometry,
