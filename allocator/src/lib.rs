@@ -125,8 +125,8 @@ impl Allocator {
         for (a, m) in self.mask.iter().enumerate() {
             b.column_mut(a).scale_mut(*m);
         }
-        let i = self.min_norm(&b).solve(&self.weight_wrench) / self.params.force_constant_n_per_a;
-        std::array::from_fn(|a| i[a])
+        let f = self.min_norm(&b).solve(&self.weight_wrench);
+        std::array::from_fn(|a| f[a] / self.params.coil_force_constant_n_per_a[a])
     }
 
     /// The minimum-norm solver of matrix `b`, factored once for every
@@ -249,11 +249,13 @@ impl Node for Allocator {
             }
         }
         let w = Vec6::from_row_slice(&requested);
-        let kf = self.params.force_constant_n_per_a;
+        // Each coil's own force constant: the nominal one unless the
+        // configuration gives a calibrated spread.
+        let kf = Vec8::from_row_slice(&self.params.coil_force_constant_n_per_a);
         let solver = self.min_norm(&b);
-        let i_dyn = solver.solve(&w) / kf;
+        let i_dyn = solver.solve(&w).component_div(&kf);
         let i_bias = if self.weight_wrench[2] != 0.0 {
-            solver.solve(&self.weight_wrench) / kf
+            solver.solve(&self.weight_wrench).component_div(&kf)
         } else {
             Vec8::zeros()
         };
@@ -277,7 +279,8 @@ impl Node for Allocator {
                 0.0
             };
         }
-        let achieved = b * (i_dyn * (scale * kf));
+        // i·(s·k) per coil, in that order: the bits of the scalar form.
+        let achieved = b * i_dyn.zip_map(&kf, |i, k| i * (scale * k));
         out.requested = requested;
         out.achieved = std::array::from_fn(|i| achieved[i]);
         out.saturation_scale = scale;
@@ -402,6 +405,50 @@ mod tests {
             ),
             Err(AllocatorError::Uncontrollable(_))
         ));
+    }
+
+    /// With a calibrated spread of force constants the currents differ
+    /// coil by coil so that the forces, and the wrench, stay the requested.
+    #[test]
+    fn each_coils_own_force_constant_is_divided_out() {
+        let mut p = Params::paper();
+        p.gravity_m_per_s2 = 9.80665;
+        let scale = [1.05, 0.95, 1.02, 0.97, 1.0, 1.04, 0.96, 1.01];
+        p.coil_force_constant_n_per_a = scale.map(|s| p.force_constant_n_per_a * s);
+        let nominal = Params {
+            coil_force_constant_n_per_a: [p.force_constant_n_per_a; N_COILS],
+            ..p.clone()
+        };
+        let none = AllocatorFile {
+            failed_coils: vec![],
+        };
+        let w = [0.3, -0.2, 0.5, 0.01, -0.02, 0.015];
+        let spread = Allocator::new(p.clone(), &none)
+            .unwrap()
+            .step(tick(), &input(w));
+        let same = Allocator::new(nominal, &none)
+            .unwrap()
+            .step(tick(), &input(w));
+        let b = effectiveness(&p, glam::DMat3::IDENTITY, DVec3::ZERO);
+        for (a, s) in scale.iter().enumerate() {
+            // Force of coil a = k·s·i_spread = k·i_nominal.
+            let f = p.coil_force_constant_n_per_a[a] * spread.current_cmd_a[a];
+            let f0 = p.force_constant_n_per_a * same.current_cmd_a[a];
+            assert!(
+                (f - f0).abs() < 1e-12,
+                "coil {}: {f} vs {f0} (scale {s})",
+                a + 1
+            );
+        }
+        let forces =
+            Vec8::from_fn(|a, _| p.coil_force_constant_n_per_a[a] * spread.current_cmd_a[a]);
+        let wrench = b * forces;
+        assert!(
+            (wrench[2] - (16.0 * 9.80665 + w[2])).abs() < 1e-9,
+            "{}",
+            wrench[2]
+        );
+        assert!((wrench[0] - w[0]).abs() < 1e-9);
     }
 
     #[test]

@@ -34,6 +34,10 @@ pub struct PlatformFile {
     pub disturbance_point_mm: [f64; 3],
 }
 
+fn unit_scales() -> [f64; N_COILS] {
+    [1.0; N_COILS]
+}
+
 #[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct ActuatorsFile {
@@ -43,6 +47,11 @@ pub struct ActuatorsFile {
     pub r_f2m_mm: [f64; 3],
     /// Coil force constant (N/A).
     pub force_constant_n_per_a: f64,
+    /// Each coil's force constant as a fraction of `force_constant_n_per_a`
+    /// (1 = the nominal; 1.05 = 5 % stronger), coils 1–8. All ones when not
+    /// given: a `[truth]` sets a built platform's spread here.
+    #[serde(default = "unit_scales")]
+    pub force_constant_scale: [f64; N_COILS],
     /// Current limit of every coil amplifier (A), symmetric.
     pub current_limit_a: f64,
     /// First-order lag of the current amplifier (s).
@@ -142,6 +151,9 @@ pub struct Params {
     pub disturbance_point_m: DVec3,
     pub actuators: [Actuator; N_COILS],
     pub force_constant_n_per_a: f64,
+    /// Each coil's force constant (N/A): `force_constant_n_per_a` × its
+    /// `force_constant_scale`.
+    pub coil_force_constant_n_per_a: [f64; N_COILS],
     pub current_limit_a: f64,
     pub amplifier_time_constant_s: f64,
     pub clearance_m: DVec3,
@@ -208,6 +220,9 @@ impl ParamsFile {
             disturbance_point_m: v3(p.disturbance_point_mm, MM),
             actuators,
             force_constant_n_per_a: a.force_constant_n_per_a,
+            coil_force_constant_n_per_a: a
+                .force_constant_scale
+                .map(|s| a.force_constant_n_per_a * s),
             current_limit_a: a.current_limit_a,
             amplifier_time_constant_s: a.amplifier_time_constant_s,
             clearance_m: v3(a.clearance_mm, MM),
@@ -273,6 +288,13 @@ impl ActuatorsFile {
             if v <= 0.0 {
                 return Err(err(key, "must be > 0"));
             }
+        }
+        finite("actuators.force_constant_scale", &self.force_constant_scale)?;
+        if self.force_constant_scale.iter().any(|s| *s <= 0.0) {
+            return Err(err(
+                "actuators.force_constant_scale",
+                "every coil's scale must be > 0",
+            ));
         }
         finite("actuators.clearance_mm", &self.clearance_mm)?;
         if self.clearance_mm.iter().any(|c| *c <= 0.0) {
@@ -341,10 +363,11 @@ impl EnvironmentFile {
     }
 }
 
-impl Params {
-    /// The paper's parameters (Table 1, section 4) with the documented defaults,
-    /// as in `config/paper.toml`. For tests and examples; the program loads the file.
-    pub fn paper() -> Params {
+impl ParamsFile {
+    /// The paper's physics tables (Table 1, section 4) with the documented
+    /// defaults, as in `config/paper.toml`. For tests and examples; the
+    /// program loads the file.
+    pub fn paper() -> ParamsFile {
         ParamsFile {
             platform: PlatformFile {
                 mass_kg: 16.0,
@@ -360,6 +383,7 @@ impl Params {
                 r_f1m_mm: [-77.4, 191.29, 32.91],
                 r_f2m_mm: [80.2, 192.29, 32.91],
                 force_constant_n_per_a: 20.0,
+                force_constant_scale: [1.0; N_COILS],
                 current_limit_a: 3.0,
                 amplifier_time_constant_s: 5e-4,
                 clearance_mm: [5.0, 5.0, 5.0],
@@ -376,8 +400,15 @@ impl Params {
                 g_m_per_s2: 9.80665,
             },
         }
-        .to_si()
-        .expect("the built-in paper parameters are valid")
+    }
+}
+
+impl Params {
+    /// [`ParamsFile::paper`] in SI.
+    pub fn paper() -> Params {
+        ParamsFile::paper()
+            .to_si()
+            .expect("the built-in paper parameters are valid")
     }
 
     /// Position of coil `a` relative to the base at a relative pose: the gap use
@@ -425,6 +456,7 @@ mod tests {
                 r_f1m_mm: [0.0; 3],
                 r_f2m_mm: [0.0; 3],
                 force_constant_n_per_a: 1.0,
+                force_constant_scale: [1.0; N_COILS],
                 current_limit_a: 1.0,
                 amplifier_time_constant_s: 1e-3,
                 clearance_mm: [1.0; 3],
@@ -448,5 +480,28 @@ mod tests {
         f.platform.inertia_kg_mm2[0][1] = 0.0;
         f.cables.damping_n_s_per_m[1] = f64::NAN;
         assert_eq!(f.to_si().unwrap_err().key, "cables.damping_n_s_per_m");
+        f.cables.damping_n_s_per_m[1] = 0.0;
+        f.actuators.force_constant_scale[6] = 0.0;
+        assert_eq!(f.to_si().unwrap_err().key, "actuators.force_constant_scale");
+        f.actuators.force_constant_scale[6] = f64::INFINITY;
+        assert_eq!(f.to_si().unwrap_err().key, "actuators.force_constant_scale");
+    }
+
+    /// Each coil's constant is the common one times its scale; without a
+    /// scale (an older file) every coil has the common one.
+    #[test]
+    fn each_coil_has_its_force_constant() {
+        let mut f = ParamsFile::paper();
+        f.actuators.force_constant_scale[2] = 1.05;
+        let p = f.to_si().unwrap();
+        assert_eq!(p.coil_force_constant_n_per_a[2], 20.0 * 1.05);
+        assert_eq!(p.coil_force_constant_n_per_a[3], 20.0);
+        let old: ActuatorsFile = toml::from_str(
+            "r_f1m_mm = [0.0, 0.0, 0.0]\nr_f2m_mm = [0.0, 0.0, 0.0]\n\
+             force_constant_n_per_a = 2.0\ncurrent_limit_a = 1.0\n\
+             amplifier_time_constant_s = 1e-3\nclearance_mm = [1.0, 1.0, 1.0]\n",
+        )
+        .unwrap();
+        assert_eq!(old.force_constant_scale, [1.0; N_COILS]);
     }
 }

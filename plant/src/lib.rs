@@ -354,8 +354,12 @@ impl Plant {
 
         // Eq. (16)–(20): Lorentz forces at the current relative attitude.
         let mut f0 = [0.0; N_COILS];
-        for (f, i) in f0.iter_mut().zip(current_a) {
-            *f = p.force_constant_n_per_a * i;
+        for ((f, i), k) in f0
+            .iter_mut()
+            .zip(current_a)
+            .zip(&p.coil_force_constant_n_per_a)
+        {
+            *f = k * i;
         }
         let (f_act_body, m_act_body) = model::actuators::body_wrench(p, &f0, theta_rel);
         // Eq. (21)–(25): cables.

@@ -131,6 +131,25 @@ mod tests {
     }
 
     #[test]
+    fn each_coils_force_constant_is_a_truth_key() {
+        let l = load(
+            &table2(),
+            &["truth.actuators.force_constant_scale=[1.05, 0.95, 1, 1, 1, 1, 1, 1.02]"],
+        )
+        .unwrap();
+        let sp = specs(&l);
+        assert_eq!(sp.plant.params.actuators.force_constant_scale[0], 1.05);
+        assert_eq!(sp.plant.params.actuators.force_constant_scale[7], 1.02);
+        assert_eq!(sp.allocator.params.actuators.force_constant_scale, [1.0; 8]);
+        assert_eq!(
+            sp.controller.params.actuators.force_constant_scale,
+            [1.0; 8]
+        );
+        let e = load(&table2(), &["truth.actuators.force_constant_scale=[1, 1]"]).unwrap_err();
+        assert!(e.contains("truth.actuators.force_constant_scale"), "{e}");
+    }
+
+    #[test]
     fn a_truth_table_in_a_scenario_file_is_the_plants() {
         let s = Source {
             name: "s.toml".into(),
