@@ -57,21 +57,48 @@ mod op {
 /// channel id, sequence, log time, publish time.
 const MESSAGE_HEAD: usize = 1 + 8 + 2 + 4 + 8 + 8;
 
-/// How a chunk's records are stored.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum ChunkCompression {
+/// How chunks are compressed. Doubles of noisy signals barely compress (LZ4
+/// saves 17 %) and compression takes the recorder's thread 4–12× the CPU
+/// of storing (docs/replay.md, "Measured"), CPU a loaded flight computer
+/// would rather keep, so by default chunks are stored as they are.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Compression {
+    /// table2, 20 s: 209.4 MB, 0.38 µs per message (`examples/compression.rs`).
+    #[default]
     None,
+    /// 174.2 MB (×1.20), 1.41 µs per message.
     Lz4,
+    /// 161.6 MB (×1.30), 4.56 µs per message.
     Zstd,
 }
 
-impl ChunkCompression {
-    /// The chunk record's compression field.
-    fn name(self) -> &'static str {
+impl Compression {
+    pub const ALL: [Compression; 3] = [Compression::None, Compression::Lz4, Compression::Zstd];
+
+    /// The command line's name.
+    pub fn name(self) -> &'static str {
         match self {
-            ChunkCompression::None => "",
-            ChunkCompression::Lz4 => "lz4",
-            ChunkCompression::Zstd => "zstd",
+            Compression::None => "none",
+            Compression::Lz4 => "lz4",
+            Compression::Zstd => "zstd",
+        }
+    }
+
+    /// The chunk record's compression field (MCAP: empty for none).
+    fn chunk_field(self) -> &'static str {
+        match self {
+            Compression::None => "",
+            other => other.name(),
+        }
+    }
+
+    /// Bytes of a recording per one-thread tick (the seven loop topics),
+    /// measured on table2 at 5 kHz: what a long run is warned it will need.
+    pub fn bytes_per_tick(self) -> f64 {
+        match self {
+            Compression::None => 2094.0,
+            Compression::Lz4 => 1742.0,
+            Compression::Zstd => 1616.0,
         }
     }
 }
@@ -137,7 +164,7 @@ struct OpenChunk {
 /// on `flush`.
 pub struct McapWriter<W: Write> {
     out: Counted<W>,
-    compression: ChunkCompression,
+    compression: Compression,
     chunk_size: usize,
     chunk: OpenChunk,
     /// Reused between chunks: the compressed records.
@@ -158,7 +185,7 @@ impl<W: Write> McapWriter<W> {
         inner: W,
         profile: &str,
         library: &str,
-        compression: ChunkCompression,
+        compression: Compression,
         chunk_size: usize,
     ) -> io::Result<McapWriter<W>> {
         let mut out = Counted {
@@ -336,17 +363,17 @@ impl<W: Write> McapWriter<W> {
         records_crc.update(records);
         let uncompressed_crc = records_crc.clone().finalize();
         let data: &[u8] = match self.compression {
-            ChunkCompression::None => records,
-            ChunkCompression::Lz4 => {
+            Compression::None => records,
+            Compression::Lz4 => {
                 self.compressed = lz4_frame(records, std::mem::take(&mut self.compressed))?;
                 &self.compressed
             }
-            ChunkCompression::Zstd => {
+            Compression::Zstd => {
                 self.compressed = zstd_frame(records, std::mem::take(&mut self.compressed))?;
                 &self.compressed
             }
         };
-        let name = self.compression.name();
+        let name = self.compression.chunk_field();
         let mut head = Vec::with_capacity(64);
         head.extend_from_slice(&start_time.to_le_bytes());
         head.extend_from_slice(&end_time.to_le_bytes());
@@ -364,7 +391,7 @@ impl<W: Write> McapWriter<W> {
         match self.compression {
             // The records are the chunk's data: their CRC is the data
             // section's for these bytes, not taken twice.
-            ChunkCompression::None => self.out.put_hashed(data, &records_crc)?,
+            Compression::None => self.out.put_hashed(data, &records_crc)?,
             _ => self.out.put(data)?,
         }
         let chunk_length = self.out.position - chunk_start;
@@ -531,11 +558,7 @@ mod tests {
     use super::*;
     use mcap::read::Options;
 
-    const COMPRESSIONS: [ChunkCompression; 3] = [
-        ChunkCompression::None,
-        ChunkCompression::Lz4,
-        ChunkCompression::Zstd,
-    ];
+    const COMPRESSIONS: [Compression; 3] = [Compression::None, Compression::Lz4, Compression::Zstd];
 
     /// A payload that differs from message to message.
     fn payload(i: u32) -> Vec<u8> {
@@ -544,7 +567,7 @@ mod tests {
 
     /// `n` messages over three channels, chunks of `chunk_size` bytes, an
     /// attachment and two metadata records; the file's bytes.
-    fn file(compression: ChunkCompression, chunk_size: usize, n: u32) -> Vec<u8> {
+    fn file(compression: Compression, chunk_size: usize, n: u32) -> Vec<u8> {
         let mut w =
             McapWriter::create(Vec::new(), "maglev", "test", compression, chunk_size).unwrap();
         let s = w.add_schema("a/b", "ros2msg", b"float64 x").unwrap();
@@ -628,7 +651,7 @@ mod tests {
             // hold the messages in order.
             let mut seen = 0;
             for chunk in &summary.chunk_indexes {
-                assert_eq!(chunk.compression, c.name());
+                assert_eq!(chunk.compression, c.chunk_field());
                 let indexes = summary.read_message_indexes(&bytes, chunk).unwrap();
                 for (channel, entries) in &indexes {
                     for e in entries {
@@ -660,7 +683,7 @@ mod tests {
 
     #[test]
     fn the_data_and_summary_crcs_are_those_of_the_bytes() {
-        let bytes = file(ChunkCompression::None, 4096, 500);
+        let bytes = file(Compression::None, 4096, 500);
         let footer = mcap::read::footer(&bytes).unwrap();
         let summary_start = footer.summary_start as usize;
         // The data end record (opcode, length 4, CRC) ends where the summary starts.
@@ -677,7 +700,7 @@ mod tests {
 
     #[test]
     fn a_flipped_bit_in_a_chunk_fails_its_crc() {
-        let mut bytes = file(ChunkCompression::None, 1 << 20, 300);
+        let mut bytes = file(Compression::None, 1 << 20, 300);
         let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
         let chunk = &summary.chunk_indexes[0];
         // Well inside the chunk's records: past its header, before its end.
@@ -694,7 +717,7 @@ mod tests {
 
     #[test]
     fn an_unbounded_chunk_size_makes_one_chunk() {
-        let bytes = file(ChunkCompression::None, usize::MAX, 2000);
+        let bytes = file(Compression::None, usize::MAX, 2000);
         let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
         // One chunk each side of the flush halfway.
         assert_eq!(summary.chunk_indexes.len(), 2);
@@ -703,7 +726,7 @@ mod tests {
 
     #[test]
     fn a_message_on_a_channel_never_added_is_an_error() {
-        let mut w = McapWriter::create(Vec::new(), "", "", ChunkCompression::None, 1024).unwrap();
+        let mut w = McapWriter::create(Vec::new(), "", "", Compression::None, 1024).unwrap();
         for channel in [0, 1, 7] {
             let e = w.message(channel, 1, 0, 0, |_| {}).unwrap_err();
             assert_eq!(e.kind(), io::ErrorKind::InvalidInput);

@@ -18,50 +18,12 @@ use std::time::{Duration, Instant};
 
 use crate::codec::{self, Recordable};
 use crate::info::{self, RunEnd, RunInfo};
-use crate::mcap_write::{ChunkCompression, McapWriter};
+pub use crate::mcap_write::Compression;
+use crate::mcap_write::McapWriter;
 use msgs::Topic;
 
 /// Most publishers one topic has (heartbeats: one per process).
 pub const MAX_SOURCES: usize = msgs::PROCESSES.len();
-
-/// How chunks are compressed. Doubles of noisy signals barely compress (LZ4
-/// saves 17 %) and compression takes the recorder's thread 4–12× the CPU
-/// of storing (docs/replay.md, "Measured"), CPU a loaded flight computer
-/// would rather keep, so by default chunks are stored as they are.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum Compression {
-    /// table2, 20 s: 209.4 MB, 0.38 µs per message (`examples/compression.rs`).
-    #[default]
-    None,
-    /// 174.2 MB (×1.20), 1.41 µs per message.
-    Lz4,
-    /// 161.6 MB (×1.30), 4.56 µs per message.
-    Zstd,
-}
-
-impl Compression {
-    pub const ALL: [Compression; 3] = [Compression::None, Compression::Lz4, Compression::Zstd];
-
-    /// The name MCAP tools show for the chunks (`""` for none), and the
-    /// command line's.
-    pub fn name(self) -> &'static str {
-        match self {
-            Compression::None => "none",
-            Compression::Lz4 => "lz4",
-            Compression::Zstd => "zstd",
-        }
-    }
-
-    /// Bytes of a recording per one-thread tick (the seven loop topics),
-    /// measured on table2 at 5 kHz: what a long run is warned it will need.
-    pub fn bytes_per_tick(self) -> f64 {
-        match self {
-            Compression::None => 2094.0,
-            Compression::Lz4 => 1742.0,
-            Compression::Zstd => 1616.0,
-        }
-    }
-}
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RecorderOptions {
@@ -167,16 +129,11 @@ impl Recorder {
             path: path.to_path_buf(),
             source,
         };
-        let compression = match opts.compression {
-            Compression::None => ChunkCompression::None,
-            Compression::Lz4 => ChunkCompression::Lz4,
-            Compression::Zstd => ChunkCompression::Zstd,
-        };
         let mut writer = McapWriter::create(
             BufWriter::with_capacity(1 << 16, file),
             info::PROFILE,
             &format!("maglev {}", env!("CARGO_PKG_VERSION")),
-            compression,
+            opts.compression,
             usize::try_from(opts.chunk_size).unwrap_or(usize::MAX),
         )
         .map_err(werr)?;

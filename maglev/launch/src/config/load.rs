@@ -122,18 +122,7 @@ fn follow_duration(
 /// configuration built once here so a bad value is an input error with its
 /// key, not a failure mid-run.
 fn check_config(c: &ConfigFile) -> Result<(model::Params, model::sensors::SensorGeometry), Failed> {
-    let params = c
-        .clone()
-        .params_file()
-        .to_si()
-        .map_err(|e| failed(e.key, e.reason))?;
-    let geometry = c
-        .sensor_geometry
-        .to_si()
-        .map_err(|e| failed(format!("sensor_geometry.{}", e.key), e.reason.to_string()))?;
-    c.sensor_noise
-        .validate()
-        .map_err(|e| failed(format!("sensor_noise.{}", e.key), e.reason.to_string()))?;
+    let (params, geometry) = check_physics(c, "")?;
     c.control
         .validate()
         .map_err(|e| failed(e.key, e.reason.to_string()))?;
@@ -186,20 +175,30 @@ fn as_truth_table(value: toml::Value, sources: &[&Source]) -> Result<toml::Table
     }
 }
 
-/// The plant's truth in SI, checked as the nominal physics is.
-fn check_truth(t: &ConfigFile) -> Result<(), Failed> {
-    let truth = |key: String, why: String| failed(format!("truth.{key}"), why);
-    t.clone()
+/// The physics tables in SI, checked; a failed key is named from `prefix`
+/// (`""` for the nominal configuration, `"truth."` for the plant's truth).
+fn check_physics(
+    c: &ConfigFile,
+    prefix: &str,
+) -> Result<(model::Params, model::sensors::SensorGeometry), Failed> {
+    let params = c
+        .clone()
         .params_file()
         .to_si()
-        .map_err(|e| truth(e.key.to_string(), e.reason.to_string()))?;
-    t.sensor_geometry
-        .to_si()
-        .map_err(|e| truth(format!("sensor_geometry.{}", e.key), e.reason.to_string()))?;
-    t.sensor_noise
-        .validate()
-        .map_err(|e| truth(format!("sensor_noise.{}", e.key), e.reason.to_string()))?;
-    Ok(())
+        .map_err(|e| failed(format!("{prefix}{}", e.key), e.reason))?;
+    let geometry = c.sensor_geometry.to_si().map_err(|e| {
+        failed(
+            format!("{prefix}sensor_geometry.{}", e.key),
+            e.reason.to_string(),
+        )
+    })?;
+    c.sensor_noise.validate().map_err(|e| {
+        failed(
+            format!("{prefix}sensor_noise.{}", e.key),
+            e.reason.to_string(),
+        )
+    })?;
+    Ok((params, geometry))
 }
 
 /// The scenario's times, window, initial pose and signals, checked.
@@ -287,7 +286,7 @@ impl Loaded {
             deserialize(scen, &[scenario], &scenario.name, &set_keys)?;
         let window_note = follow_duration(&mut scenario_file, &set_keys)?;
         let (params, geometry) = check_config(&config_file).map_err(located)?;
-        check_truth(&truth_file).map_err(located)?;
+        check_physics(&truth_file, "truth.").map_err(located)?;
         check_scenario(&scenario_file).map_err(located)?;
         Ok(Loaded {
             name: scenario_name(scenario),
