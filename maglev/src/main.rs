@@ -50,6 +50,9 @@ enum Command {
     },
     /// Stepped-sine transmissibility: platform / base acceleration on one axis.
     Transmissibility(cmd::transmissibility::TransmissibilityArgs),
+    /// Fly a scenario on many plants drawn from [dispersions]: the
+    /// distribution of every measure, and the worst run's command line.
+    Montecarlo(cmd::montecarlo::MonteCarloArgs),
 }
 
 fn run(cli: Cli) -> Outcome {
@@ -62,6 +65,7 @@ fn run(cli: Cli) -> Outcome {
         Some(Command::Stability(a)) => cmd::stability::run(a),
         Some(Command::Bench { what }) => cmd::bench::run(what),
         Some(Command::Transmissibility(a)) => cmd::transmissibility::run(a),
+        Some(Command::Montecarlo(a)) => cmd::montecarlo::run(a),
     }
 }
 

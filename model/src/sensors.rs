@@ -21,19 +21,78 @@ pub struct SensorGeometryFile {
     pub accel_first_azimuth_deg: f64,
     /// Radius at which the four PSDs sit, on the +x, +y, −x, −y sides (mm).
     pub psd_radius_mm: f64,
+    // Mounting errors of each sensor as built: zero in the nominal
+    // configuration, set under `[truth.sensor_geometry]` (or by a Monte Carlo
+    // draw) so the plant's sensors sit where the estimator does not think. A
+    // position error moves the point whose motion the sensor reads (mm, own
+    // body frame); an axis error is a small rotation vector (deg, own body
+    // frame) applied to the nominal axis, so its component along that axis
+    // does nothing.
+    /// Position error of platform accelerometers 1–3 (mm).
+    #[serde(default)]
+    pub platform_accel_position_error_mm: [[f64; 3]; 3],
+    /// Axis error of platform accelerometer channels 1–6 (deg).
+    #[serde(default)]
+    pub platform_accel_axis_error_deg: [[f64; 3]; 6],
+    /// Position error of base accelerometers 1–3 (mm).
+    #[serde(default)]
+    pub base_accel_position_error_mm: [[f64; 3]; 3],
+    /// Axis error of base accelerometer channels 1–6 (deg).
+    #[serde(default)]
+    pub base_accel_axis_error_deg: [[f64; 3]; 6],
+    /// Position error of PSDs 1–4 (mm).
+    #[serde(default)]
+    pub psd_position_error_mm: [[f64; 3]; 4],
+    /// Axis error of PSD channels 1–8 (deg).
+    #[serde(default)]
+    pub psd_axis_error_deg: [[f64; 3]; 8],
+}
+
+/// Largest mounting position error accepted (mm): beyond it the sensor is
+/// somewhere else, not misplaced.
+pub const MAX_POSITION_ERROR_MM: f64 = 20.0;
+/// Largest axis error accepted (deg): the rotation is applied exactly, but
+/// the estimator's small-error view of it stops meaning much.
+pub const MAX_AXIS_ERROR_DEG: f64 = 10.0;
+
+/// Move the points `pos_m` by `pos_err_mm` and turn the axes `axis` by
+/// `axis_err_deg`. A zero error leaves the nominal value untouched (same
+/// bits), so a nominal geometry is the layout exactly.
+fn displace(
+    pos_m: &mut [DVec3],
+    pos_err_mm: &[[f64; 3]],
+    axis: &mut [DVec3],
+    axis_err_deg: &[[f64; 3]],
+) {
+    for (p, e) in pos_m.iter_mut().zip(pos_err_mm) {
+        if *e != [0.0; 3] {
+            *p += DVec3::from_array(*e) * 1e-3;
+        }
+    }
+    for (n, e) in axis.iter_mut().zip(axis_err_deg) {
+        if *e != [0.0; 3] {
+            let rot = DVec3::from_array(*e) * (std::f64::consts::PI / 180.0);
+            *n = (glam::DQuat::from_scaled_axis(rot) * *n).normalize();
+        }
+    }
 }
 
 /// Positions and measuring axes (unit vectors, own body frame) of every channel.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SensorGeometry {
+    /// The platform's accelerometers.
     pub accel_pos_m: [DVec3; 3],
     /// Channel 2i: tangential axis, channel 2i+1: vertical axis of accelerometer i.
     pub accel_axis: [DVec3; 6],
+    /// The base's accelerometers: the same layout, but mounted on their own
+    /// (their errors differ from the platform's under a truth).
+    pub base_accel_pos_m: [DVec3; 3],
+    pub base_accel_axis: [DVec3; 6],
     pub psd_pos_m: [DVec3; 4],
     /// Channel 2i: tangential (u), channel 2i+1: vertical (v) of PSD i.
     pub psd_axis: [DVec3; 8],
-    /// Channel matrix G with `channels = G · [a_origin; α]` (small angles, no
-    /// centripetal terms), and its inverse.
+    /// Channel matrix G of the platform's accelerometers with `channels = G ·
+    /// [a_origin; α]` (small angles, no centripetal terms), and its inverse.
     pub accel_matrix: Mat6,
     pub accel_matrix_inv: Mat6,
     /// PSD channel matrix (8×6) at rest: `channels ≈ H · X`, and the least-squares
@@ -69,11 +128,69 @@ impl SensorGeometryFile {
                 reason: "must be a finite number > 0",
             });
         }
-        Ok(SensorGeometry::new(
+        let positions: [(&'static str, &[[f64; 3]]); 3] = [
+            (
+                "platform_accel_position_error_mm",
+                &self.platform_accel_position_error_mm,
+            ),
+            (
+                "base_accel_position_error_mm",
+                &self.base_accel_position_error_mm,
+            ),
+            ("psd_position_error_mm", &self.psd_position_error_mm),
+        ];
+        let axes: [(&'static str, &[[f64; 3]]); 3] = [
+            (
+                "platform_accel_axis_error_deg",
+                &self.platform_accel_axis_error_deg,
+            ),
+            ("base_accel_axis_error_deg", &self.base_accel_axis_error_deg),
+            ("psd_axis_error_deg", &self.psd_axis_error_deg),
+        ];
+        let within = |rows: &[[f64; 3]], max: f64| {
+            rows.iter()
+                .all(|r| r.iter().all(|v| v.is_finite()) && DVec3::from_array(*r).length() <= max)
+        };
+        for (key, rows) in positions {
+            if !within(rows, MAX_POSITION_ERROR_MM) {
+                return Err(GeometryError {
+                    key,
+                    reason: "each error must be finite and at most 20 mm long",
+                });
+            }
+        }
+        for (key, rows) in axes {
+            if !within(rows, MAX_AXIS_ERROR_DEG) {
+                return Err(GeometryError {
+                    key,
+                    reason: "each error must be finite and at most 10° long",
+                });
+            }
+        }
+        let mut g = SensorGeometry::new(
             self.accel_radius_mm * 1e-3,
             self.accel_first_azimuth_deg.to_radians(),
             self.psd_radius_mm * 1e-3,
-        ))
+        );
+        displace(
+            &mut g.accel_pos_m,
+            &self.platform_accel_position_error_mm,
+            &mut g.accel_axis,
+            &self.platform_accel_axis_error_deg,
+        );
+        displace(
+            &mut g.base_accel_pos_m,
+            &self.base_accel_position_error_mm,
+            &mut g.base_accel_axis,
+            &self.base_accel_axis_error_deg,
+        );
+        displace(
+            &mut g.psd_pos_m,
+            &self.psd_position_error_mm,
+            &mut g.psd_axis,
+            &self.psd_axis_error_deg,
+        );
+        Ok(g.with_matrices())
     }
 }
 
@@ -97,6 +214,26 @@ impl SensorGeometry {
             psd_axis[2 * i] = tangent(phi);
             psd_axis[2 * i + 1] = DVec3::Z;
         }
+        SensorGeometry {
+            accel_pos_m,
+            accel_axis,
+            base_accel_pos_m: accel_pos_m,
+            base_accel_axis: accel_axis,
+            psd_pos_m,
+            psd_axis,
+            accel_matrix: Mat6::zeros(),
+            accel_matrix_inv: Mat6::zeros(),
+            psd_matrix: nalgebra::SMatrix::zeros(),
+            psd_matrix_pinv: nalgebra::SMatrix::zeros(),
+        }
+        .with_matrices()
+    }
+
+    /// This geometry with its channel matrices computed from its positions
+    /// and axes.
+    fn with_matrices(self) -> Self {
+        let (accel_pos_m, accel_axis) = (self.accel_pos_m, self.accel_axis);
+        let (psd_pos_m, psd_axis) = (self.psd_pos_m, self.psd_axis);
         // Channel = n · (a + α × p) = n·a + (p × n)·α.
         let mut g = Mat6::zeros();
         for ch in 0..6 {
@@ -124,14 +261,11 @@ impl SensorGeometry {
             .try_inverse()
             .expect("PSD layout spans six DOF");
         SensorGeometry {
-            accel_pos_m,
-            accel_axis,
-            psd_pos_m,
-            psd_axis,
             accel_matrix: g,
             accel_matrix_inv: g_inv,
             psd_matrix: h,
             psd_matrix_pinv: hth * h.transpose(),
+            ..self
         }
     }
 
@@ -149,13 +283,33 @@ impl SensorGeometry {
         gravity_inertial: DVec3,
     ) -> [f64; 6] {
         let f0 = c.transpose() * (acc_inertial - gravity_inertial);
-        let mut out = [0.0; 6];
-        for (ch, o) in out.iter_mut().enumerate() {
-            let p = self.accel_pos_m[ch / 2];
-            let f = f0 + alpha_body.cross(p) + omega_body.cross(omega_body.cross(p));
-            *o = self.accel_axis[ch].dot(f);
-        }
-        out
+        rigid_body_channels(
+            &self.accel_pos_m,
+            &self.accel_axis,
+            f0,
+            omega_body,
+            alpha_body,
+        )
+    }
+
+    /// [`Self::accel_channels`] for the base's accelerometers.
+    #[inline]
+    pub fn base_accel_channels(
+        &self,
+        c: DMat3,
+        acc_inertial: DVec3,
+        omega_body: DVec3,
+        alpha_body: DVec3,
+        gravity_inertial: DVec3,
+    ) -> [f64; 6] {
+        let f0 = c.transpose() * (acc_inertial - gravity_inertial);
+        rigid_body_channels(
+            &self.base_accel_pos_m,
+            &self.base_accel_axis,
+            f0,
+            omega_body,
+            alpha_body,
+        )
     }
 
     /// Ideal PSD readings (m): the displacement of each PSD's point on the platform
@@ -171,6 +325,25 @@ impl SensorGeometry {
         }
         out
     }
+}
+
+/// Specific force along each channel's axis, for a body whose origin feels
+/// `f0` (body frame) and that turns at `omega_body` with `alpha_body`.
+#[inline]
+fn rigid_body_channels(
+    pos_m: &[DVec3; 3],
+    axis: &[DVec3; 6],
+    f0: DVec3,
+    omega_body: DVec3,
+    alpha_body: DVec3,
+) -> [f64; 6] {
+    let mut out = [0.0; 6];
+    for (ch, o) in out.iter_mut().enumerate() {
+        let p = pos_m[ch / 2];
+        let f = f0 + alpha_body.cross(p) + omega_body.cross(omega_body.cross(p));
+        *o = axis[ch].dot(f);
+    }
+    out
 }
 
 #[cfg(test)]
@@ -200,5 +373,94 @@ mod tests {
         for i in 0..6 {
             assert!((est[i] - x[i]).abs() < 1e-7, "{i}: {} vs {}", est[i], x[i]);
         }
+    }
+
+    fn paper_file() -> SensorGeometryFile {
+        SensorGeometryFile {
+            accel_radius_mm: 200.0,
+            accel_first_azimuth_deg: 90.0,
+            psd_radius_mm: 220.0,
+            platform_accel_position_error_mm: [[0.0; 3]; 3],
+            platform_accel_axis_error_deg: [[0.0; 3]; 6],
+            base_accel_position_error_mm: [[0.0; 3]; 3],
+            base_accel_axis_error_deg: [[0.0; 3]; 6],
+            psd_position_error_mm: [[0.0; 3]; 4],
+            psd_axis_error_deg: [[0.0; 3]; 8],
+        }
+    }
+
+    #[test]
+    fn without_mounting_errors_the_geometry_is_the_layout_bit_for_bit() {
+        let g = paper_file().to_si().unwrap();
+        assert_eq!(
+            g,
+            SensorGeometry::new(0.2, std::f64::consts::FRAC_PI_2, 0.22)
+        );
+        assert_eq!(g.base_accel_pos_m, g.accel_pos_m);
+        assert_eq!(g.base_accel_axis, g.accel_axis);
+    }
+
+    #[test]
+    fn a_turned_axis_reads_the_projection_on_the_turned_axis() {
+        // Accelerometer 1 sits at azimuth 90°, (0, 0.2, 0) m; its channel 2
+        // reads z. Turned 0.5° about x, z becomes (0, −sin 0.5°, cos 0.5°): a
+        // pure 1 m/s² along y reads −sin 0.5° there, on the platform only.
+        let mut f = paper_file();
+        f.platform_accel_axis_error_deg[1] = [0.5, 0.0, 0.0];
+        let g = f.to_si().unwrap();
+        let a = DVec3::new(0.0, 1.0, 0.0);
+        let z = DVec3::ZERO;
+        let ch = g.accel_channels(DMat3::IDENTITY, a, z, z, z);
+        let want = -(0.5f64.to_radians().sin());
+        assert!((ch[1] - want).abs() < 1e-15, "{} vs {want}", ch[1]);
+        assert!(ch[0].abs() < 1e-15);
+        let base = g.base_accel_channels(DMat3::IDENTITY, a, z, z, z);
+        assert!(base[1].abs() < 1e-15, "{}", base[1]);
+        // The matrices follow the mounting: G·[a; 0] is what the channels read.
+        let est = g.accel_matrix_inv * crate::Vec6::from_row_slice(&ch);
+        assert!((est[1] - 1.0).abs() < 1e-12 && est[0].abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_moved_accelerometer_reads_the_motion_of_its_new_point() {
+        // Accelerometer 1 raised 10 mm to (0, 0.2, 0.01) m: an angular
+        // acceleration of 1 rad/s² about y gives α × p = (0.01, 0, 0) m/s²,
+        // read along its tangential axis (−1, 0, 0) as −0.01. At the layout's
+        // point it reads 0.
+        let mut f = paper_file();
+        f.base_accel_position_error_mm[0] = [0.0, 0.0, 10.0];
+        let g = f.to_si().unwrap();
+        let alpha = DVec3::new(0.0, 1.0, 0.0);
+        let z = DVec3::ZERO;
+        let base = g.base_accel_channels(DMat3::IDENTITY, z, z, alpha, z);
+        assert!((base[0] + 0.01).abs() < 1e-15, "{}", base[0]);
+        let platform = g.accel_channels(DMat3::IDENTITY, z, z, alpha, z);
+        assert_eq!(platform[0], 0.0);
+    }
+
+    #[test]
+    fn a_turned_psd_axis_mixes_the_other_direction_in() {
+        // PSD 1 at (0.22, 0, 0) reads y on channel 1; turned 1° about z it
+        // reads (−sin 1°, cos 1°, 0)·d, so 1 mm along x reads −sin 1° mm.
+        let mut f = paper_file();
+        f.psd_axis_error_deg[0] = [0.0, 0.0, 1.0];
+        let g = f.to_si().unwrap();
+        let ch = g.psd_channels(DVec3::new(1e-3, 0.0, 0.0), DMat3::IDENTITY);
+        let want = -1e-3 * 1f64.to_radians().sin();
+        assert!((ch[0] - want).abs() < 1e-18, "{} vs {want}", ch[0]);
+        assert_eq!(ch[1], 0.0);
+        let layout = paper_file().to_si().unwrap();
+        let nominal = layout.psd_channels(DVec3::new(1e-3, 0.0, 0.0), DMat3::IDENTITY);
+        assert_eq!(nominal[0], 0.0);
+    }
+
+    #[test]
+    fn mounting_errors_out_of_range_name_their_key() {
+        let mut f = paper_file();
+        f.psd_position_error_mm[3] = [0.0, 25.0, 0.0];
+        assert_eq!(f.to_si().unwrap_err().key, "psd_position_error_mm");
+        let mut f = paper_file();
+        f.base_accel_axis_error_deg[5] = [f64::NAN, 0.0, 0.0];
+        assert_eq!(f.to_si().unwrap_err().key, "base_accel_axis_error_deg");
     }
 }

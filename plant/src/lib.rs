@@ -481,7 +481,7 @@ impl Plant {
     /// The ideal base accelerometer channels in surroundings `env`.
     fn base_accel(&self, env: &Surroundings) -> [f64; 6] {
         let (base, c_b) = (&env.base, env.c_base);
-        self.geometry.accel_channels(
+        self.geometry.base_accel_channels(
             c_b,
             base.acc_mps2,
             c_b.transpose() * base.omega_radps,

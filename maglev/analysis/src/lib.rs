@@ -13,6 +13,8 @@
 
 pub mod isolation;
 pub mod linearize;
+pub mod montecarlo;
+pub mod parallel;
 pub mod spectrum;
 pub mod stability;
 pub mod summary;

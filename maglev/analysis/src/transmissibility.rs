@@ -132,6 +132,17 @@ impl LockIn {
     }
 }
 
+/// How long (s) one point takes to simulate: settling and measuring.
+pub(crate) fn point_duration_s(
+    freq_hz: f64,
+    control_on: bool,
+    crossover_hz: f64,
+    noise: bool,
+) -> f64 {
+    let (settle, measure) = point_durations(freq_hz, control_on, crossover_hz, noise);
+    settle + measure
+}
+
 /// Log-spaced frequencies.
 pub fn log_space(from: f64, to: f64, n: usize) -> Vec<f64> {
     if n <= 1 {
@@ -272,42 +283,21 @@ pub fn transmissibility_seeds(
         ),
         show_progress,
     );
-    let workers = std::thread::available_parallelism()
-        .map(|n| n.get())
-        .unwrap_or(1)
-        .min(jobs.len().max(1));
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    let results: Vec<std::sync::Mutex<Option<anyhow::Result<f64>>>> =
-        jobs.iter().map(|_| std::sync::Mutex::new(None)).collect();
-    std::thread::scope(|s| {
-        for _ in 0..workers {
-            s.spawn(|| loop {
-                let n = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                let Some(&(i, j)) = jobs.get(n) else {
-                    break;
-                };
-                let o = RunOptions {
-                    seed: seeds[j],
-                    ..opts
-                };
-                let r = transmissibility_point(base, axis, freqs[i], o, noise);
-                if let Ok(mut slot) = results[n].lock() {
-                    *slot = Some(r);
-                }
-                bar.inc(1);
-            });
-        }
-    });
+    let results = crate::parallel::on_all_cores(
+        &jobs,
+        |&(i, j)| {
+            let o = RunOptions {
+                seed: seeds[j],
+                ..opts
+            };
+            transmissibility_point(base, axis, freqs[i], o, noise)
+        },
+        || bar.inc(1),
+    );
     bar.finish_and_clear();
     let mut by_point = vec![vec![0.0; seeds.len()]; freqs.len()];
-    for (n, &(i, j)) in jobs.iter().enumerate() {
-        by_point[i][j] = results[n]
-            .lock()
-            .map_err(|_| anyhow::anyhow!("a transmissibility worker panicked"))?
-            .take()
-            .ok_or_else(|| {
-                anyhow::anyhow!("point {} Hz, seed {} was not measured", freqs[i], seeds[j])
-            })??;
+    for (&(i, j), r) in jobs.iter().zip(results) {
+        by_point[i][j] = r?;
     }
     let mut points = Vec::with_capacity(freqs.len());
     for (f, ratios) in freqs.iter().zip(&by_point) {

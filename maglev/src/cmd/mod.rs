@@ -2,6 +2,7 @@
 
 pub mod bench;
 pub mod linearize;
+pub mod montecarlo;
 pub mod replay;
 pub mod report;
 pub mod run;

@@ -129,6 +129,9 @@ fn check_config(c: &ConfigFile) -> Result<(model::Params, model::sensors::Sensor
     c.supervisor
         .validate()
         .map_err(|e| failed(format!("supervisor.{}", e.key), e.reason.to_string()))?;
+    c.dispersions
+        .validate()
+        .map_err(|(key, reason)| failed(format!("dispersions.{key}"), reason))?;
     if !(1..=1000).contains(&c.plant.substeps) {
         return Err(failed("plant.substeps", "must be between 1 and 1000"));
     }

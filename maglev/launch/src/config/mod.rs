@@ -18,10 +18,12 @@
 
 use std::fmt;
 
+mod dispersions;
 mod keys;
 mod load;
 mod truth;
 
+pub use dispersions::DispersionsFile;
 pub use keys::line_of_key;
 pub use truth::TRUTH_TABLES;
 
@@ -162,6 +164,11 @@ pub struct ConfigFile {
     pub control: smc::ControlFile,
     pub allocator: allocator::AllocatorFile,
     pub supervisor: supervisor::SupervisorFile,
+    /// Tolerances of the plant as built, for `maglev montecarlo`; no node
+    /// reads them. Absent from recordings made before they existed, which
+    /// load with the documented defaults.
+    #[serde(default)]
+    pub dispersions: DispersionsFile,
 }
 
 /// Signals per DOF (base: m, rad) or per axis (disturbance: N).

@@ -150,6 +150,37 @@ mod tests {
     }
 
     #[test]
+    fn sensor_mounting_errors_are_truth_keys() {
+        let l = load(
+            &table2(),
+            &["truth.sensor_geometry.psd_axis_error_deg=[[0,0,0.5],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0.5]]"],
+        )
+        .unwrap();
+        let sp = specs(&l);
+        assert_eq!(
+            sp.plant.sensor_geometry.psd_axis_error_deg[7],
+            [0.0, 0.0, 0.5]
+        );
+        assert_eq!(
+            sp.estimator.sensor_geometry.psd_axis_error_deg,
+            [[0.0; 3]; 8]
+        );
+        let plant = sp.plant.sensor_geometry.to_si().unwrap();
+        let estimator = sp.estimator.sensor_geometry.to_si().unwrap();
+        assert_ne!(plant.psd_axis[0], estimator.psd_axis[0]);
+        assert_eq!(plant.psd_axis[1], estimator.psd_axis[1]);
+        let e = load(
+            &table2(),
+            &["truth.sensor_geometry.base_accel_position_error_mm=[[0,0,30],[0,0,0],[0,0,0]]"],
+        )
+        .unwrap_err();
+        assert!(
+            e.contains("truth.sensor_geometry.base_accel_position_error_mm"),
+            "{e}"
+        );
+    }
+
+    #[test]
     fn a_truth_table_in_a_scenario_file_is_the_plants() {
         let s = Source {
             name: "s.toml".into(),

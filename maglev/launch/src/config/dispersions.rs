@@ -1,0 +1,350 @@
+//! `[dispersions]`: how far the plant as built may differ from the nominal
+//! one, and a seeded draw of one such plant as `truth.*` settings.
+//!
+//! Every tolerance is bounded: a draw takes each dispersed quantity
+//! independently and uniformly within ± its tolerance of the nominal value
+//! (the amplifier lag within its range). A draw is a list of
+//! `truth.<table>.<key>=VALUE` strings, values printed so they parse back to
+//! the same bits, so the `--set` line of any drawn run reproduces it
+//! exactly. Defaults and their reasons: `docs/montecarlo.md`.
+
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+use super::ConfigFile;
+
+/// `[dispersions]` of `config/paper.toml`. Relative tolerances are
+/// fractions (0.03 = ±3 %).
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct DispersionsFile {
+    /// Platform mass, relative.
+    pub mass_rel: f64,
+    /// Each diagonal entry of the inertia tensor, relative (the products of
+    /// inertia are kept).
+    pub inertia_rel: f64,
+    /// Each axis of the centre-of-mass offset (mm).
+    pub com_offset_mm: f64,
+    /// Each axis of the cable stiffness, relative.
+    pub cable_stiffness_rel: f64,
+    /// Each axis of the cable damping, relative.
+    pub cable_damping_rel: f64,
+    /// Each coil's force constant, relative.
+    pub force_constant_rel: f64,
+    /// Each axis of each sensor's mounting position (mm): platform and base
+    /// accelerometers and PSDs.
+    pub sensor_position_mm: f64,
+    /// Each component of each channel's axis error (deg).
+    pub sensor_axis_deg: f64,
+    /// The amplifier's first-order lag is drawn in this range (s).
+    pub amplifier_time_constant_s: [f64; 2],
+}
+
+impl Default for DispersionsFile {
+    /// The documented defaults (`docs/montecarlo.md`); `config/paper.toml`
+    /// states the same values (a test holds them equal). Recordings made
+    /// before `[dispersions]` existed load with these.
+    fn default() -> Self {
+        DispersionsFile {
+            mass_rel: 0.03,
+            inertia_rel: 0.10,
+            com_offset_mm: 2.0,
+            cable_stiffness_rel: 0.30,
+            cable_damping_rel: 0.50,
+            force_constant_rel: 0.05,
+            sensor_position_mm: 0.5,
+            sensor_axis_deg: 0.5,
+            amplifier_time_constant_s: [1e-4, 1e-3],
+        }
+    }
+}
+
+/// A refused tolerance: its key under `dispersions.` and why.
+pub type Refused = (&'static str, &'static str);
+
+impl DispersionsFile {
+    /// Every tolerance finite and within what keeps a drawn plant physical.
+    pub fn validate(&self) -> Result<(), Refused> {
+        let relative = [
+            ("mass_rel", self.mass_rel),
+            ("inertia_rel", self.inertia_rel),
+            ("cable_stiffness_rel", self.cable_stiffness_rel),
+            ("cable_damping_rel", self.cable_damping_rel),
+            ("force_constant_rel", self.force_constant_rel),
+        ];
+        for (key, v) in relative {
+            if !(v.is_finite() && (0.0..1.0).contains(&v)) {
+                return Err((key, "must be a fraction in [0, 1): 0.03 is ±3 %"));
+            }
+        }
+        // A drawn error's length is at most √3 times the tolerance, and must
+        // stay within what the sensor geometry accepts.
+        let root3 = 3f64.sqrt();
+        let lengths = [
+            ("com_offset_mm", self.com_offset_mm, 20.0),
+            (
+                "sensor_position_mm",
+                self.sensor_position_mm,
+                model::sensors::MAX_POSITION_ERROR_MM / root3,
+            ),
+            (
+                "sensor_axis_deg",
+                self.sensor_axis_deg,
+                model::sensors::MAX_AXIS_ERROR_DEG / root3,
+            ),
+        ];
+        for (key, v, max) in lengths {
+            if !(v.is_finite() && (0.0..=max).contains(&v)) {
+                return Err((key, "must be finite, ≥ 0 and small (com ≤ 20 mm, sensor position ≤ 11.5 mm, axis ≤ 5.7°)"));
+            }
+        }
+        let [lo, hi] = self.amplifier_time_constant_s;
+        if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && lo <= hi && hi <= 0.1) {
+            return Err((
+                "amplifier_time_constant_s",
+                "must be [low, high] with 0 < low ≤ high ≤ 0.1 s",
+            ));
+        }
+        Ok(())
+    }
+
+    /// One plant as built, drawn from `rng` around the nominal `nominal`: the
+    /// `truth.*` settings that make it. A zero tolerance draws nothing (the
+    /// key stays nominal); the order of the draws is fixed, so a seed gives
+    /// the same plant on every machine.
+    pub fn draw(&self, nominal: &ConfigFile, rng: &mut impl Rng) -> Vec<String> {
+        let mut sets = Vec::new();
+        let mut unit = || rng.gen_range(-1.0..=1.0);
+        let p = &nominal.platform;
+        if self.mass_rel > 0.0 {
+            let m = p.mass_kg * (1.0 + self.mass_rel * unit());
+            sets.push(format!("truth.platform.mass_kg={}", num(m)));
+        }
+        if self.inertia_rel > 0.0 {
+            let mut j = p.inertia_kg_mm2;
+            for (i, row) in j.iter_mut().enumerate() {
+                row[i] *= 1.0 + self.inertia_rel * unit();
+            }
+            sets.push(format!("truth.platform.inertia_kg_mm2={}", matrix(&j)));
+        }
+        if self.com_offset_mm > 0.0 {
+            let c = p.com_offset_mm.map(|v| v + self.com_offset_mm * unit());
+            sets.push(format!("truth.platform.com_offset_mm={}", row(&c)));
+        }
+        let c = &nominal.cables;
+        if self.cable_stiffness_rel > 0.0 {
+            let k = c
+                .stiffness_n_per_m
+                .map(|v| v * (1.0 + self.cable_stiffness_rel * unit()));
+            sets.push(format!("truth.cables.stiffness_n_per_m={}", row(&k)));
+        }
+        if self.cable_damping_rel > 0.0 {
+            let d = c
+                .damping_n_s_per_m
+                .map(|v| v * (1.0 + self.cable_damping_rel * unit()));
+            sets.push(format!("truth.cables.damping_n_s_per_m={}", row(&d)));
+        }
+        let a = &nominal.actuators;
+        if self.force_constant_rel > 0.0 {
+            let s = a
+                .force_constant_scale
+                .map(|v| v * (1.0 + self.force_constant_rel * unit()));
+            sets.push(format!("truth.actuators.force_constant_scale={}", row(&s)));
+        }
+        let [lo, hi] = self.amplifier_time_constant_s;
+        if lo < hi || lo != a.amplifier_time_constant_s {
+            let tau = lo + (hi - lo) * 0.5 * (1.0 + unit());
+            sets.push(format!(
+                "truth.actuators.amplifier_time_constant_s={}",
+                num(tau)
+            ));
+        }
+        let g = &nominal.sensor_geometry;
+        let mut drawn = |tol: f64, base: &[[f64; 3]]| -> Vec<[f64; 3]> {
+            base.iter().map(|r| r.map(|v| v + tol * unit())).collect()
+        };
+        if self.sensor_position_mm > 0.0 {
+            let t = self.sensor_position_mm;
+            for (key, base) in [
+                (
+                    "platform_accel_position_error_mm",
+                    &g.platform_accel_position_error_mm[..],
+                ),
+                (
+                    "base_accel_position_error_mm",
+                    &g.base_accel_position_error_mm[..],
+                ),
+                ("psd_position_error_mm", &g.psd_position_error_mm[..]),
+            ] {
+                let m = drawn(t, base);
+                sets.push(format!("truth.sensor_geometry.{key}={}", matrix(&m)));
+            }
+        }
+        if self.sensor_axis_deg > 0.0 {
+            let t = self.sensor_axis_deg;
+            for (key, base) in [
+                (
+                    "platform_accel_axis_error_deg",
+                    &g.platform_accel_axis_error_deg[..],
+                ),
+                (
+                    "base_accel_axis_error_deg",
+                    &g.base_accel_axis_error_deg[..],
+                ),
+                ("psd_axis_error_deg", &g.psd_axis_error_deg[..]),
+            ] {
+                let m = drawn(t, base);
+                sets.push(format!("truth.sensor_geometry.{key}={}", matrix(&m)));
+            }
+        }
+        sets
+    }
+}
+
+/// A float as TOML that parses back to the same bits (Rust's `{:?}` is the
+/// shortest round-trip form and always has a point or an exponent).
+fn num(v: f64) -> String {
+    format!("{v:?}")
+}
+
+fn row(v: &[f64]) -> String {
+    let items: Vec<String> = v.iter().map(|x| num(*x)).collect();
+    format!("[{}]", items.join(", "))
+}
+
+fn matrix(m: &[[f64; 3]]) -> String {
+    let rows: Vec<String> = m.iter().map(|r| row(r)).collect();
+    format!("[{}]", rows.join(", "))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::{Loaded, Source};
+    use rand::SeedableRng;
+
+    fn nominal() -> Loaded {
+        Loaded::load(&Source::paper(), &Source::scenario("table2").unwrap(), &[]).unwrap()
+    }
+
+    #[test]
+    fn the_paper_configuration_states_the_documented_defaults() {
+        assert_eq!(nominal().config.dispersions, DispersionsFile::default());
+    }
+
+    #[test]
+    fn a_draw_stays_within_its_tolerances_and_loads_as_a_truth() {
+        let n = nominal();
+        let d = DispersionsFile::default();
+        for seed in 0..20 {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            let sets = d.draw(&n.config, &mut rng);
+            let l = Loaded::load(
+                &Source::paper(),
+                &Source::scenario("table2").unwrap(),
+                &sets,
+            )
+            .unwrap();
+            let (t, c) = (&l.truth, &l.config);
+            assert_eq!(
+                format!("{c:?}"),
+                format!("{:?}", n.config),
+                "the nominal is untouched"
+            );
+            let rel = |a: f64, b: f64| (a / b - 1.0).abs();
+            assert!(rel(t.platform.mass_kg, 16.0) <= 0.03 + 1e-12);
+            for i in 0..3 {
+                let j = (
+                    t.platform.inertia_kg_mm2[i][i],
+                    c.platform.inertia_kg_mm2[i][i],
+                );
+                assert!(rel(j.0, j.1) <= 0.10 + 1e-12);
+                let k = (t.cables.stiffness_n_per_m[i], c.cables.stiffness_n_per_m[i]);
+                assert!(rel(k.0, k.1) <= 0.30 + 1e-12);
+                let com = t.platform.com_offset_mm[i] - c.platform.com_offset_mm[i];
+                assert!(com.abs() <= 2.0 + 1e-12);
+            }
+            assert_eq!(
+                t.platform.inertia_kg_mm2[0][1],
+                c.platform.inertia_kg_mm2[0][1]
+            );
+            let tau = t.actuators.amplifier_time_constant_s;
+            assert!((1e-4..=1e-3).contains(&tau), "{tau}");
+            for e in t.sensor_geometry.psd_axis_error_deg.iter().flatten() {
+                assert!(e.abs() <= 0.5);
+            }
+            for s in t.actuators.force_constant_scale {
+                assert!((s - 1.0).abs() <= 0.05 + 1e-12);
+            }
+        }
+    }
+
+    #[test]
+    fn a_seed_draws_the_same_plant_and_another_seed_another() {
+        let n = nominal();
+        let d = DispersionsFile::default();
+        let draw = |seed| d.draw(&n.config, &mut rand_chacha::ChaCha8Rng::seed_from_u64(seed));
+        assert_eq!(draw(7), draw(7));
+        assert_ne!(draw(7), draw(8));
+        // The strings parse back to the drawn bits: the value printed is the
+        // value loaded.
+        let sets = draw(7);
+        let l = Loaded::load(
+            &Source::paper(),
+            &Source::scenario("table2").unwrap(),
+            &sets,
+        )
+        .unwrap();
+        let mass = sets[0].strip_prefix("truth.platform.mass_kg=").unwrap();
+        assert_eq!(
+            l.truth.platform.mass_kg.to_bits(),
+            mass.parse::<f64>().unwrap().to_bits()
+        );
+    }
+
+    #[test]
+    fn zero_tolerances_draw_nothing() {
+        let n = nominal();
+        let d = DispersionsFile {
+            mass_rel: 0.0,
+            inertia_rel: 0.0,
+            com_offset_mm: 0.0,
+            cable_stiffness_rel: 0.0,
+            cable_damping_rel: 0.0,
+            force_constant_rel: 0.0,
+            sensor_position_mm: 0.0,
+            sensor_axis_deg: 0.0,
+            amplifier_time_constant_s: [5e-4, 5e-4],
+        };
+        let sets = d.draw(&n.config, &mut rand_chacha::ChaCha8Rng::seed_from_u64(1));
+        assert!(sets.is_empty(), "{sets:?}");
+    }
+
+    #[test]
+    fn bad_tolerances_are_errors_at_their_key() {
+        for (set, key) in [
+            ("dispersions.mass_rel=1.5", "dispersions.mass_rel"),
+            (
+                "dispersions.cable_damping_rel=-0.1",
+                "dispersions.cable_damping_rel",
+            ),
+            (
+                "dispersions.sensor_axis_deg=nan",
+                "dispersions.sensor_axis_deg",
+            ),
+            (
+                "dispersions.amplifier_time_constant_s=[1e-3, 1e-4]",
+                "dispersions.amplifier_time_constant_s",
+            ),
+        ] {
+            let e = Loaded::load(
+                &Source::paper(),
+                &Source::scenario("table2").unwrap(),
+                &[set.to_string()],
+            )
+            .unwrap_err()
+            .to_string();
+            assert!(e.contains(key), "{set}: {e}");
+        }
+    }
+}
