@@ -1,7 +1,7 @@
 //! The whole loop is stable about rest for every built-in gain set, and the
 //! linear analysis is not vacuous: a loop made unstable on purpose is caught.
 
-use maglev_analysis::stability::{analyse, EstimatorModel};
+use maglev_analysis::stability::{analyse, AsBuilt, EstimatorModel};
 use maglev_launch::config::{Loaded, Source, BUILTIN_SCENARIOS};
 
 #[test]
@@ -13,7 +13,8 @@ fn every_builtin_gain_set_is_stable_with_either_estimator() {
             observer_hz: cfg.config.estimator.rel_velocity_crossover_hz,
         };
         for est in [configured, v1] {
-            let r = analyse(name, &cfg.params, &cfg.config.control, &est);
+            let built = AsBuilt::from_config(&cfg).unwrap();
+            let r = analyse(name, &cfg.params, &built, &cfg.config.control, &est);
             println!(
                 "{name} ({}, {} states): |λ|^N over {:.0} s {:.3e}, slowest time constant {:.2} s",
                 r.estimator,
@@ -58,7 +59,8 @@ fn an_unstable_loop_is_detected() {
     control.rel.c2 = 0.01;
     control.abs.k1 = 300.0;
     let v2 = EstimatorModel::from_config(&ok).unwrap();
-    let weak = analyse("weak-rel", &ok.params, &control, &v2);
+    let built = AsBuilt::from_config(&ok).unwrap();
+    let weak = analyse("weak-rel", &ok.params, &built, &control, &v2);
     println!(
         "weak relative loop: |λ|^N {:.3e}",
         weak.spectral_radius_over_span
@@ -71,7 +73,7 @@ fn an_unstable_loop_is_detected() {
     );
     let mut amp = ok.config.control;
     amp.abs.k1 = 3.0e4; // K_p = 6e6 1/s²: far beyond what the 5 kHz loop can hold
-    let stiff = analyse("stiff", &ok.params, &amp, &v2);
+    let stiff = analyse("stiff", &ok.params, &built, &amp, &v2);
     println!(
         "over-stiff absolute loop: |λ|^N {:.3e}",
         stiff.spectral_radius_over_span
@@ -80,4 +82,42 @@ fn an_unstable_loop_is_detected() {
         !stiff.stable,
         "an absolute loop at 400 Hz bandwidth must be unstable at 5 kHz with 0.5 ms lag"
     );
+}
+
+/// The realistic chain is in the analysis: its defaults keep the loop
+/// stable, and too much of any timing part is caught (the same loop on
+/// the nonlinear plant: docs/chain.md).
+#[test]
+fn the_sensor_and_timing_chain_is_modelled() {
+    let analysed = |sets: &[&str]| {
+        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        let cfg = Loaded::load(
+            &Source::paper(),
+            &Source::scenario("table2").unwrap(),
+            &sets,
+        )
+        .unwrap();
+        let est = EstimatorModel::from_config(&cfg).unwrap();
+        let built = AsBuilt::from_config(&cfg).unwrap();
+        analyse("table2", &cfg.params, &built, &cfg.config.control, &est)
+    };
+    let default = analysed(&[]);
+    assert!(default.stable, "{}", default.spectral_radius_over_span);
+    // One tick of latency: 6 states; a 2-state filter and a 1-sample delay
+    // line on each of 12 signals: 36.
+    assert_eq!(default.states, 162 + 6 + 36);
+    let ideal = analysed(&[
+        "plant.compute_latency_ticks=0",
+        "sensor_noise.anti_alias_per_rate=0",
+        "sensor_noise.adc_delay_s=0",
+    ]);
+    assert!(ideal.stable);
+    assert_eq!(ideal.states, 162);
+    for too_much in [
+        "plant.compute_latency_ticks=10",
+        "sensor_noise.anti_alias_per_rate=0.004",
+    ] {
+        let r = analysed(&[too_much]);
+        assert!(!r.stable, "{too_much}: {}", r.spectral_radius_over_span);
+    }
 }

@@ -292,21 +292,19 @@ impl SensorGeometry {
         )
     }
 
-    /// [`Self::accel_channels`] for the base's accelerometers.
+    /// [`Self::accel_channels`] for the base's accelerometers, whose origin
+    /// feels the specific force `f0_body` (body frame).
     #[inline]
     pub fn base_accel_channels(
         &self,
-        c: DMat3,
-        acc_inertial: DVec3,
+        f0_body: DVec3,
         omega_body: DVec3,
         alpha_body: DVec3,
-        gravity_inertial: DVec3,
     ) -> [f64; 6] {
-        let f0 = c.transpose() * (acc_inertial - gravity_inertial);
         rigid_body_channels(
             &self.base_accel_pos_m,
             &self.base_accel_axis,
-            f0,
+            f0_body,
             omega_body,
             alpha_body,
         )
@@ -414,7 +412,7 @@ mod tests {
         let want = -(0.5f64.to_radians().sin());
         assert!((ch[1] - want).abs() < 1e-15, "{} vs {want}", ch[1]);
         assert!(ch[0].abs() < 1e-15);
-        let base = g.base_accel_channels(DMat3::IDENTITY, a, z, z, z);
+        let base = g.base_accel_channels(a, z, z);
         assert!(base[1].abs() < 1e-15, "{}", base[1]);
         // The matrices follow the mounting: G·[a; 0] is what the channels read.
         let est = g.accel_matrix_inv * crate::Vec6::from_row_slice(&ch);
@@ -432,7 +430,7 @@ mod tests {
         let g = f.to_si().unwrap();
         let alpha = DVec3::new(0.0, 1.0, 0.0);
         let z = DVec3::ZERO;
-        let base = g.base_accel_channels(DMat3::IDENTITY, z, z, alpha, z);
+        let base = g.base_accel_channels(z, z, alpha);
         assert!((base[0] + 0.01).abs() < 1e-15, "{}", base[0]);
         let platform = g.accel_channels(DMat3::IDENTITY, z, z, alpha, z);
         assert_eq!(platform[0], 0.0);

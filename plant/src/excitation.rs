@@ -11,6 +11,10 @@ use crate::{Component, Signal};
 pub struct PlantFile {
     /// Runge–Kutta 4 sub-steps per control tick.
     pub substeps: u32,
+    /// Ticks from the sensors a coil command is computed from to the tick it
+    /// acts (0: at once, the ideal loop; absent from older files: 0).
+    #[serde(default)]
+    pub compute_latency_ticks: u32,
 }
 
 /// Base motion per DOF (m or rad) and the direct disturbance per platform axis (N).

@@ -11,14 +11,19 @@
 //! with seeded noise, bias, quantisation and saturation, and reports the truth
 //! for analysis.
 //!
-//! The plant is a node: `step(tick k, coils[k])` applies `coils[k]` during
-//! [k, k+1) and returns the sensors and truth of tick k+1. It must never read the
+//! The plant is a node: `step(tick k, coils[k])` applies `coils[k − L]`
+//! during [k, k+1) and returns the sensors and truth of tick k+1, where L is
+//! the compute latency (`[plant] compute_latency_ticks`; 0 is the ideal loop
+//! whose command acts the moment its sensors were read). It must never read the
 //! wall clock, do I/O, allocate after construction, or draw randomness from
 //! anything but its seeded generator.
 
+mod delay;
 mod excitation;
 mod passive;
+pub mod sensor_chain;
 pub mod sensors;
+mod setup;
 pub mod signal;
 
 use glam::{DMat3, DVec3};
@@ -31,73 +36,14 @@ use msgs::{Coils, Sensors, Truth};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use runtime::{Node, Tick};
-use serde::{Deserialize, Serialize};
 
+use delay::CommandDelay;
+pub use delay::MAX_COMPUTE_LATENCY_TICKS;
 pub use excitation::{Excitation, PlantFile};
 pub use passive::passive_acceleration;
 pub use sensors::{SensorErrors, SensorNoiseFile};
+pub use setup::{PlantSetup, PlantSpec};
 pub use signal::{Component, Sample, Signal};
-
-/// Everything the plant is built from.
-#[derive(Debug, Clone)]
-pub struct PlantSetup {
-    pub params: Params,
-    pub geometry: SensorGeometry,
-    pub noise: SensorNoiseFile,
-    pub rate_hz: f64,
-    pub substeps: u32,
-    pub excitation: Excitation,
-    /// Initial relative pose of the platform (m, rad), at rest.
-    pub initial_rel_pose: [f64; 6],
-    /// Coil currents flowing at t = 0 (A): on the ground, the bias that
-    /// carries the weight, so the run starts levitated rather than falling.
-    pub initial_current_a: [f64; N_COILS],
-    pub seed: u64,
-    /// Sensor noise and bias on (quantisation and saturation always apply).
-    pub noise_on: bool,
-}
-
-/// What a plant process is built from: the configuration's tables as written
-/// (mm, kg·mm²), not their SI form, so that every process derives the SI values
-/// with the same code (`to_si`) and gets the same bits.
-#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
-pub struct PlantSpec {
-    pub params: model::ParamsFile,
-    pub sensor_geometry: model::sensors::SensorGeometryFile,
-    pub noise: SensorNoiseFile,
-    /// Control rate (Hz).
-    pub rate_hz: f64,
-    pub substeps: u32,
-    pub excitation: Excitation,
-    /// Initial relative pose of the platform (m, rad).
-    pub initial_rel_pose: [f64; 6],
-    /// Coil currents flowing at t = 0 (A).
-    pub initial_current_a: [f64; N_COILS],
-    pub seed: u64,
-    pub noise_on: bool,
-}
-
-impl PlantSpec {
-    /// The setup in SI units.
-    pub fn setup(&self) -> Result<PlantSetup, String> {
-        Ok(PlantSetup {
-            params: self.params.to_si().map_err(|e| e.to_string())?,
-            geometry: self.sensor_geometry.to_si().map_err(|e| e.to_string())?,
-            noise: self.noise.clone(),
-            rate_hz: self.rate_hz,
-            substeps: self.substeps,
-            excitation: self.excitation.clone(),
-            initial_rel_pose: self.initial_rel_pose,
-            initial_current_a: self.initial_current_a,
-            seed: self.seed,
-            noise_on: self.noise_on,
-        })
-    }
-
-    pub fn build(&self) -> Result<Plant, String> {
-        Plant::new(self.setup()?).map_err(|e| e.to_string())
-    }
-}
 
 /// What the plant publishes at every tick.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -172,6 +118,7 @@ pub struct Plant {
     /// The ideal base accelerometer channels of a still base: the same at
     /// every tick.
     still_base_accel: Option<[f64; 6]>,
+    delay: CommandDelay,
 }
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -180,8 +127,12 @@ pub enum PlantError {
     Substeps(u32),
     #[error("control rate: must be a finite number > 0 Hz, got {0}")]
     Rate(f64),
+    #[error("plant.compute_latency_ticks: must be at most 64, got {0}")]
+    Latency(u32),
     #[error("{0}")]
     Noise(#[from] sensors::NoiseError),
+    #[error("{0}")]
+    Chain(#[from] sensor_chain::ChainError),
 }
 
 impl Plant {
@@ -192,9 +143,12 @@ impl Plant {
         if !(setup.rate_hz.is_finite() && setup.rate_hz > 0.0) {
             return Err(PlantError::Rate(setup.rate_hz));
         }
+        if setup.compute_latency_ticks > MAX_COMPUTE_LATENCY_TICKS {
+            return Err(PlantError::Latency(setup.compute_latency_ticks));
+        }
         setup.noise.validate()?;
         let mut rng = ChaCha8Rng::seed_from_u64(setup.seed);
-        let errors = setup.noise.build(setup.rate_hz, &mut rng, setup.noise_on);
+        let errors = setup.noise.build(setup.rate_hz, &mut rng, setup.noise_on)?;
         let gravity = DVec3::new(0.0, 0.0, -setup.params.gravity_m_per_s2);
         let dt_s = 1.0 / setup.rate_hz;
         let tau = setup.params.amplifier_time_constant_s;
@@ -222,6 +176,7 @@ impl Plant {
             env_end: None,
             sampled_deriv: None,
             still_base_accel: None,
+            delay: CommandDelay::new(setup.compute_latency_ticks, setup.initial_current_a),
         };
         if plant.excitation.is_still() {
             let env = plant.surroundings(0.0);
@@ -482,11 +437,9 @@ impl Plant {
     fn base_accel(&self, env: &Surroundings) -> [f64; 6] {
         let (base, c_b) = (&env.base, env.c_base);
         self.geometry.base_accel_channels(
-            c_b,
-            base.acc_mps2,
+            c_b.transpose() * (base.acc_mps2 - self.gravity),
             c_b.transpose() * base.omega_radps,
             c_b.transpose() * base.alpha_radps2,
-            self.gravity,
         )
     }
 
@@ -516,8 +469,18 @@ impl Plant {
             None => self.base_accel(env),
         };
         let psd_ideal = self.geometry.psd_channels(r_rel, c_rel);
-        let e = &self.errors;
+        let e = &mut self.errors;
         let rng = &mut self.rng;
+        // The chains start in the steady state of the first ideal readings
+        // (gravity on a ground test gives no start-up transient).
+        if k == 0 {
+            e.platform_chain.reset(&p_ideal);
+            e.base_chain.reset(&b_ideal);
+            e.psd_chain.reset(&psd_ideal);
+        }
+        let p_ideal = e.platform_chain.apply(&p_ideal, rng);
+        let b_ideal = e.base_chain.apply(&b_ideal, rng);
+        let psd_ideal = e.psd_chain.apply(&psd_ideal, rng);
         let mut sensors = Sensors {
             tick: k,
             ..Default::default()
@@ -575,10 +538,12 @@ impl Node for Plant {
     type Output = PlantOutput;
     const NAME: &'static str = "plant";
 
-    /// Apply `coils[k]` during [k, k+1); return the outputs of tick k+1.
+    /// Apply `coils[k − latency]` during [k, k+1) (before the first
+    /// command, the start-up bias); return the outputs of tick k+1.
     fn step(&mut self, tick: Tick, coils: &Coils) -> PlantOutput {
         let next = tick.next();
-        let env = self.integrate_tick(tick.t_s(), next.t_s(), &coils.current_cmd_a);
+        let acting = self.delay.pass(coils.current_cmd_a);
+        let env = self.integrate_tick(tick.t_s(), next.t_s(), &acting);
         self.sample(next.index, &env)
     }
 }
@@ -594,6 +559,7 @@ mod tests {
             noise: SensorNoiseFile::paper(),
             rate_hz: 5000.0,
             substeps,
+            compute_latency_ticks: 0,
             excitation,
             initial_rel_pose: [0.5e-3, -0.3e-3, 0.2e-3, 1e-3, -0.5e-3, 0.8e-3],
             initial_current_a: [0.0; N_COILS],
@@ -651,5 +617,57 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// With a latency of L ticks the command of tick k acts during
+    /// [k + L, k + L + 1): before that, the start-up current holds.
+    #[test]
+    fn a_command_acts_after_the_compute_latency() {
+        let mut p = plant(Excitation::default(), 1);
+        p.delay = CommandDelay::new(2, [0.0; N_COILS]);
+        let mut undelayed = plant(Excitation::default(), 1);
+        let cmd = |k: u64| Coils {
+            tick: k,
+            current_cmd_a: [0.1 * (k + 1) as f64; N_COILS],
+            ..Default::default()
+        };
+        let rise = Plant::rise(p.dt_s, p.params.amplifier_time_constant_s);
+        let mut currents = Vec::new();
+        for k in 0..4u64 {
+            let tick = Tick {
+                index: k,
+                dt_s: 2e-4,
+            };
+            let out = p.step(tick, &cmd(k));
+            currents.push(out.truth.coil_current_a[0]);
+            undelayed.step(tick, &cmd(k));
+        }
+        // Ticks 0 and 1 act on the start-up 0 A; tick 2 on tick 0's 0.1 A.
+        assert_eq!(currents[0], 0.0);
+        assert_eq!(currents[1], 0.0);
+        assert!((currents[2] - 0.1 * rise).abs() < 1e-15, "{currents:?}");
+        let i3 = 0.1 * rise + (0.2 - 0.1 * rise) * rise;
+        assert!((currents[3] - i3).abs() < 1e-15, "{currents:?}");
+        assert!(undelayed.current_a[0] > currents[3]);
+        // Beyond the longest latency the plant refuses to build.
+        let mut setup = PlantSetup {
+            params: Params::paper(),
+            geometry: SensorGeometry::new(0.2, std::f64::consts::FRAC_PI_2, 0.22),
+            noise: SensorNoiseFile::paper(),
+            rate_hz: 5000.0,
+            substeps: 1,
+            compute_latency_ticks: MAX_COMPUTE_LATENCY_TICKS + 1,
+            excitation: Excitation::default(),
+            initial_rel_pose: [0.0; 6],
+            initial_current_a: [0.0; N_COILS],
+            seed: 1,
+            noise_on: false,
+        };
+        assert!(matches!(
+            Plant::new(setup.clone()),
+            Err(PlantError::Latency(65))
+        ));
+        setup.compute_latency_ticks = MAX_COMPUTE_LATENCY_TICKS;
+        assert!(Plant::new(setup).is_ok());
     }
 }

@@ -7,6 +7,8 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
+use crate::sensor_chain::{ChainError, ChannelChain, SensorChainFile};
+
 /// Standard gravity, for the µg and g units of the datasheets (m/s²).
 pub const G0: f64 = 9.80665;
 
@@ -32,6 +34,34 @@ pub struct SensorNoiseFile {
     pub psd_lsb_um: f64,
     /// PSD half range (mm): spots beyond it saturate.
     pub psd_range_mm: f64,
+    // The realistic chain (`sensor_chain`, docs/chain.md); every key absent
+    // from an older file turns its part off. Flicker, random walk and scale
+    // factor are the accelerometers'; the anti-alias filter and the ADC
+    // delay are every channel's, PSDs included.
+    /// Accelerometer flicker at 1 Hz (µg/√Hz), S(f) = h²/f; 0 = off.
+    #[serde(default)]
+    pub flicker_ug_per_rthz_at_1hz: f64,
+    /// Where the flicker follows 1/f (Hz).
+    #[serde(default = "default_flicker_band_hz")]
+    pub flicker_band_hz: [f64; 2],
+    /// Accelerometer bias random walk (µg/√s); 0 = off.
+    #[serde(default)]
+    pub bias_random_walk_ug_per_rts: f64,
+    /// 1σ of each accelerometer channel's scale-factor error (ppm); 0 = off.
+    #[serde(default)]
+    pub scale_factor_sigma_ppm: f64,
+    /// Anti-alias low-pass corner (2nd-order Butterworth) as a fraction of
+    /// the control rate: a front end is designed for its loop's rate, so
+    /// `control.rate_hz=1000` keeps a filter below its Nyquist. 0 = none.
+    #[serde(default)]
+    pub anti_alias_per_rate: f64,
+    /// ADC group delay (s); 0 = none.
+    #[serde(default)]
+    pub adc_delay_s: f64,
+}
+
+fn default_flicker_band_hz() -> [f64; 2] {
+    SensorChainFile::default().flicker_band_hz
 }
 
 impl SensorNoiseFile {
@@ -48,6 +78,33 @@ impl SensorNoiseFile {
             psd_bias_sigma_um: 2.0,
             psd_lsb_um: 0.2,
             psd_range_mm: 6.0,
+            flicker_ug_per_rthz_at_1hz: 1.0,
+            flicker_band_hz: [1e-4, 10.0],
+            bias_random_walk_ug_per_rts: 0.05,
+            scale_factor_sigma_ppm: 100.0,
+            anti_alias_per_rate: 0.2,
+            adc_delay_s: 100e-6,
+        }
+    }
+
+    /// The accelerometers' chain at control rate `rate_hz`.
+    pub fn chain(&self, rate_hz: f64) -> SensorChainFile {
+        SensorChainFile {
+            flicker_ug_per_rthz_at_1hz: self.flicker_ug_per_rthz_at_1hz,
+            flicker_band_hz: self.flicker_band_hz,
+            bias_random_walk_ug_per_rts: self.bias_random_walk_ug_per_rts,
+            scale_factor_sigma_ppm: self.scale_factor_sigma_ppm,
+            anti_alias_hz: self.anti_alias_per_rate * rate_hz,
+            adc_delay_s: self.adc_delay_s,
+        }
+    }
+
+    /// The PSDs' chain: the front end only.
+    fn psd_chain(&self, rate_hz: f64) -> SensorChainFile {
+        SensorChainFile {
+            anti_alias_hz: self.anti_alias_per_rate * rate_hz,
+            adc_delay_s: self.adc_delay_s,
+            ..SensorChainFile::default()
         }
     }
 }
@@ -113,6 +170,10 @@ pub struct SensorErrors {
     pub base_accel_bias: [f64; 6],
     pub psd_bias: [f64; 8],
     pub noise_on: bool,
+    /// The chains each channel's ideal value passes first.
+    pub platform_chain: ChainBank<6>,
+    pub base_chain: ChainBank<6>,
+    pub psd_chain: ChainBank<8>,
 }
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -160,9 +221,17 @@ impl SensorNoiseFile {
     }
 
     /// Build the error models for a sampling rate `rate_hz` and draw the biases
-    /// from `rng`. The white-noise σ per sample of a density ρ sampled at f_s
-    /// behind an ideal anti-alias filter at f_s/2 is ρ·√(f_s/2).
-    pub fn build(&self, rate_hz: f64, rng: &mut ChaCha8Rng, noise_on: bool) -> SensorErrors {
+    /// from `rng`, then the chains (scale errors, flicker starts: nothing
+    /// when those parts are off, so an ideal chain keeps the old draws). The
+    /// white-noise σ per sample of a density ρ sampled at f_s behind an
+    /// ideal anti-alias filter at f_s/2 is ρ·√(f_s/2). With noise off the
+    /// chains keep their filter and delay and lose their random parts.
+    pub fn build(
+        &self,
+        rate_hz: f64,
+        rng: &mut ChaCha8Rng,
+        noise_on: bool,
+    ) -> Result<SensorErrors, ChainError> {
         let ug = G0 * 1e-6;
         let accel_sigma = self.accel_noise_density_ug_per_rthz * ug * (rate_hz / 2.0).sqrt();
         let accel = |range_g: f64| ChannelModel {
@@ -182,7 +251,17 @@ impl SensorNoiseFile {
         let platform_accel_bias = std::array::from_fn(|_| draw(self.accel_bias_sigma_ug * ug));
         let base_accel_bias = std::array::from_fn(|_| draw(self.accel_bias_sigma_ug * ug));
         let psd_bias = std::array::from_fn(|_| draw(self.psd_bias_sigma_um * 1e-6));
-        SensorErrors {
+        let accel_chain = if noise_on {
+            self.chain(rate_hz)
+        } else {
+            self.psd_chain(rate_hz)
+        };
+        let platform_scale = accel_chain.draw_scale_errors_ppm::<6>(rng);
+        let base_scale = accel_chain.draw_scale_errors_ppm::<6>(rng);
+        let platform_chain = ChainBank::new(&accel_chain, rate_hz, platform_scale, rng)?;
+        let base_chain = ChainBank::new(&accel_chain, rate_hz, base_scale, rng)?;
+        let psd_chain = ChainBank::new(&self.psd_chain(rate_hz), rate_hz, [0.0; 8], rng)?;
+        Ok(SensorErrors {
             platform_accel: accel(self.platform_accel_range_g),
             base_accel: accel(self.base_accel_range_g),
             psd,
@@ -190,7 +269,54 @@ impl SensorNoiseFile {
             base_accel_bias,
             psd_bias,
             noise_on,
+            platform_chain,
+            base_chain,
+            psd_chain,
+        })
+    }
+}
+
+/// N channels' chains (e.g. the 6 platform accelerometer channels), built,
+/// drawn and applied in channel order.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ChainBank<const N: usize> {
+    pub channels: [ChannelChain; N],
+}
+
+impl<const N: usize> ChainBank<N> {
+    /// One chain per channel with its scale error (ppm), flicker starts drawn
+    /// channel by channel; nothing is drawn if the file is refused.
+    pub fn new(
+        file: &SensorChainFile,
+        rate_hz: f64,
+        scale_error_ppm: [f64; N],
+        rng: &mut ChaCha8Rng,
+    ) -> Result<Self, ChainError> {
+        file.validate(rate_hz)?;
+        let mut first_err = None;
+        let channels = std::array::from_fn(|i| {
+            ChannelChain::new(file, rate_hz, scale_error_ppm[i], rng).unwrap_or_else(|e| {
+                first_err.get_or_insert(e);
+                ChannelChain::default()
+            })
+        });
+        first_err.map_or(Ok(ChainBank { channels }), Err)
+    }
+
+    pub fn reset(&mut self, ideal0: &[f64; N]) {
+        for (c, &x) in self.channels.iter_mut().zip(ideal0) {
+            c.reset(x);
         }
+    }
+
+    /// One tick of every channel, in channel order.
+    #[inline]
+    pub fn apply(&mut self, ideal: &[f64; N], rng: &mut ChaCha8Rng) -> [f64; N] {
+        let mut out = *ideal;
+        for (c, v) in self.channels.iter_mut().zip(out.iter_mut()) {
+            *v = c.apply(*v, rng);
+        }
+        out
     }
 }
 

@@ -64,6 +64,7 @@ fn plant() -> Plant {
         noise: paper_noise(),
         rate_hz: RATE_HZ,
         substeps: 2,
+        compute_latency_ticks: 0,
         excitation,
         initial_rel_pose: [0.5e-3, -0.3e-3, 0.2e-3, 1e-3, -0.5e-3, 0.8e-3],
         initial_current_a: [0.0; model::N_COILS],

@@ -13,6 +13,10 @@ fn noise_file() -> SensorNoiseFile {
         accel_bias_sigma_ug: 1.0,
         accel_lsb_ug: 0.0,
         psd_lsb_um: 0.0,
+        // The front end's filter and delay lag the truth on purpose
+        // (docs/chain.md); these tests compare sensors with the truth.
+        anti_alias_per_rate: 0.0,
+        adc_delay_s: 0.0,
         ..SensorNoiseFile::paper()
     }
 }
@@ -24,6 +28,7 @@ fn setup(params: Params, rate_hz: f64, substeps: u32, rel0: [f64; 6]) -> PlantSe
         noise: noise_file(),
         rate_hz,
         substeps,
+        compute_latency_ticks: 0,
         excitation: Excitation::default(),
         initial_rel_pose: rel0,
         initial_current_a: [0.0; 8],

@@ -132,6 +132,18 @@ pub fn digests_and_summary(
     Ok((d, serde_json::to_string(&summary)?))
 }
 
+/// The `--set`s that turn the realistic sensor and timing chain off (issue
+/// 11): the fixtures were made before it existed, with the ideal loop, and
+/// keep proving that the ideal loop's bits have not changed.
+pub const IDEAL_CHAIN: [&str; 6] = [
+    "plant.compute_latency_ticks=0",
+    "sensor_noise.flicker_ug_per_rthz_at_1hz=0",
+    "sensor_noise.bias_random_walk_ug_per_rts=0",
+    "sensor_noise.scale_factor_sigma_ppm=0",
+    "sensor_noise.anti_alias_per_rate=0",
+    "sensor_noise.adc_delay_s=0",
+];
+
 /// The directory of the fixtures kept in the repository.
 pub fn fixtures_dir() -> std::path::PathBuf {
     std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures")

@@ -33,7 +33,12 @@ fn assert_nothing_left(run: &runtime::ipc::RunId) {
 /// equal, on every transport, bit for bit.
 fn same_bits_on_every_transport(scenario: &str, sets: &[&str], waits: &[Wait], fixture: &str) {
     let _serial = serial();
-    let cfg = load(scenario, sets);
+    let ideal: Vec<&str> = maglev_tests::IDEAL_CHAIN
+        .iter()
+        .chain(sets)
+        .copied()
+        .collect();
+    let cfg = load(scenario, &ideal);
     let seed = 7;
     let (one, one_summary) = digests_and_summary(&cfg, seed, Transport::InProcess).unwrap();
     assert!(one.ticks > 0);
@@ -74,6 +79,41 @@ fn same_bits_on_every_transport(scenario: &str, sets: &[&str], waits: &[Wait], f
     // The digests can tell runs apart: another seed gives other sensor noise.
     let (other, _) = digests_and_summary(&cfg, seed + 1, Transport::InProcess).unwrap();
     assert_ne!(other.sensors, one.sensors);
+}
+
+/// The default loop, with the realistic sensor and timing chain (compute
+/// latency, anti-alias filters, ADC delay, flicker, bias walk, scale
+/// errors): the same bits on every transport too.
+#[test]
+fn the_realistic_chain_gives_the_same_bits_on_every_transport() {
+    let _serial = serial();
+    let cfg = load("table2", &["duration_s=6", "analysis_window_s=[1.0, 6.0]"]);
+    assert_eq!(cfg.config.plant.compute_latency_ticks, 1);
+    assert!(cfg.config.sensor_noise.anti_alias_per_rate > 0.0);
+    let seed = 7;
+    let (one, one_summary) = digests_and_summary(&cfg, seed, Transport::InProcess).unwrap();
+    let ideal: Vec<&str> = maglev_tests::IDEAL_CHAIN
+        .iter()
+        .copied()
+        .chain(["duration_s=6", "analysis_window_s=[1.0, 6.0]"])
+        .collect();
+    let (ideal_run, _) =
+        digests_and_summary(&load("table2", &ideal), seed, Transport::InProcess).unwrap();
+    assert_ne!(
+        one.sensors, ideal_run.sensors,
+        "the chain changes the sensors"
+    );
+    for transport in [
+        Transport::Threads,
+        Transport::Processes {
+            wait: Wait::Block,
+            clock: runtime::process::Clock::Lockstep,
+        },
+    ] {
+        let (other, other_summary) = digests_and_summary(&cfg, seed, transport).unwrap();
+        assert_eq!(other.differing_topics(&one), Vec::<&str>::new());
+        assert_eq!(other_summary, one_summary);
+    }
 }
 
 #[test]

@@ -239,6 +239,7 @@ impl NodeSpecs {
                 noise: cfg.truth.sensor_noise.clone(),
                 rate_hz: rate,
                 substeps: c.plant.substeps,
+                compute_latency_ticks: c.plant.compute_latency_ticks,
                 excitation: Excitation {
                     base: [
                         signal(&b.x),

@@ -1,7 +1,7 @@
 //! `maglev stability`: the eigenvalues of the whole sampled closed loop
 //! linearised about rest, at every centring weight.
 
-use maglev_analysis::stability::{analyse, EstimatorModel};
+use maglev_analysis::stability::{analyse, AsBuilt, EstimatorModel};
 
 use crate::cli::{check_writable, load, say, usage, write_json, ConfigJson, Outcome};
 
@@ -18,7 +18,9 @@ pub fn run(a: StabilityArgs) -> Outcome {
     let cfg = load(&a.out.config, &a.scenario, &a.out.sets).map_err(usage)?;
     check_writable(&a.out.json)?;
     let est = EstimatorModel::from_config(&cfg).map_err(|e| usage(format!("{e:#}")))?;
-    let r = analyse(&cfg.name, &cfg.params, &cfg.config.control, &est);
+    // The plant as built: its [truth] and the compute latency.
+    let built = AsBuilt::from_config(&cfg).map_err(|e| usage(format!("{e:#}")))?;
+    let r = analyse(&cfg.name, &cfg.params, &built, &cfg.config.control, &est);
     let mut text = format!(
         "stability of {} (estimator {}, {} states, linearised about rest): {}\n  largest |λ|^N over {:.0} s: {:.3e} (|λ| per tick {:.9})\n  slowest time constants (s):",
         r.scenario,

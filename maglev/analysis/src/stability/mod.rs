@@ -13,7 +13,8 @@
 //! the linear term), current saturation, the supervisor's mode changes, sensor
 //! noise, and the base (an input, not a pole).
 
-use model::Params;
+use model::sensors::SensorGeometry;
+use model::{Mat6, Params};
 use nalgebra::DMatrix;
 use serde::Serialize;
 use smc::ControlFile;
@@ -97,6 +98,108 @@ impl EstimatorModel {
     }
 }
 
+/// The plant as built, where the analysis lets it differ from the nominal
+/// the controllers and the estimator assume (`[truth]`), and the loop's
+/// timing: what the tick map puts between the software and the physics.
+#[derive(Debug, Clone)]
+pub struct AsBuilt {
+    /// The plant's physics: M, C, K, the amplifier lag.
+    pub params: Params,
+    /// The wrench about the true centre of mass the coils make per wrench
+    /// the nominal allocator was asked for: B_t·K_t·K_n⁻¹·B_n⁺ (identity for
+    /// the nominal plant, to rounding).
+    pub wrench_gain: Mat6,
+    /// The pose the estimator's PSD solve reads per true pose, H_n⁺·H_t, and
+    /// the acceleration its accelerometer solve reads per true one,
+    /// G_n⁻¹·G_t (small angles; identity for the nominal layout).
+    pub psd_map: Mat6,
+    pub accel_map: Mat6,
+    /// Ticks between the sensors and the coils acting
+    /// (`[plant] compute_latency_ticks`).
+    pub latency_ticks: u32,
+    /// Every sensor channel's front end: anti-alias corner (Hz, 0 = none)
+    /// and ADC delay (s). The chain's random parts do not act about rest,
+    /// and its 100 ppm scale errors are left out.
+    pub anti_alias_hz: f64,
+    pub adc_delay_s: f64,
+}
+
+impl AsBuilt {
+    /// The plant exactly as designed, with this latency.
+    pub fn nominal(params: &Params, latency_ticks: u32) -> Self {
+        AsBuilt {
+            params: params.clone(),
+            wrench_gain: Mat6::identity(),
+            psd_map: Mat6::identity(),
+            accel_map: Mat6::identity(),
+            latency_ticks,
+            anti_alias_hz: 0.0,
+            adc_delay_s: 0.0,
+        }
+    }
+
+    /// The plant of a configuration: its `[truth]` against its nominal.
+    pub fn from_config(cfg: &maglev_launch::config::Loaded) -> anyhow::Result<Self> {
+        let truth = cfg
+            .truth
+            .clone()
+            .params_file()
+            .to_si()
+            .map_err(|e| anyhow::anyhow!("truth.{}: {}", e.key, e.reason))?;
+        let geometry = cfg
+            .truth
+            .sensor_geometry
+            .to_si()
+            .map_err(|e| anyhow::anyhow!("truth.{e}"))?;
+        let mut built = Self::between(
+            &cfg.params,
+            &cfg.geometry,
+            &truth,
+            &geometry,
+            cfg.config.plant.compute_latency_ticks,
+        );
+        built.anti_alias_hz =
+            cfg.truth.sensor_noise.anti_alias_per_rate * cfg.config.control.rate_hz;
+        built.adc_delay_s = cfg.truth.sensor_noise.adc_delay_s;
+        Ok(built)
+    }
+
+    /// The plant `truth` with sensors at `truth_geometry`, against the
+    /// nominal `nominal` and `nominal_geometry`.
+    pub fn between(
+        nominal: &Params,
+        nominal_geometry: &SensorGeometry,
+        truth: &Params,
+        truth_geometry: &SensorGeometry,
+        latency_ticks: u32,
+    ) -> Self {
+        use glam::{DMat3, DVec3};
+        let b_n = model::actuators::effectiveness(nominal, DMat3::IDENTITY, DVec3::ZERO);
+        let b_t = model::actuators::effectiveness(truth, DMat3::IDENTITY, DVec3::ZERO);
+        let mut b_t_scaled = b_t;
+        for a in 0..model::N_COILS {
+            let k_ratio =
+                truth.coil_force_constant_n_per_a[a] / nominal.coil_force_constant_n_per_a[a];
+            b_t_scaled.column_mut(a).scale_mut(k_ratio);
+        }
+        // The allocator's minimum-norm solve with all coils working.
+        let b_n_pinv = b_n.transpose()
+            * (b_n * b_n.transpose())
+                .try_inverse()
+                .unwrap_or_else(Mat6::zeros);
+        let g_n_inv = nominal_geometry.accel_matrix_inv;
+        AsBuilt {
+            params: truth.clone(),
+            wrench_gain: b_t_scaled * b_n_pinv,
+            psd_map: nominal_geometry.psd_matrix_pinv * truth_geometry.psd_matrix,
+            accel_map: g_n_inv * truth_geometry.accel_matrix,
+            latency_ticks,
+            anti_alias_hz: 0.0,
+            adc_delay_s: 0.0,
+        }
+    }
+}
+
 /// One pole of the closed loop.
 #[derive(Debug, Clone, Copy, Serialize, PartialEq)]
 pub struct Pole {
@@ -116,7 +219,7 @@ pub struct StabilityReport {
     /// `v1` or `v2`.
     pub estimator: &'static str,
     pub states: usize,
-    /// The span over which the map's eigenvalues are taken (s).
+    /// The span over which the worst weight's eigenvalues were taken (s).
     pub span_s: f64,
     /// Largest |λ| per tick (< 1: stable).
     pub spectral_radius: f64,
@@ -200,18 +303,20 @@ const POWER_OF_TWO: u32 = 18;
 pub fn analyse(
     scenario: &str,
     params: &Params,
+    built: &AsBuilt,
     control: &ControlFile,
     estimator: &EstimatorModel,
 ) -> StabilityReport {
     let dt = 1.0 / control.rate_hz;
-    let ticks = f64::from(2u32.pow(POWER_OF_TWO));
     let by_weight: Vec<WeightedStability> = CENTRING_WEIGHTS
         .iter()
         .map(|&w| {
-            let poles = poles_over_span(&tick_map(params, control, estimator, w), dt, ticks);
+            let map = tick_map(params, built, control, estimator, w);
+            let (poles, ticks) = poles_over_span(&map, dt);
             let rho_span = poles.first().map(|p| p.magnitude_over_span).unwrap_or(0.0);
             WeightedStability {
                 centring_weight: w,
+                span_s: ticks * dt,
                 spectral_radius: poles.first().map(|p| p.magnitude).unwrap_or(0.0),
                 spectral_radius_over_span: rho_span,
                 stable: rho_span < 1.0,
@@ -228,6 +333,7 @@ pub fn analyse(
         .cloned()
         .unwrap_or(WeightedStability {
             centring_weight: 0.0,
+            span_s: 0.0,
             spectral_radius: 0.0,
             spectral_radius_over_span: 0.0,
             stable: true,
@@ -237,8 +343,8 @@ pub fn analyse(
         scenario: scenario.to_string(),
         rate_hz: control.rate_hz,
         estimator: estimator.kind(),
-        states: PLANT + estimator.states() + FILTERS,
-        span_s: ticks * dt,
+        states: tick_map::states(built, control, estimator),
+        span_s: worst.span_s,
         spectral_radius: worst.spectral_radius,
         spectral_radius_over_span: worst.spectral_radius_over_span,
         stable: by_weight.iter().all(|w| w.stable),
@@ -259,23 +365,78 @@ pub const CENTRING_WEIGHTS: [f64; 3] = [0.0, 0.5, 1.0];
 #[derive(Debug, Clone, Serialize)]
 pub struct WeightedStability {
     pub centring_weight: f64,
+    /// The span its eigenvalues were taken over (s): 2^18 ticks, longer
+    /// while a transient hides the verdict ([`poles_over_span`]).
+    pub span_s: f64,
     pub spectral_radius: f64,
     pub spectral_radius_over_span: f64,
     pub stable: bool,
     pub slowest: Vec<Pole>,
 }
 
-/// Poles of a tick map, slowest first, from its power over `ticks`.
-fn poles_over_span(map: &DMatrix<f64>, dt: f64, ticks: f64) -> Vec<Pole> {
+/// Longest span tried (2^24 ticks, 56 min at 5 kHz): see [`poles_over_span`].
+const MAX_POWER_OF_TWO: u32 = 24;
+
+/// Poles of a tick map, slowest first, and the ticks of the span they were
+/// taken over.
+///
+/// The loop is far from normal: a tick map's power grows by up to 1e13
+/// (unscaled states) before it decays, and while it is that large its
+/// eigenvalues are rounding, not poles. With the compute latency's states
+/// the 2^18-tick power still read |λ|^N = 4 where powers 2^19 and 2^20
+/// read 0.93 and a power iteration of the map itself over 2^20 ticks grew
+/// by 0.999998 per tick. So the span starts at 2^18 ticks and doubles while
+/// the largest |λ|^N is ≥ 1, up to 2^24: a stable loop's power falls below
+/// 1 once its transient has passed, an unstable loop's grows without end.
+fn poles_over_span(map: &DMatrix<f64>, dt: f64) -> (Vec<Pole>, f64) {
     let mut m = balance(map.clone());
     for _ in 0..POWER_OF_TWO {
         m = &m * &m;
     }
-    let eig = m.complex_eigenvalues();
+    let mut k = POWER_OF_TWO;
+    loop {
+        let ticks = f64::from(2u32.pow(k));
+        let poles = poles_of_power(&m, dt, ticks);
+        let rho = poles.first().map(|p| p.magnitude_over_span).unwrap_or(0.0);
+        // A power past 1e100 is an unstable loop's (a transient of a
+        // stable one is 1e13 at most here); squaring it again would
+        // overflow.
+        let norm = m.norm();
+        if rho < 1.0 || k == MAX_POWER_OF_TWO || norm.is_nan() || norm >= 1e100 {
+            return (poles, ticks);
+        }
+        m = &m * &m;
+        k += 1;
+    }
+}
+
+/// Most QR sweeps the eigen-solver may take: a matrix it cannot reduce in
+/// that many is not a stable loop's power (its entries overflowed).
+const MAX_SCHUR_SWEEPS: usize = 100_000;
+
+/// The poles of a tick map from `m`, its power over `ticks`.
+fn poles_of_power(m: &DMatrix<f64>, dt: f64, ticks: f64) -> Vec<Pole> {
+    let finite = m.iter().all(|v| v.is_finite());
+    let schur = finite
+        .then(|| nalgebra::Schur::try_new(m.clone(), f64::EPSILON, MAX_SCHUR_SWEEPS))
+        .flatten();
+    let Some(schur) = schur else {
+        // No eigenvalues to be had: say unstable, never stable.
+        return vec![Pole {
+            magnitude_over_span: f64::INFINITY,
+            magnitude: f64::INFINITY,
+            time_constant_s: f64::INFINITY,
+        }];
+    };
+    let eig = schur.complex_eigenvalues();
     let mut poles: Vec<Pole> = eig
         .iter()
         .map(|mu| {
-            let mag_n = mu.norm();
+            // A NaN is a value the solver lost: never read it as stable.
+            let mag_n = match mu.norm() {
+                m if m.is_nan() => f64::INFINITY,
+                m => m,
+            };
             // |λ| = |μ|^(1/N); ln|λ| = ln|μ| / N.
             let ln_mag = if mag_n > 0.0 {
                 mag_n.ln() / ticks
@@ -295,4 +456,56 @@ fn poles_over_span(map: &DMatrix<f64>, dt: f64, ticks: f64) -> Vec<Pole> {
         .collect();
     poles.sort_by(|a, b| b.magnitude_over_span.total_cmp(&a.magnitude_over_span));
     poles
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use maglev_launch::config::{Loaded, Source};
+
+    fn load(sets: &[&str]) -> Loaded {
+        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        Loaded::load(
+            &Source::paper(),
+            &Source::scenario("table2").unwrap(),
+            &sets,
+        )
+        .unwrap()
+    }
+
+    fn off_identity(m: &Mat6) -> f64 {
+        (m - Mat6::identity()).abs().max()
+    }
+
+    #[test]
+    fn the_nominal_plant_is_built_as_designed() {
+        let b = AsBuilt::from_config(&load(&[])).unwrap();
+        assert!(off_identity(&b.wrench_gain) < 1e-12, "{}", b.wrench_gain);
+        assert!(off_identity(&b.psd_map) < 1e-12);
+        assert!(off_identity(&b.accel_map) < 1e-12);
+        assert_eq!(b.params, load(&[]).params);
+    }
+
+    #[test]
+    fn a_truth_reaches_the_analysis() {
+        // Every coil 5 % stronger than the allocator thinks: every wrench
+        // 5 % larger, B·1.05·B⁺ = 1.05·I.
+        let b = AsBuilt::from_config(&load(&[
+            "truth.actuators.force_constant_scale=[1.05,1.05,1.05,1.05,1.05,1.05,1.05,1.05]",
+            "truth.cables.stiffness_n_per_m=[390.0, 390.0, 390.0]",
+            "plant.compute_latency_ticks=2",
+        ]))
+        .unwrap();
+        assert!((b.wrench_gain - Mat6::identity() * 1.05).abs().max() < 1e-12);
+        assert_eq!(b.params.cables[0].stiffness_n_per_m.x, 390.0);
+        assert_eq!(b.latency_ticks, 2);
+        // One PSD channel turned: the estimator's pose is no longer the true one.
+        let t = AsBuilt::from_config(&load(&[
+            "truth.sensor_geometry.psd_axis_error_deg=[[0,0,1],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0]]",
+        ]))
+        .unwrap();
+        let err = off_identity(&t.psd_map);
+        assert!(err > 1e-3 && err < 0.02, "{err}");
+        assert!(off_identity(&t.accel_map) < 1e-12);
+    }
 }

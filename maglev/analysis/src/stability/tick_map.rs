@@ -9,26 +9,37 @@ use msgs::Topic;
 use nalgebra::DMatrix;
 use smc::{Blend, ControlFile, CrossoverFilter6};
 
-use super::{zoh, EstimatorModel, FILTERS, PLANT};
+use super::{zoh, AsBuilt, EstimatorModel, FILTERS, PLANT};
 
 /// The loop about rest: everything one column of the tick map needs.
 struct LinearLoop<'a> {
     estimator: &'a EstimatorModel,
     /// Number of states, first estimator state, estimator states per DOF,
-    /// first filter state.
+    /// first filter state, first delayed command (`latency` of them, 6
+    /// states each, the newest first).
     n: usize,
     est0: usize,
     per_dof: usize,
     filt0: usize,
+    delay0: usize,
+    latency: usize,
+    /// First front-end state, and states per signal (12 signals: the pose
+    /// and the acceleration the estimator reads, per DOF).
+    front0: usize,
+    front: FrontEnd,
     dt: f64,
+    /// The plant as built (M, C, K of the truth).
     lin: model::linear::Linearized,
     minv: Mat6,
     /// The paper's M, C, K at rest (the controllers' model terms).
     mx: Mat6,
     cx: Mat6,
     kx: Mat6,
-    /// Wrench about the CoM → about the origin.
-    t: Mat6,
+    /// The nominal allocator's wrench about the nominal CoM → what the
+    /// coils make about the true origin.
+    to_plant: Mat6,
+    psd_map: Mat6,
+    accel_map: Mat6,
     /// The plant over one tick with the coil command held.
     phi: DMatrix<f64>,
     gamma: DMatrix<f64>,
@@ -38,6 +49,42 @@ struct LinearLoop<'a> {
     kv_r: f64,
     banks: [CrossoverFilter6; 2],
     weights: [f64; 2],
+}
+
+/// Every sensor channel's anti-alias filter and ADC delay. The same on
+/// every channel, and linear, so the pose and acceleration the estimator
+/// solves from the channels pass through it unchanged in form.
+#[derive(Clone)]
+struct FrontEnd {
+    filter: Option<plant::sensor_chain::Biquad>,
+    /// (m, a): y = (1 − a)·x_{k−m} + a·x_{k−m−1}, with m + 1 past inputs kept.
+    delay: Option<(usize, f64)>,
+}
+
+impl FrontEnd {
+    fn new(built: &AsBuilt, rate_hz: f64) -> Self {
+        let filter = (built.anti_alias_hz > 0.0)
+            .then(|| plant::sensor_chain::Biquad::new_lowpass(built.anti_alias_hz, rate_hz).ok())
+            .flatten();
+        let delay = (built.adc_delay_s > 0.0)
+            .then(|| plant::sensor_chain::Delay::new(built.adc_delay_s, rate_hz).ok())
+            .flatten()
+            .map(|d| d.taps());
+        FrontEnd { filter, delay }
+    }
+
+    fn per_signal(&self) -> usize {
+        self.filter.as_ref().map_or(0, |_| 2) + self.delay.map_or(0, |(m, _)| m + 1)
+    }
+}
+
+/// Number of states of the tick map.
+pub(super) fn states(built: &AsBuilt, control: &ControlFile, estimator: &EstimatorModel) -> usize {
+    PLANT
+        + estimator.states()
+        + FILTERS
+        + 6 * built.latency_ticks as usize
+        + 12 * FrontEnd::new(built, control.rate_hz).per_signal()
 }
 
 /// The estimate about rest: relative pose and velocity, and the platform
@@ -69,25 +116,28 @@ fn read<T: Copy>(what: Option<T>, stage: Stage) -> T {
 impl<'a> LinearLoop<'a> {
     fn new(
         params: &Params,
+        built: &AsBuilt,
         control: &ControlFile,
         estimator: &'a EstimatorModel,
         centring_weight: f64,
     ) -> Self {
         let dt = 1.0 / control.rate_hz;
-        let lin = linearize(params);
+        let truth = &built.params;
+        let lin = linearize(truth);
         let minv = lin.mass.try_inverse().expect("mass matrix is invertible");
+        // The controllers' model terms are the nominal ones.
         let (mx, cx, kx) =
             model::dynamics::paper_matrices(params, glam::DVec3::ZERO, glam::DVec3::ZERO);
-        // Moment about the CoM → about the origin: M_o = M_cm + r_c × F.
+        // Moment about the true CoM → about the origin: M_o = M_cm + r_c × F.
         let mut t = Mat6::identity();
-        let rc = skew(params.com_offset_m);
+        let rc = skew(truth.com_offset_m);
         for i in 0..3 {
             for j in 0..3 {
                 t[(3 + i, j)] = rc.col(j)[i];
             }
         }
         // Plant: p = [q, q̇, w], q̈ = M⁻¹(w − C q̇ − K q), ẇ = (w_cmd − w)/τ.
-        let tau = params.amplifier_time_constant_s;
+        let tau = truth.amplifier_time_constant_s;
         let mut a = DMatrix::<f64>::zeros(18, 18);
         let mut b = DMatrix::<f64>::zeros(18, 6);
         let mk = -minv * lin.stiffness;
@@ -106,19 +156,28 @@ impl<'a> LinearLoop<'a> {
         let gains = |g: &smc::SlidingGains| (g.linear_stiffness(), g.linear_damping());
         let (kp_a, kv_a) = gains(&control.abs);
         let (kp_r, kv_r) = gains(&control.rel);
+        let latency = built.latency_ticks as usize;
+        let front = FrontEnd::new(built, control.rate_hz);
+        let delay0 = PLANT + estimator.states() + FILTERS;
         LinearLoop {
             estimator,
-            n: PLANT + estimator.states() + FILTERS,
+            n: states(built, control, estimator),
             est0: PLANT,
             per_dof: estimator.per_dof(),
             filt0: PLANT + estimator.states(),
+            delay0,
+            latency,
+            front0: delay0 + 6 * latency,
+            front,
             dt,
             lin,
             minv,
             mx,
             cx,
             kx,
-            t,
+            to_plant: t * built.wrench_gain,
+            psd_map: built.psd_map,
+            accel_map: built.accel_map,
             phi,
             gamma,
             kp_a,
@@ -140,13 +199,18 @@ impl<'a> LinearLoop<'a> {
     }
 
     /// The estimator's step from the sensors at t_k: the PSDs read q, the
-    /// accelerometers q̈ (base at rest: a_b = 0, so a_p − a_b = q̈).
+    /// accelerometers q̈ (base at rest: a_b = 0, so a_p − a_b = q̈), each
+    /// through the sensors as mounted.
     fn estimator_step(&self, s: &[f64], out: &mut [f64]) -> LinearEstimate {
         let dt = self.dt;
-        let q = Vec6::from_fn(|i, _| s[i]);
+        let q_true = Vec6::from_fn(|i, _| s[i]);
         let qd = Vec6::from_fn(|i, _| s[6 + i]);
         let w = Vec6::from_fn(|i, _| s[12 + i]);
-        let acc = self.minv * (w - self.lin.damping * qd - self.lin.stiffness * q);
+        let acc_true = self.minv * (w - self.lin.damping * qd - self.lin.stiffness * q_true);
+        let q_read: Vec6 = self.psd_map * q_true;
+        let acc_read: Vec6 = self.accel_map * acc_true;
+        let q = Vec6::from_fn(|i, _| self.front_end(i, q_read[i], s, out));
+        let acc = Vec6::from_fn(|i, _| self.front_end(6 + i, acc_read[i], s, out));
         let mut e = LinearEstimate {
             rel_pose: Vec6::zeros(),
             rel_vel: Vec6::zeros(),
@@ -199,6 +263,32 @@ impl<'a> LinearLoop<'a> {
         e
     }
 
+    /// Signal `j` (pose 0–5, acceleration 6–11) through the front end.
+    fn front_end(&self, j: usize, x: f64, s: &[f64], out: &mut [f64]) -> f64 {
+        let mut at = self.front0 + self.front.per_signal() * j;
+        let mut v = x;
+        if let Some(f) = &self.front.filter {
+            let mut f = f.clone();
+            f.set_state([s[at], s[at + 1]]);
+            v = f.next(v);
+            out[at..at + 2].copy_from_slice(&f.state());
+            at += 2;
+        }
+        if let Some((m, a)) = self.front.delay {
+            // s[at + i] holds the input of i + 1 ticks ago.
+            let xm = if m == 0 { v } else { s[at + m - 1] };
+            let xm1 = s[at + m];
+            out[at] = v;
+            out[at + 1..at + m + 1].copy_from_slice(&s[at..at + m]);
+            v = if a == 0.0 {
+                xm
+            } else {
+                (1.0 - a) * xm + a * xm1
+            };
+        }
+        v
+    }
+
     /// The absolute loop in each blend: the band-passed acceleration
     /// feedback, through the paper's M.
     fn abs_step(&self, e: &LinearEstimate, s: &[f64], out: &mut [f64]) -> [Vec6; 2] {
@@ -245,7 +335,7 @@ impl<'a> LinearLoop<'a> {
         for b in 0..2 {
             wrench_cm += self.weights[b] * (abs[b] + rel[b]);
         }
-        self.t * wrench_cm
+        self.to_plant * wrench_cm
     }
 
     /// One tick from state `s`, the nodes stepped in `stages`' order, then
@@ -281,9 +371,22 @@ impl<'a> LinearLoop<'a> {
                 }
             }
         }
-        let w_cmd = p
+        let computed = p
             .coils
             .ok_or("no stage published the coils the plant reads")?;
+        // The compute latency: the command acting is the oldest delayed one.
+        let w_cmd = if self.latency == 0 {
+            computed
+        } else {
+            let oldest = self.delay0 + 6 * (self.latency - 1);
+            let acting = Vec6::from_fn(|i, _| s[oldest + i]);
+            // Each delayed command moves one place older; the computed one
+            // is the newest.
+            let (d0, len) = (self.delay0, 6 * (self.latency - 1));
+            out[d0 + 6..d0 + 6 + len].copy_from_slice(&s[d0..d0 + len]);
+            out[d0..d0 + 6].copy_from_slice(computed.as_slice());
+            acting
+        };
         let pv = nalgebra::DVector::from_vec(s[..PLANT].to_vec());
         let uv = nalgebra::DVector::from_iterator(6, w_cmd.iter().copied());
         let next = &self.phi * pv + &self.gamma * uv;
@@ -315,11 +418,12 @@ impl<'a> LinearLoop<'a> {
 /// step in the order the one-thread loop declares (`sim::STAGES`).
 pub fn tick_map(
     params: &Params,
+    built: &AsBuilt,
     control: &ControlFile,
     estimator: &EstimatorModel,
     centring_weight: f64,
 ) -> DMatrix<f64> {
-    LinearLoop::new(params, control, estimator, centring_weight)
+    LinearLoop::new(params, built, control, estimator, centring_weight)
         .map(&STAGES)
         .expect("the declared stages publish before they read (sim's test checks the ports)")
 }
@@ -339,9 +443,10 @@ mod tests {
     fn the_tick_map_follows_the_declared_stages_and_refuses_another_order() {
         let cfg = paper();
         let est = EstimatorModel::V1 { observer_hz: 1.0 };
-        let lin = LinearLoop::new(&cfg.params, &cfg.config.control, &est, 0.5);
+        let built = AsBuilt::nominal(&cfg.params, 1);
+        let lin = LinearLoop::new(&cfg.params, &built, &cfg.config.control, &est, 0.5);
         let declared = lin.map(&STAGES).expect("the declared order");
-        assert_eq!(declared.nrows(), PLANT + est.states() + FILTERS);
+        assert_eq!(declared.nrows(), PLANT + est.states() + FILTERS + 6);
         let mut swapped = STAGES;
         swapped.swap(0, 1);
         let e = lin.map(&swapped).unwrap_err();

@@ -135,6 +135,12 @@ fn check_config(c: &ConfigFile) -> Result<(model::Params, model::sensors::Sensor
     if !(1..=1000).contains(&c.plant.substeps) {
         return Err(failed("plant.substeps", "must be between 1 and 1000"));
     }
+    if c.plant.compute_latency_ticks > plant::MAX_COMPUTE_LATENCY_TICKS {
+        return Err(failed(
+            "plant.compute_latency_ticks",
+            format!("must be at most {}", plant::MAX_COMPUTE_LATENCY_TICKS),
+        ));
+    }
     if let Err(e) = allocator::Allocator::new(params.clone(), &c.allocator) {
         let message = match e {
             allocator::AllocatorError::NoSuchCoil(c) => {
@@ -201,6 +207,10 @@ fn check_physics(
             e.reason.to_string(),
         )
     })?;
+    c.sensor_noise
+        .chain(c.control.rate_hz)
+        .validate(c.control.rate_hz)
+        .map_err(|e| failed(format!("{prefix}sensor_noise.{}", e.key), e.reason))?;
     Ok((params, geometry))
 }
 
