@@ -383,6 +383,10 @@ fn real_time_counts_the_deadlines_a_frozen_process_misses() {
             "duration_s=8",
             "analysis_window_s=[4.0, 8.0]",
             "control.rate_hz=1000",
+            // One tick of compute latency is 1 ms at 1 kHz, and the loop is
+            // unstable with it (maglev stability, and a lockstep run:
+            // docs/chain.md); the freeze is the perturbation under test.
+            "plant.compute_latency_ticks=0",
         ],
     );
     let run = test_run_id(50);
@@ -455,6 +459,10 @@ fn real_time_survives_a_frozen_estimator_without_diverging() {
             "duration_s=6",
             "analysis_window_s=[3.0, 6.0]",
             "control.rate_hz=1000",
+            // One tick of compute latency is 1 ms at 1 kHz, and the loop is
+            // unstable with it (maglev stability, and a lockstep run:
+            // docs/chain.md); the freeze is the perturbation under test.
+            "plant.compute_latency_ticks=0",
         ],
     );
     let run = test_run_id(60);

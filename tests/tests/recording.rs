@@ -440,6 +440,9 @@ fn a_real_time_recording_with_a_stalled_node_replays_bit_for_bit_from_its_traces
             "realtime",
             "--set",
             "control.rate_hz=1000",
+            // 1 ms of latency at 1 kHz is unstable (docs/chain.md).
+            "--set",
+            "plant.compute_latency_ticks=0",
             "--set",
             "duration_s=4",
             "--set",
