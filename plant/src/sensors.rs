@@ -78,7 +78,7 @@ impl SensorNoiseFile {
             psd_bias_sigma_um: 2.0,
             psd_lsb_um: 0.2,
             psd_range_mm: 6.0,
-            flicker_ug_per_rthz_at_1hz: 1.0,
+            flicker_ug_per_rthz_at_1hz: 0.0,
             flicker_band_hz: [1e-4, 10.0],
             bias_random_walk_ug_per_rts: 0.05,
             scale_factor_sigma_ppm: 100.0,
