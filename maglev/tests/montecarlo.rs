@@ -1,5 +1,6 @@
 //! `maglev montecarlo` end to end: the CI's short campaign (10 drawn plants
-//! on table2 cut to 6 s) and its input errors. The 100-run campaigns of
+//! on table2 cut to 6 s, each also analysed for stability and margins) and
+//! its input errors. The 100-run campaigns of
 //! issue 11 are documented commands (docs/REPRODUCTION.md).
 
 use std::process::Command;
@@ -38,6 +39,10 @@ fn ten_drawn_plants_all_isolate_above_table2_without_contact() {
     assert_eq!(mc["failed_runs"], 0);
     assert_eq!(mc["collisions"], 0, "{text}");
     assert_eq!(mc["above_table2_every_dof"], 10, "{text}");
+    // Each drawn plant's linearised loop: stable, with 6 dB and 30°.
+    assert_eq!(mc["runs_stable"], 10, "{text}");
+    assert_eq!(mc["runs_margins_met"], 10, "{text}");
+    assert!(mc["phase_margin_deg"]["min"].as_f64().unwrap() >= 30.0);
     let drawn = mc["drawn"].as_array().unwrap();
     assert_eq!(drawn.len(), 10);
     // Every plant is its own: ten different masses, seeds 1..=10.

@@ -121,3 +121,54 @@ fn the_sensor_and_timing_chain_is_modelled() {
         assert!(!r.stable, "{too_much}: {}", r.spectral_radius_over_span);
     }
 }
+
+/// The loop margins are the eigenvalues' verdict seen from the frequency
+/// response: the gain margin is the force-constant scale at which the loop
+/// goes unstable, the delay margin the compute latency at which it does, and
+/// the paper's configuration meets the 6 dB and 30°.
+#[test]
+fn the_margins_predict_where_the_loop_goes_unstable() {
+    use maglev_analysis::stability::{dof_margins, radius_over_span, tick_map};
+    let load = |sets: &[String]| {
+        Loaded::load(&Source::paper(), &Source::scenario("table2").unwrap(), sets).unwrap()
+    };
+    let nominal = load(&[]);
+    let est = EstimatorModel::from_config(&nominal).unwrap();
+    let built = AsBuilt::from_config(&nominal).unwrap();
+    let control = &nominal.config.control;
+    let margins = dof_margins(&nominal.params, &built, control, &est);
+    let least = margins
+        .iter()
+        .map(|d| d.least)
+        .reduce(|a, b| a.least(&b))
+        .unwrap();
+    println!("least margins of table2: {least:?}");
+    assert!(
+        margins
+            .iter()
+            .all(|d| d.by_centring_weight.iter().all(|w| w.margins.met())),
+        "{margins:#?}"
+    );
+    let stable = |sets: &[String]| {
+        let cfg = load(sets);
+        let built = AsBuilt::from_config(&cfg).unwrap();
+        let map = tick_map(&cfg.params, &built, &cfg.config.control, &est, 0.0);
+        radius_over_span(&map, 1.0 / cfg.config.control.rate_hz).0 < 1.0
+    };
+    // Every coil stronger by the gain margin's factor, less or more 10 %.
+    let factor = 10f64.powf(least.gain_margin_up_db.unwrap() / 20.0);
+    let coils = |k: f64| {
+        vec![format!(
+            "truth.actuators.force_constant_scale=[{k}, {k}, {k}, {k}, {k}, {k}, {k}, {k}]"
+        )]
+    };
+    assert!(stable(&coils(0.9 * factor)), "×{}", 0.9 * factor);
+    assert!(!stable(&coils(1.1 * factor)), "×{}", 1.1 * factor);
+    // The delay margin in ticks, on top of the configured latency.
+    let dt = 1.0 / control.rate_hz;
+    let extra = least.delay_margin_s.unwrap() / dt;
+    let latency = |t: f64| vec![format!("plant.compute_latency_ticks={}", t as u32)];
+    let base = nominal.config.plant.compute_latency_ticks as f64;
+    assert!(stable(&latency(base + (extra - 0.3).floor())), "{extra}");
+    assert!(!stable(&latency(base + (extra + 0.3).ceil())), "{extra}");
+}

@@ -17,6 +17,10 @@ use rand::SeedableRng;
 use serde::Serialize;
 
 use crate::isolation::PAPER_TABLE2_RATIO;
+use crate::stability::{
+    analyse_with_margins, AsBuilt, EstimatorModel, StabilityReport, MIN_GAIN_MARGIN_DB,
+    MIN_PHASE_MARGIN_DEG,
+};
 use crate::transmissibility::{point_duration_s, transmissibility_point};
 use crate::Analysed;
 
@@ -60,6 +64,15 @@ pub struct DrawnRun {
     /// dB at (axis, frequency), in the order of `Options::trans_axes` ×
     /// `Options::trans_hz`.
     pub transmissibility_db: Vec<TransAt>,
+    /// The drawn plant's closed loop linearised about rest
+    /// (`maglev stability`): stable at every centring weight.
+    pub stable: bool,
+    /// Its least loop margins over DOFs and centring weights (`None`: no
+    /// crossing, an unbounded margin), and whether every loop meets
+    /// [`MIN_GAIN_MARGIN_DB`] and [`MIN_PHASE_MARGIN_DEG`].
+    pub gain_margin_db: Option<f64>,
+    pub phase_margin_deg: Option<f64>,
+    pub margins_met: bool,
 }
 
 #[derive(Debug, Clone, Copy, Serialize)]
@@ -133,6 +146,12 @@ pub struct MonteCarlo {
     pub capture_episodes_after_levitate: u64,
     pub runs_with_captures: usize,
     pub transmissibility: Vec<TransStats>,
+    /// Runs whose linearised closed loop is stable, and whose every loop
+    /// meets the margins; the least margins over the runs.
+    pub runs_stable: usize,
+    pub runs_margins_met: usize,
+    pub gain_margin_db: Option<Distribution>,
+    pub phase_margin_deg: Option<Distribution>,
     /// The worst run: a failed one, else the most collisions, else the
     /// smallest margin over Table 2 in any DOF.
     pub worst_run: Option<usize>,
@@ -141,6 +160,7 @@ pub struct MonteCarlo {
 
 enum Job {
     Isolation(usize),
+    Stability(usize),
     Trans {
         run: usize,
         axis: usize,
@@ -195,9 +215,14 @@ pub fn monte_carlo(base: &Loaded, opts: &Options) -> anyhow::Result<MonteCarlo> 
             collisions: 0,
             capture_episodes_after_levitate: 0,
             transmissibility_db: Vec::new(),
+            stable: false,
+            gain_margin_db: None,
+            phase_margin_deg: None,
+            margins_met: false,
         });
     }
     let mut jobs: Vec<Job> = (0..opts.runs).map(Job::Isolation).collect();
+    jobs.extend((0..opts.runs).map(Job::Stability));
     for run in 0..opts.runs {
         for &axis in &opts.trans_axes {
             for &freq_hz in &opts.trans_hz {
@@ -208,6 +233,9 @@ pub fn monte_carlo(base: &Loaded, opts: &Options) -> anyhow::Result<MonteCarlo> 
     let crossover = base.config.control.crossover_hz;
     let length = |j: &Job| match j {
         Job::Isolation(_) => base.scenario.duration_s,
+        // A few seconds of linear algebra: after the runs, before the
+        // shortest points.
+        Job::Stability(_) => 1.0,
         Job::Trans { freq_hz, .. } => {
             point_duration_s(*freq_hz, opts.control_on, crossover, opts.trans_noise)
         }
@@ -241,6 +269,7 @@ pub fn monte_carlo(base: &Loaded, opts: &Options) -> anyhow::Result<MonteCarlo> 
                     .map(|r| Box::new(r.summary))
                     .map_err(|e| format!("{e:#}")),
             ),
+            Job::Stability(i) => Measured::Stability(stability_of(&loaded[i])),
             Job::Trans { run, axis, freq_hz } => Measured::Trans(
                 transmissibility_point(
                     &loaded[run],
@@ -269,6 +298,19 @@ pub fn monte_carlo(base: &Loaded, opts: &Options) -> anyhow::Result<MonteCarlo> 
                 d.collisions = s.collisions;
                 d.capture_episodes_after_levitate = s.metrics.capture_episodes_after_levitate;
             }
+            (Job::Stability(i), Measured::Stability(Ok(r))) => {
+                let d = &mut drawn[*i];
+                d.stable = r.stable;
+                d.margins_met = r.margins_met == Some(true);
+                let least = r
+                    .margins
+                    .iter()
+                    .flatten()
+                    .map(|m| m.least)
+                    .reduce(|a, b| a.least(&b));
+                d.gain_margin_db = least.and_then(|m| m.gain_margin_db);
+                d.phase_margin_deg = least.and_then(|m| m.phase_margin_deg);
+            }
             (Job::Trans { run, axis, freq_hz }, Measured::Trans(Ok(ratio))) => {
                 drawn[*run].transmissibility_db.push(TransAt {
                     axis: DOF_NAMES[*axis],
@@ -277,8 +319,8 @@ pub fn monte_carlo(base: &Loaded, opts: &Options) -> anyhow::Result<MonteCarlo> 
                 });
             }
             (
-                Job::Isolation(i) | Job::Trans { run: i, .. },
-                Measured::Isolation(Err(e)) | Measured::Trans(Err(e)),
+                Job::Isolation(i) | Job::Stability(i) | Job::Trans { run: i, .. },
+                Measured::Isolation(Err(e)) | Measured::Stability(Err(e)) | Measured::Trans(Err(e)),
             ) => {
                 drawn[*i].error.get_or_insert(e);
             }
@@ -299,7 +341,21 @@ pub fn monte_carlo(base: &Loaded, opts: &Options) -> anyhow::Result<MonteCarlo> 
 
 enum Measured {
     Isolation(Result<Box<crate::Summary>, String>),
+    Stability(Result<Box<StabilityReport>, String>),
     Trans(Result<f64, String>),
+}
+
+/// `maglev stability` of a drawn plant.
+fn stability_of(cfg: &Loaded) -> Result<Box<StabilityReport>, String> {
+    let est = EstimatorModel::from_config(cfg).map_err(|e| format!("{e:#}"))?;
+    let built = AsBuilt::from_config(cfg).map_err(|e| format!("{e:#}"))?;
+    Ok(Box::new(analyse_with_margins(
+        &cfg.name,
+        &cfg.params,
+        &built,
+        &cfg.config.control,
+        &est,
+    )))
 }
 
 fn aggregate(base: &Loaded, opts: &Options, drawn: Vec<DrawnRun>) -> MonteCarlo {
@@ -343,6 +399,8 @@ fn aggregate(base: &Loaded, opts: &Options, drawn: Vec<DrawnRun>) -> MonteCarlo 
             }
         }
     }
+    let gms: Vec<f64> = ok.iter().filter_map(|d| d.gain_margin_db).collect();
+    let pms: Vec<f64> = ok.iter().filter_map(|d| d.phase_margin_deg).collect();
     let margin = |d: &DrawnRun| {
         (0..6)
             .filter_map(|k| d.ratio[k].map(|r| r - PAPER_TABLE2_RATIO[k]))
@@ -375,6 +433,10 @@ fn aggregate(base: &Loaded, opts: &Options, drawn: Vec<DrawnRun>) -> MonteCarlo 
             .filter(|d| d.capture_episodes_after_levitate > 0)
             .count(),
         transmissibility,
+        runs_stable: ok.iter().filter(|d| d.stable).count(),
+        runs_margins_met: ok.iter().filter(|d| d.stable && d.margins_met).count(),
+        gain_margin_db: Distribution::of(&gms),
+        phase_margin_deg: Distribution::of(&pms),
         worst_run,
         drawn,
     }
@@ -437,6 +499,19 @@ impl MonteCarlo {
             self.capture_episodes_after_levitate,
             self.runs_with_captures
         );
+        let _ = write!(
+            o,
+            "linearised closed loop stable: {}/{} runs; margins (≥ {MIN_GAIN_MARGIN_DB} dB, ≥ {MIN_PHASE_MARGIN_DEG}°) met: {}/{}",
+            self.runs_stable, self.runs, self.runs_margins_met, self.runs
+        );
+        if let (Some(g), Some(p)) = (&self.gain_margin_db, &self.phase_margin_deg) {
+            let _ = write!(
+                o,
+                "; least gain margin min {:.1} median {:.1} dB, least phase margin min {:.1} median {:.1}°",
+                g.min, g.median, p.min, p.median
+            );
+        }
+        let _ = writeln!(o);
         if !self.transmissibility.is_empty() {
             let _ = writeln!(o, "transmissibility   median dB   worst dB (run)");
             for t in &self.transmissibility {

@@ -19,9 +19,13 @@ use nalgebra::DMatrix;
 use serde::Serialize;
 use smc::ControlFile;
 
+mod margins;
 mod tick_map;
 
-pub use tick_map::tick_map;
+pub use margins::{
+    frequency_response, loop_margins, LoopMargins, MIN_GAIN_MARGIN_DB, MIN_PHASE_MARGIN_DEG,
+};
+pub use tick_map::{open_loops, tick_map, OpenLoops};
 
 /// Number of states: plant q, q̇, wrench (18), the estimator's
 /// ([`EstimatorModel::states`]), the absolute loop's acceleration filters and
@@ -232,6 +236,69 @@ pub struct StabilityReport {
     pub worst_centring_weight: f64,
     /// Every analysed centring weight.
     pub by_centring_weight: Vec<WeightedStability>,
+    /// Each loop's margins, opened at its DOF's wrench input
+    /// ([`margins`]), at every centring weight and the least over them;
+    /// `None` when not asked for ([`analyse`] leaves them out,
+    /// [`analyse_with_margins`] computes them).
+    pub margins: Option<Vec<DofMargins>>,
+    /// Every loop has ≥ [`MIN_GAIN_MARGIN_DB`] and ≥
+    /// [`MIN_PHASE_MARGIN_DEG`] at every centring weight.
+    pub margins_met: Option<bool>,
+}
+
+/// One DOF's loop margins.
+#[derive(Debug, Clone, Serialize)]
+pub struct DofMargins {
+    pub dof: &'static str,
+    /// Each margin the least over the centring weights.
+    pub least: LoopMargins,
+    pub by_centring_weight: Vec<WeightedMargins>,
+}
+
+/// A loop's margins at one centring weight.
+#[derive(Debug, Clone, Serialize)]
+pub struct WeightedMargins {
+    pub centring_weight: f64,
+    pub margins: LoopMargins,
+}
+
+/// Every DOF's loop margins at every centring weight (the weights shared
+/// over the cores: a few seconds of frequency response each).
+pub fn dof_margins(
+    params: &Params,
+    built: &AsBuilt,
+    control: &ControlFile,
+    estimator: &EstimatorModel,
+) -> Vec<DofMargins> {
+    let dt = 1.0 / control.rate_hz;
+    let by_weight: Vec<Vec<LoopMargins>> = crate::parallel::on_all_cores(
+        &CENTRING_WEIGHTS,
+        |&w| loop_margins(&open_loops(params, built, control, estimator, w), dt),
+        || {},
+    );
+    (0..6)
+        .map(|dof| {
+            let by_centring_weight: Vec<WeightedMargins> = CENTRING_WEIGHTS
+                .iter()
+                .zip(&by_weight)
+                .map(|(&w, m)| WeightedMargins {
+                    centring_weight: w,
+                    margins: m[dof],
+                })
+                .collect();
+            let least = by_centring_weight
+                .iter()
+                .skip(1)
+                .fold(by_centring_weight[0].margins, |acc, m| {
+                    acc.least(&m.margins)
+                });
+            DofMargins {
+                dof: model::DOF_NAMES[dof],
+                least,
+                by_centring_weight,
+            }
+        })
+        .collect()
 }
 
 /// Exact zero-order-hold discretisation of `ẋ = A x + B u` over `dt`.
@@ -250,8 +317,15 @@ pub(crate) fn zoh(a: &DMatrix<f64>, b: &DMatrix<f64>, dt: f64) -> (DMatrix<f64>,
 /// Diagonal similarity scaling (Osborne balancing, powers of two so it adds no
 /// rounding): the filter states differ in scale by up to ω_c⁻⁴ ≈ 1e5, which
 /// spoils the eigen-solver's accuracy. Eigenvalues are unchanged.
-fn balance(mut a: DMatrix<f64>) -> DMatrix<f64> {
+fn balance(a: DMatrix<f64>) -> DMatrix<f64> {
+    balance_scaled(a).0
+}
+
+/// [`balance`], with the scaling d it applied: the result is D⁻¹·A·D for
+/// D = diag(d).
+pub(crate) fn balance_scaled(mut a: DMatrix<f64>) -> (DMatrix<f64>, Vec<f64>) {
     let n = a.nrows();
+    let mut d = vec![1.0; n];
     for _ in 0..50 {
         let mut changed = false;
         for i in 0..n {
@@ -274,6 +348,7 @@ fn balance(mut a: DMatrix<f64>) -> DMatrix<f64> {
             }
             if f != 1.0 {
                 changed = true;
+                d[i] *= f;
                 for k in 0..n {
                     a[(k, i)] *= f;
                     a[(i, k)] /= f;
@@ -284,7 +359,7 @@ fn balance(mut a: DMatrix<f64>) -> DMatrix<f64> {
             break;
         }
     }
-    a
+    (a, d)
 }
 
 /// Ticks spanned by the matrix power whose eigenvalues are taken: 2^18 ticks
@@ -351,7 +426,29 @@ pub fn analyse(
         slowest: worst.slowest,
         worst_centring_weight: worst.centring_weight,
         by_centring_weight: by_weight,
+        margins: None,
+        margins_met: None,
     }
+}
+
+/// [`analyse`] and every loop's margins ([`dof_margins`]): a few seconds
+/// more.
+pub fn analyse_with_margins(
+    scenario: &str,
+    params: &Params,
+    built: &AsBuilt,
+    control: &ControlFile,
+    estimator: &EstimatorModel,
+) -> StabilityReport {
+    let mut r = analyse(scenario, params, built, control, estimator);
+    let margins = dof_margins(params, built, control, estimator);
+    r.margins_met = Some(
+        margins
+            .iter()
+            .all(|d| d.by_centring_weight.iter().all(|w| w.margins.met())),
+    );
+    r.margins = Some(margins);
+    r
 }
 
 /// The centring weights the loop is analysed at: the isolation blend alone
@@ -372,6 +469,16 @@ pub struct WeightedStability {
     pub spectral_radius_over_span: f64,
     pub stable: bool,
     pub slowest: Vec<Pole>,
+}
+
+/// The largest |λ|^N of a tick map over the span its verdict needs
+/// ([`poles_over_span`]), and that span (s): < 1 is stable.
+pub fn radius_over_span(map: &DMatrix<f64>, dt: f64) -> (f64, f64) {
+    let (poles, ticks) = poles_over_span(map, dt);
+    (
+        poles.first().map_or(0.0, |p| p.magnitude_over_span),
+        ticks * dt,
+    )
 }
 
 /// Longest span tried (2^24 ticks, 56 min at 5 kHz): see [`poles_over_span`].

@@ -342,6 +342,19 @@ impl<'a> LinearLoop<'a> {
     /// the plant over [k, k+1) with the coil command held. A stage that reads
     /// what no earlier stage published is an error.
     fn step(&self, s: &[f64], stages: &[Stage]) -> Result<Vec<f64>, String> {
+        self.step_open(s, stages, None).map(|(out, _)| out)
+    }
+
+    /// [`Self::step`] with the loops opened at the plant's wrench input:
+    /// `open = Some(u)` puts `u` there in place of the command, and the
+    /// command the loop would have applied is returned beside the next state
+    /// (zero with the loops closed).
+    fn step_open(
+        &self,
+        s: &[f64],
+        stages: &[Stage],
+        open: Option<Vec6>,
+    ) -> Result<(Vec<f64>, Vec6), String> {
         let mut out = vec![0.0; self.n];
         let mut p = Published::default();
         // The plant's sensors start the tick; each stage reads what its
@@ -375,7 +388,7 @@ impl<'a> LinearLoop<'a> {
             .coils
             .ok_or("no stage published the coils the plant reads")?;
         // The compute latency: the command acting is the oldest delayed one.
-        let w_cmd = if self.latency == 0 {
+        let mut w_cmd = if self.latency == 0 {
             computed
         } else {
             let oldest = self.delay0 + 6 * (self.latency - 1);
@@ -387,11 +400,15 @@ impl<'a> LinearLoop<'a> {
             out[d0..d0 + 6].copy_from_slice(computed.as_slice());
             acting
         };
+        let returned = match open {
+            Some(u) => std::mem::replace(&mut w_cmd, u),
+            None => Vec6::zeros(),
+        };
         let pv = nalgebra::DVector::from_vec(s[..PLANT].to_vec());
         let uv = nalgebra::DVector::from_iterator(6, w_cmd.iter().copied());
         let next = &self.phi * pv + &self.gamma * uv;
         out[..PLANT].copy_from_slice(next.as_slice());
-        Ok(out)
+        Ok((out, returned))
     }
 
     /// The map, one basis vector of the state at a time (the loop is linear
@@ -410,6 +427,51 @@ impl<'a> LinearLoop<'a> {
         }
         Ok(m)
     }
+}
+
+/// The loops opened at the plant's wrench input, as a state-space model
+/// over one tick: x⁺ = A x + B u, y = C x, where u (one entry per DOF, or
+/// per loop) is put in place of the command and y is the command the loop
+/// computes (closing the loops is u = y, giving the tick map).
+pub struct OpenLoops {
+    pub a: DMatrix<f64>,
+    pub b: DMatrix<f64>,
+    pub c: DMatrix<f64>,
+}
+
+/// The loop of [`tick_map`] opened at every DOF's wrench input.
+pub fn open_loops(
+    params: &Params,
+    built: &AsBuilt,
+    control: &ControlFile,
+    estimator: &EstimatorModel,
+    centring_weight: f64,
+) -> OpenLoops {
+    let lin = LinearLoop::new(params, built, control, estimator, centring_weight);
+    let n = lin.n;
+    let mut a = DMatrix::<f64>::zeros(n, n);
+    let mut c = DMatrix::<f64>::zeros(6, n);
+    let mut e = vec![0.0; n];
+    let declared = "the declared stages publish before they read (sim's test checks the ports)";
+    for j in 0..n {
+        e[j] = 1.0;
+        let (col, y) = lin
+            .step_open(&e, &STAGES, Some(Vec6::zeros()))
+            .expect(declared);
+        e[j] = 0.0;
+        a.set_column(j, &nalgebra::DVector::from_vec(col));
+        c.set_column(j, &y);
+    }
+    // The command acting now was computed from earlier sensors (one tick of
+    // hold at least), so u reaches y through the state only: no D term.
+    let mut b = DMatrix::<f64>::zeros(n, 6);
+    for k in 0..6 {
+        let (col, _) = lin
+            .step_open(&e, &STAGES, Some(Vec6::from_fn(|i, _| f64::from(i == k))))
+            .expect(declared);
+        b.set_column(k, &nalgebra::DVector::from_vec(col));
+    }
+    OpenLoops { a, b, c }
 }
 
 /// The closed loop's tick map as a matrix, from the parameters, the control
@@ -457,5 +519,27 @@ mod tests {
         assert!(e.contains("Allocator reads wrench/rel"), "{e}");
         let e = lin.map(&STAGES[..4]).unwrap_err();
         assert!(e.contains("coils"), "{e}");
+    }
+
+    /// Opening the loops and closing them again (u = y) is the tick map
+    /// itself, with the latency's states and without.
+    #[test]
+    fn the_open_loops_closed_are_the_tick_map() {
+        let cfg = paper();
+        let est = EstimatorModel::V1 { observer_hz: 1.0 };
+        for latency in [0, 2] {
+            let built = AsBuilt::nominal(&cfg.params, latency);
+            let closed = tick_map(&cfg.params, &built, &cfg.config.control, &est, 0.5);
+            let ol = open_loops(&cfg.params, &built, &cfg.config.control, &est, 0.5);
+            let again = &ol.a + &ol.b * &ol.c;
+            let err = (&again - &closed).abs().max() / closed.abs().max();
+            assert!(err < 1e-12, "latency {latency}: {err}");
+            // The loops are really open: the applied command is not the
+            // computed one, and every DOF's command is computed.
+            assert!((&ol.a - &closed).abs().max() > 1e-3);
+            for k in 0..6 {
+                assert!(ol.c.row(k).abs().max() > 0.0 && ol.b.column(k).abs().max() > 0.0);
+            }
+        }
     }
 }
