@@ -37,6 +37,8 @@ pub struct Options {
     pub trans_axes: Vec<usize>,
     /// Sensor noise on during the transmissibility points.
     pub trans_noise: bool,
+    /// Analyse each drawn plant's linearised loop and margins.
+    pub stability: bool,
     pub show_progress: bool,
     /// The command a drawn run is reproduced with, up to its seed and
     /// `--set`s: `maglev run --scenario table2` and any `--config`.
@@ -146,8 +148,10 @@ pub struct MonteCarlo {
     pub capture_episodes_after_levitate: u64,
     pub runs_with_captures: usize,
     pub transmissibility: Vec<TransStats>,
-    /// Runs whose linearised closed loop is stable, and whose every loop
-    /// meets the margins; the least margins over the runs.
+    /// Whether each run's stability was analysed (`Options::stability`);
+    /// then the runs whose linearised closed loop is stable, and whose
+    /// every loop meets the margins, and the least margins over the runs.
+    pub stability_analysed: bool,
     pub runs_stable: usize,
     pub runs_margins_met: usize,
     pub gain_margin_db: Option<Distribution>,
@@ -222,7 +226,9 @@ pub fn monte_carlo(base: &Loaded, opts: &Options) -> anyhow::Result<MonteCarlo> 
         });
     }
     let mut jobs: Vec<Job> = (0..opts.runs).map(Job::Isolation).collect();
-    jobs.extend((0..opts.runs).map(Job::Stability));
+    if opts.stability {
+        jobs.extend((0..opts.runs).map(Job::Stability));
+    }
     for run in 0..opts.runs {
         for &axis in &opts.trans_axes {
             for &freq_hz in &opts.trans_hz {
@@ -433,6 +439,7 @@ fn aggregate(base: &Loaded, opts: &Options, drawn: Vec<DrawnRun>) -> MonteCarlo 
             .filter(|d| d.capture_episodes_after_levitate > 0)
             .count(),
         transmissibility,
+        stability_analysed: opts.stability,
         runs_stable: ok.iter().filter(|d| d.stable).count(),
         runs_margins_met: ok.iter().filter(|d| d.stable && d.margins_met).count(),
         gain_margin_db: Distribution::of(&gms),
@@ -499,19 +506,21 @@ impl MonteCarlo {
             self.capture_episodes_after_levitate,
             self.runs_with_captures
         );
-        let _ = write!(
-            o,
-            "linearised closed loop stable: {}/{} runs; margins (≥ {MIN_GAIN_MARGIN_DB} dB, ≥ {MIN_PHASE_MARGIN_DEG}°) met: {}/{}",
-            self.runs_stable, self.runs, self.runs_margins_met, self.runs
-        );
-        if let (Some(g), Some(p)) = (&self.gain_margin_db, &self.phase_margin_deg) {
+        if self.stability_analysed {
             let _ = write!(
                 o,
-                "; least gain margin min {:.1} median {:.1} dB, least phase margin min {:.1} median {:.1}°",
-                g.min, g.median, p.min, p.median
+                "linearised closed loop stable: {}/{} runs; margins (≥ {MIN_GAIN_MARGIN_DB} dB, ≥ {MIN_PHASE_MARGIN_DEG}°) met: {}/{}",
+                self.runs_stable, self.runs, self.runs_margins_met, self.runs
             );
+            if let (Some(g), Some(p)) = (&self.gain_margin_db, &self.phase_margin_deg) {
+                let _ = write!(
+                    o,
+                    "; least gain margin min {:.1} median {:.1} dB, least phase margin min {:.1} median {:.1}°",
+                    g.min, g.median, p.min, p.median
+                );
+            }
+            let _ = writeln!(o);
         }
-        let _ = writeln!(o);
         if !self.transmissibility.is_empty() {
             let _ = writeln!(o, "transmissibility   median dB   worst dB (run)");
             for t in &self.transmissibility {
@@ -576,6 +585,8 @@ mod tests {
             trans_hz: vec![],
             trans_axes: vec![],
             trans_noise: false,
+            // The CLI test analyses the drawn plants; here only the runs.
+            stability: false,
             show_progress: false,
             reproduce_with: "maglev run --scenario table2".into(),
         }

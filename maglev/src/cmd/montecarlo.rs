@@ -37,6 +37,11 @@ pub struct MonteCarloArgs {
     /// point is then 60 cycles long).
     #[arg(long)]
     pub trans_noise: bool,
+    /// Skip each drawn plant's stability and margin analysis (about 8 s of
+    /// CPU per run): for campaigns that vary only what the linear loop
+    /// does not see, such as sensor noise.
+    #[arg(long)]
+    pub no_stability: bool,
 }
 
 /// Most runs one campaign takes.
@@ -72,6 +77,7 @@ pub fn run(a: MonteCarloArgs) -> Outcome {
         trans_hz: a.trans_hz.clone(),
         trans_axes: a.trans_axes.iter().map(|x| *x as usize).collect(),
         trans_noise: a.trans_noise,
+        stability: !a.no_stability,
         show_progress: !a.common.quiet,
         reproduce_with,
     };
