@@ -86,6 +86,21 @@ pub fn grid_png_loglog(
     })
 }
 
+/// Same, but a log-scaled x axis and a linear y axis (for Bode plots:
+/// frequency against dB or degrees); points with x <= 0 are skipped.
+pub fn grid_png_logx(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    panels: &[Panel],
+    width: u32,
+    height: u32,
+) -> Result<()> {
+    render(path, width, height, |root| {
+        draw_grid(root, title, x_label, panels, Scale::Log, Scale::Linear)
+    })
+}
+
 /// A single panel with log x (Hz) and linear y (dB), for transmissibility curves.
 ///
 /// Axis labels are "frequency (Hz)" and "magnitude (dB)"; a dashed 0 dB line

@@ -11,8 +11,10 @@
 
 pub mod chart;
 pub mod runs;
+pub mod stability;
 pub mod transmissibility;
 
-pub use chart::{bode_png, grid_png, grid_png_loglog, Line, Panel};
+pub use chart::{bode_png, grid_png, grid_png_loglog, grid_png_logx, Line, Panel};
 pub use runs::{write_run_plots, write_third_octave_plot};
+pub use stability::write_loop_plot;
 pub use transmissibility::write_trans_plot;

@@ -14,11 +14,16 @@ pub struct StabilityArgs {
     pub scenario: String,
     #[command(flatten)]
     pub out: ConfigJson,
+    /// Also draw each loop's Bode plot (|L| and arg L per DOF, every
+    /// centring weight) into this PNG.
+    #[arg(long, value_name = "F.png")]
+    pub plot: Option<std::path::PathBuf>,
 }
 
 pub fn run(a: StabilityArgs) -> Outcome {
     let cfg = load(&a.out.config, &a.scenario, &a.out.sets).map_err(usage)?;
     check_writable(&a.out.json)?;
+    check_writable(&a.plot)?;
     let est = EstimatorModel::from_config(&cfg).map_err(|e| usage(format!("{e:#}")))?;
     // The plant as built: its [truth] and the compute latency.
     let built = AsBuilt::from_config(&cfg).map_err(|e| usage(format!("{e:#}")))?;
@@ -63,6 +68,29 @@ pub fn run(a: StabilityArgs) -> Outcome {
         );
     }
     say(&text);
+    if let Some(p) = &a.plot {
+        let f = maglev_plots::stability::loop_plot_frequencies(cfg.config.control.rate_hz);
+        let responses = maglev_analysis::stability::loop_responses(
+            &cfg.params,
+            &built,
+            &cfg.config.control,
+            &est,
+            &f,
+        );
+        let least: Vec<_> = r.margins.iter().flatten().map(|d| d.least).collect();
+        maglev_plots::write_loop_plot(
+            p,
+            &format!(
+                "loops of {} opened at each DOF's wrench input (the others closed), {} Hz",
+                r.scenario, r.rate_hz
+            ),
+            &f,
+            &responses,
+            &least,
+        )
+        .map_err(|e| usage(format!("{e:#}")))?;
+        say(&format!("plot: {}\n", p.display()));
+    }
     if a.out.json.is_some() {
         write_json(&a.out.json, &r)?;
     }

@@ -262,6 +262,24 @@ pub struct WeightedMargins {
     pub margins: LoopMargins,
 }
 
+/// Every loop's L (loop at a time, as [`dof_margins`] measures it) at each
+/// frequency of `f_hz` (Hz), per centring weight of [`CENTRING_WEIGHTS`]:
+/// `[weight][frequency][dof]`. For plots (`maglev stability --plot`).
+pub fn loop_responses(
+    params: &Params,
+    built: &AsBuilt,
+    control: &ControlFile,
+    estimator: &EstimatorModel,
+    f_hz: &[f64],
+) -> Vec<Vec<Vec<nalgebra::Complex<f64>>>> {
+    let dt = 1.0 / control.rate_hz;
+    crate::parallel::on_all_cores(
+        &CENTRING_WEIGHTS,
+        |&w| frequency_response(&open_loops(params, built, control, estimator, w), dt, f_hz),
+        || {},
+    )
+}
+
 /// Every DOF's loop margins at every centring weight (the weights shared
 /// over the cores: a few seconds of frequency response each).
 pub fn dof_margins(
