@@ -156,7 +156,8 @@ pub struct MonteCarlo {
     pub runs_margins_met: usize,
     pub gain_margin_db: Option<Distribution>,
     pub phase_margin_deg: Option<Distribution>,
-    /// The worst run: a failed one, else the most collisions, else the
+    /// The worst run: a failed one, else the most collisions, else an
+    /// unstable linear loop, else one short of the loop margins, else the
     /// smallest margin over Table 2 in any DOF.
     pub worst_run: Option<usize>,
     pub drawn: Vec<DrawnRun>,
@@ -415,8 +416,19 @@ fn aggregate(base: &Loaded, opts: &Options, drawn: Vec<DrawnRun>) -> MonteCarlo 
     let worst_run = drawn
         .iter()
         .max_by(|a, b| {
-            (a.error.is_some(), a.collisions)
-                .cmp(&(b.error.is_some(), b.collisions))
+            // A plant whose linear loop is unstable or short of the
+            // margins is worse than any isolation number.
+            let flaws = |d: &DrawnRun| {
+                let analysed = opts.stability;
+                (
+                    d.error.is_some(),
+                    d.collisions,
+                    analysed && !d.stable,
+                    analysed && !d.margins_met,
+                )
+            };
+            flaws(a)
+                .cmp(&flaws(b))
                 .then(margin(b).total_cmp(&margin(a)))
                 // Of equals, the first run.
                 .then(b.index.cmp(&a.index))
@@ -548,9 +560,23 @@ impl MonteCarlo {
                 Some((m, k)) => format!("margin over Table 2 {m:+.4} on {}", DOF_NAMES[k]),
                 None => "no ratio".to_string(),
             };
+            let linear = if !self.stability_analysed {
+                String::new()
+            } else if !w.stable {
+                ", linear loop UNSTABLE".to_string()
+            } else {
+                let opt =
+                    |v: Option<f64>, u: &str| v.map_or("none".into(), |v| format!("{v:.1} {u}"));
+                format!(
+                    ", margins {} / {}{}",
+                    opt(w.gain_margin_db, "dB"),
+                    opt(w.phase_margin_deg, "°"),
+                    if w.margins_met { "" } else { " (SHORT)" }
+                )
+            };
             let _ = writeln!(
                 o,
-                "worst run #{} (seed {}): {what}, gap {:.3}, {} collisions; to run it again:\n  {}",
+                "worst run #{} (seed {}): {what}, gap {:.3}, {} collisions{linear}; to run it again:\n  {}",
                 w.index, w.seed, w.max_gap_fraction, w.collisions, w.command
             );
         }
@@ -628,6 +654,59 @@ mod tests {
         let again = Run::new(&cfg, opts).progress(false).analysed().unwrap();
         let ratios = again.summary.isolation.as_array().map(|i| i.ratio);
         assert_eq!(ratios, d.ratio);
+    }
+
+    /// The worst run is a plant with an unstable or short linear loop
+    /// before one that only isolates less.
+    #[test]
+    fn a_plant_short_of_its_margins_is_the_worst_run() {
+        let run = |index: usize, ratio: f64, stable: bool, met: bool| DrawnRun {
+            index,
+            seed: index as u64,
+            truth: vec![],
+            command: String::new(),
+            error: None,
+            ratio: [Some(ratio); 6],
+            above_table2: true,
+            max_gap_fraction: 0.3,
+            collisions: 0,
+            capture_episodes_after_levitate: 0,
+            transmissibility_db: vec![],
+            stable,
+            gain_margin_db: Some(if met { 11.0 } else { 4.0 }),
+            phase_margin_deg: Some(40.0),
+            margins_met: met,
+        };
+        let base = short();
+        let mut opts = options(3, 1);
+        opts.stability = true;
+        let mc = aggregate(
+            &base,
+            &opts,
+            vec![
+                run(0, 0.96, true, true),
+                run(1, 0.99, true, false),
+                run(2, 0.99, true, true),
+            ],
+        );
+        assert_eq!(mc.worst_run, Some(1));
+        assert_eq!((mc.runs_stable, mc.runs_margins_met), (3, 2));
+        assert!(mc.table().contains("(SHORT)"), "{}", mc.table());
+        let mc = aggregate(
+            &base,
+            &opts,
+            vec![run(0, 0.96, true, false), run(1, 0.99, false, true)],
+        );
+        assert_eq!(mc.worst_run, Some(1));
+        assert!(mc.table().contains("UNSTABLE"));
+        // Without the analysis, the isolation decides.
+        opts.stability = false;
+        let mc = aggregate(
+            &base,
+            &opts,
+            vec![run(0, 0.96, true, true), run(1, 0.99, false, false)],
+        );
+        assert_eq!(mc.worst_run, Some(0));
     }
 
     #[test]
