@@ -18,6 +18,7 @@
 //! wall clock, do I/O, allocate after construction, or draw randomness from
 //! anything but its seeded generator.
 
+pub mod coil_drive;
 mod delay;
 mod excitation;
 mod passive;
