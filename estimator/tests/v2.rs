@@ -531,6 +531,7 @@ fn rotating_base_leaves_no_offset_in_the_fused_acceleration() {
         rate_hz: RATE_HZ,
         substeps: 1,
         compute_latency_ticks: 0,
+        coil_drive: Default::default(),
         excitation: Excitation::table2(0.5),
         initial_rel_pose: [0.0; 6],
         initial_current_a: [0.0; model::N_COILS],

@@ -20,6 +20,7 @@ fn plant() -> Plant {
         rate_hz: RATE_HZ,
         substeps: 1,
         compute_latency_ticks: 0,
+        coil_drive: Default::default(),
         excitation: Excitation::table2(2.0),
         initial_rel_pose: [0.5e-3, -0.3e-3, 0.2e-3, 1e-3, -0.5e-3, 0.8e-3],
         initial_current_a: [0.0; model::N_COILS],

@@ -15,6 +15,10 @@ pub struct PlantFile {
     /// acts (0: at once, the ideal loop; absent from older files: 0).
     #[serde(default)]
     pub compute_latency_ticks: u32,
+    /// `[plant.coil_drive]`: the exact lag (the default, and what a file
+    /// without the table gets) or the circuits of [`crate::coil_drive`].
+    #[serde(default)]
+    pub coil_drive: crate::coil_drive::CoilDriveFile,
 }
 
 /// Base motion per DOF (m or rad) and the direct disturbance per platform axis (N).

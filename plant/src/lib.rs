@@ -11,6 +11,10 @@
 //! with seeded noise, bias, quantisation and saturation, and reports the truth
 //! for analysis.
 //!
+//! With `[plant.coil_drive] drive = "circuit"` the currents are instead those
+//! of `coil_drive`'s circuits (DAC, voltage-limited PI current loop, R–L coil
+//! with back-EMF), at the same stage times (`circuit`, `docs/coil.md`).
+//!
 //! The plant is a node: `step(tick k, coils[k])` applies `coils[k − L]`
 //! during [k, k+1) and returns the sensors and truth of tick k+1, where L is
 //! the compute latency (`[plant] compute_latency_ticks`; 0 is the ideal loop
@@ -18,6 +22,7 @@
 //! wall clock, do I/O, allocate after construction, or draw randomness from
 //! anything but its seeded generator.
 
+mod circuit;
 pub mod coil_drive;
 mod delay;
 mod excitation;
@@ -38,6 +43,8 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use runtime::{Node, Tick};
 
+pub use circuit::coil_velocities_mps;
+use circuit::CircuitDrive;
 use delay::CommandDelay;
 pub use delay::MAX_COMPUTE_LATENCY_TICKS;
 pub use excitation::{Excitation, PlantFile};
@@ -120,6 +127,9 @@ pub struct Plant {
     /// every tick.
     still_base_accel: Option<[f64; 6]>,
     delay: CommandDelay,
+    /// `drive = "circuit"`: the coil drives that replace the lag. Boxed so
+    /// the lag plant keeps its size.
+    circuit: Option<Box<CircuitDrive>>,
 }
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -134,6 +144,8 @@ pub enum PlantError {
     Noise(#[from] sensors::NoiseError),
     #[error("{0}")]
     Chain(#[from] sensor_chain::ChainError),
+    #[error("{0}")]
+    Drive(#[from] coil_drive::DriveError),
 }
 
 impl Plant {
@@ -154,6 +166,16 @@ impl Plant {
         let dt_s = 1.0 / setup.rate_hz;
         let tau = setup.params.amplifier_time_constant_s;
         let h = dt_s / setup.substeps as f64;
+        let circuit = match setup.coil_drive.drive {
+            coil_drive::DriveKind::Lag => None,
+            coil_drive::DriveKind::Circuit => Some(Box::new(CircuitDrive::new(
+                &setup.coil_drive,
+                &setup.params,
+                dt_s,
+                setup.substeps,
+                &setup.initial_current_a,
+            )?)),
+        };
         let mut plant = Plant {
             gravity,
             weight_n: gravity * setup.params.mass_kg,
@@ -178,7 +200,13 @@ impl Plant {
             sampled_deriv: None,
             still_base_accel: None,
             delay: CommandDelay::new(setup.compute_latency_ticks, setup.initial_current_a),
+            circuit,
         };
+        if let Some(c) = &plant.circuit {
+            // The drive clamps the start-up bias to ±I_max as it would any
+            // current; the truth must report what flows.
+            plant.current_a = c.currents_a();
+        }
         if plant.excitation.is_still() {
             let env = plant.surroundings(0.0);
             plant.still = Some(env);
@@ -391,6 +419,9 @@ impl Plant {
         let i0 = self.current_a;
         let h = self.dt_s / self.substeps as f64;
         let mut s = self.state;
+        if self.circuit.is_some() {
+            self.advance_circuit(t0, cmd_a);
+        }
         // The end of one sub-step is the start of the next: evaluate the
         // surroundings once per stage time (2n + 1 per tick, not 4n).
         let sampled = self.sampled_deriv.take();
@@ -401,10 +432,21 @@ impl Plant {
         for j in 0..self.substeps {
             let u0 = j as f64 * h;
             let t = t0 + u0;
-            let [ra, rm, rb] = self.rise[j as usize];
-            let ia = Self::currents_at(&i0, &ic, ra);
-            let im = Self::currents_at(&i0, &ic, rm);
-            let ib = Self::currents_at(&i0, &ic, rb);
+            let (ia, im, ib) = match &self.circuit {
+                // Stage points 2j, 2j + 1, 2j + 2: u = j·h, j·h + h/2, j·h + h.
+                Some(c) => {
+                    let k = 2 * j as usize;
+                    (c.stage(k), c.stage(k + 1), c.stage(k + 2))
+                }
+                None => {
+                    let [ra, rm, rb] = self.rise[j as usize];
+                    (
+                        Self::currents_at(&i0, &ic, ra),
+                        Self::currents_at(&i0, &ic, rm),
+                        Self::currents_at(&i0, &ic, rb),
+                    )
+                }
+            };
             let env_mid = self.surroundings(t + 0.5 * h);
             let env_end = if j + 1 == self.substeps {
                 self.surroundings(t_end)
@@ -429,9 +471,41 @@ impl Plant {
             };
         }
         self.state = s;
-        self.current_a = Self::currents_at(&i0, &ic, self.rise_end);
+        self.current_a = match &self.circuit {
+            Some(c) => c.currents_a(),
+            None => Self::currents_at(&i0, &ic, self.rise_end),
+        };
         self.env_end = Some((t_end, env_start));
         env_start
+    }
+
+    /// Advance the coil drives over the tick starting at `t0` (s) with the
+    /// acting command `cmd_a` (A; the drive's DAC clamps and quantises it),
+    /// each coil's back-EMF from its velocity at the tick's start, held over
+    /// the tick (`coil_drive`: it changes by well under 1 mm/s in a tick).
+    fn advance_circuit(&mut self, t0: f64, cmd_a: &[f64; N_COILS]) {
+        let env = match self.env_end {
+            Some((t, env)) if t == t0 => env,
+            _ => self.surroundings(t0),
+        };
+        let (s, base, c_b) = (&self.state, &env.base, env.c_base);
+        let c = attitude_matrix(s.theta_rad);
+        let c_rel = c_b.transpose() * c;
+        let omega_bb = c_b.transpose() * base.omega_radps;
+        let r_rel = c_b.transpose() * (s.pos_m - base.pos_m);
+        // ṙ_rel in the base frame, which turns at ω_b.
+        let rel_vel = c_b.transpose() * (s.vel_mps - base.vel_mps) - omega_bb.cross(r_rel);
+        let omega_rel = s.omega_body_radps - c.transpose() * base.omega_radps;
+        let w = coil_velocities_mps(
+            &self.params,
+            c_rel,
+            euler_from_matrix(c_rel),
+            rel_vel,
+            omega_rel,
+        );
+        if let Some(circuit) = self.circuit.as_mut() {
+            circuit.advance(cmd_a, &w);
+        }
     }
 
     /// The ideal base accelerometer channels in surroundings `env`.
@@ -552,8 +626,13 @@ impl Node for Plant {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use coil_drive::CoilDriveFile;
 
     fn plant(excitation: Excitation, substeps: u32) -> Plant {
+        driven(excitation, substeps, CoilDriveFile::default())
+    }
+
+    fn driven(excitation: Excitation, substeps: u32, coil_drive: CoilDriveFile) -> Plant {
         Plant::new(PlantSetup {
             params: Params::paper(),
             geometry: SensorGeometry::new(0.2, std::f64::consts::FRAC_PI_2, 0.22),
@@ -561,6 +640,7 @@ mod tests {
             rate_hz: 5000.0,
             substeps,
             compute_latency_ticks: 0,
+            coil_drive,
             excitation,
             initial_rel_pose: [0.5e-3, -0.3e-3, 0.2e-3, 1e-3, -0.5e-3, 0.8e-3],
             initial_current_a: [0.0; N_COILS],
@@ -575,14 +655,16 @@ mod tests {
     /// that forgets them before every tick gives the same bits.
     #[test]
     fn reused_evaluations_give_the_same_bits_as_fresh_ones() {
-        for (excitation, substeps) in [
-            (Excitation::table2(0.1), 1),
-            (Excitation::table2(0.0), 3),
-            (Excitation::default(), 1),
+        for (excitation, substeps, drive) in [
+            (Excitation::table2(0.1), 1, CoilDriveFile::default()),
+            (Excitation::table2(0.0), 3, CoilDriveFile::default()),
+            (Excitation::default(), 1, CoilDriveFile::default()),
+            (Excitation::table2(0.0), 2, circuit(18)),
+            (Excitation::default(), 1, circuit(18)),
         ] {
             let still = excitation.is_still();
-            let mut reusing = plant(excitation.clone(), substeps);
-            let mut fresh = plant(excitation, substeps);
+            let mut reusing = driven(excitation.clone(), substeps, drive.clone());
+            let mut fresh = driven(excitation, substeps, drive);
             assert_eq!(reusing.still.is_some(), still);
             assert_eq!(reusing.still_base_accel.is_some(), still);
             let (tau, h) = (
@@ -658,6 +740,7 @@ mod tests {
             rate_hz: 5000.0,
             substeps: 1,
             compute_latency_ticks: MAX_COMPUTE_LATENCY_TICKS + 1,
+            coil_drive: Default::default(),
             excitation: Excitation::default(),
             initial_rel_pose: [0.0; 6],
             initial_current_a: [0.0; N_COILS],
@@ -670,5 +753,117 @@ mod tests {
         ));
         setup.compute_latency_ticks = MAX_COMPUTE_LATENCY_TICKS;
         assert!(Plant::new(setup).is_ok());
+    }
+
+    fn circuit(dac_bits: u32) -> CoilDriveFile {
+        CoilDriveFile {
+            drive: coil_drive::DriveKind::Circuit,
+            dac_bits,
+            ..CoilDriveFile::default()
+        }
+    }
+
+    /// With no back-EMF (a platform at rest, a still base) and no DAC the
+    /// circuit is the lag: over the first tick of a step command the stage
+    /// currents the RK4 uses, and so the state, agree with the lag plant's to
+    /// rounding. A stage point taken from the wrong index (the tick's end for
+    /// its middle, say) moves the state by 1e-4 of itself.
+    #[test]
+    fn at_rest_the_circuit_plant_is_the_lag_plant() {
+        for substeps in [1, 3] {
+            let mut lag = plant(Excitation::default(), substeps);
+            let mut circ = driven(Excitation::default(), substeps, circuit(0));
+            lag.initial_output();
+            circ.initial_output();
+            let coils = Coils {
+                current_cmd_a: [0.4, -0.2, 1.1, -2.5, 0.05, 0.7, -0.9, 2.0],
+                ..Default::default()
+            };
+            let tick = Tick {
+                index: 0,
+                dt_s: 2e-4,
+            };
+            let (a, b) = (lag.step(tick, &coils), circ.step(tick, &coils));
+            for i in 0..N_COILS {
+                let (x, y) = (a.truth.coil_current_a[i], b.truth.coil_current_a[i]);
+                assert!((x - y).abs() < 1e-15, "coil {i}: {x} vs {y} A");
+            }
+            let (x, y) = (lag.state.vel_mps, circ.state.vel_mps);
+            assert!((x - y).length() < 1e-12 * x.length(), "{x} vs {y}");
+            assert!(x.length() > 1e-6);
+        }
+    }
+
+    /// The back-EMF of a moving platform, by hand: at rest pose, moving at
+    /// v, ω with no command, each coil sees w_a = u_a·(v + ω × p_a) and its
+    /// current after one tick is −k_e·w_a·(dt/L)·e^{−dt/τ} (with L/R = τ,
+    /// the step response of k_e·τs/((τs+1)(Ls+R)) over s is t·e^{−t/τ}/L):
+    /// 0.067 A per volt of back-EMF, opposing the motion.
+    #[test]
+    fn a_moving_platform_induces_currents_that_oppose_it() {
+        let mut p = driven(Excitation::default(), 2, circuit(18));
+        p.state.pos_m = DVec3::ZERO;
+        p.state.theta_rad = DVec3::ZERO;
+        let (v, om) = (
+            DVec3::new(0.01, -0.02, 0.015),
+            DVec3::new(0.03, 0.01, -0.02),
+        );
+        p.state.vel_mps = v;
+        p.state.omega_body_radps = om;
+        p.initial_output();
+        let out = p.step(
+            Tick {
+                index: 0,
+                dt_s: 2e-4,
+            },
+            &Coils::default(),
+        );
+        let (dt, tau, l) = (2e-4, 5e-4, 2e-3);
+        let mut power = 0.0;
+        for a in 0..N_COILS {
+            let act = &p.params.actuators[a];
+            let w = act.direction().dot(v + om.cross(act.position_m));
+            let k = p.params.coil_force_constant_n_per_a[a];
+            let expected = -k * w * dt / l * (-dt / tau).exp();
+            let got = out.truth.coil_current_a[a];
+            // The DAC holds 0 A exactly; the rest is rounding.
+            assert!(
+                (got - expected).abs() < 1e-12,
+                "coil {a}: {got} vs {expected} A"
+            );
+            assert!(expected.abs() > 1e-3, "coil {a}: {expected} A");
+            power += k * got * w;
+        }
+        assert!(power < 0.0, "{power} W");
+    }
+
+    /// A drive the plant cannot build is an error naming its key.
+    #[test]
+    fn a_bad_drive_is_refused_by_key() {
+        let mut setup = PlantSetup {
+            params: Params::paper(),
+            geometry: SensorGeometry::new(0.2, std::f64::consts::FRAC_PI_2, 0.22),
+            noise: SensorNoiseFile::paper(),
+            rate_hz: 5000.0,
+            substeps: 1,
+            compute_latency_ticks: 0,
+            coil_drive: CoilDriveFile {
+                supply_voltage_v: 10.0,
+                ..circuit(18)
+            },
+            excitation: Excitation::default(),
+            initial_rel_pose: [0.0; 6],
+            initial_current_a: [0.0; N_COILS],
+            seed: 1,
+            noise_on: false,
+        };
+        let e = Plant::new(setup.clone()).unwrap_err().to_string();
+        assert!(e.starts_with("plant.coil_drive.supply_voltage_v:"), "{e}");
+        setup.coil_drive.supply_voltage_v = 12.0;
+        // The bias the run starts on flows, clamped to ±I_max as in the drive.
+        setup.initial_current_a = [1.0, -4.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.5];
+        let mut p = Plant::new(setup).expect("builds");
+        let out = p.initial_output();
+        assert_eq!(&out.truth.coil_current_a[..2], &[1.0, -3.0]);
     }
 }

@@ -5,6 +5,7 @@ use model::sensors::SensorGeometry;
 use model::{Params, N_COILS};
 use serde::{Deserialize, Serialize};
 
+use crate::coil_drive::CoilDriveFile;
 use crate::{Excitation, Plant, SensorNoiseFile};
 
 /// Everything the plant is built from.
@@ -18,6 +19,9 @@ pub struct PlantSetup {
     /// Ticks between the sensors a coil command is computed from and the
     /// tick it starts to act ([`MAX_COMPUTE_LATENCY_TICKS`] at most).
     pub compute_latency_ticks: u32,
+    /// How the coil currents follow their commands: the exact lag, or the
+    /// circuits of [`crate::coil_drive`].
+    pub coil_drive: CoilDriveFile,
     pub excitation: Excitation,
     /// Initial relative pose of the platform (m, rad), at rest.
     pub initial_rel_pose: [f64; 6],
@@ -43,6 +47,10 @@ pub struct PlantSpec {
     /// Absent from recordings made before it existed: 0, the ideal loop.
     #[serde(default)]
     pub compute_latency_ticks: u32,
+    /// `[plant.coil_drive]`; absent from recordings made before it existed:
+    /// the lag.
+    #[serde(default)]
+    pub coil_drive: CoilDriveFile,
     pub excitation: Excitation,
     /// Initial relative pose of the platform (m, rad).
     pub initial_rel_pose: [f64; 6],
@@ -62,6 +70,7 @@ impl PlantSpec {
             rate_hz: self.rate_hz,
             substeps: self.substeps,
             compute_latency_ticks: self.compute_latency_ticks,
+            coil_drive: self.coil_drive.clone(),
             excitation: self.excitation.clone(),
             initial_rel_pose: self.initial_rel_pose,
             initial_current_a: self.initial_current_a,

@@ -53,6 +53,7 @@ fn run(substeps: u32) -> ([f64; 6], [f64; 6]) {
         rate_hz: 5000.0,
         substeps,
         compute_latency_ticks: 0,
+        coil_drive: Default::default(),
         excitation: Excitation {
             base,
             force: Default::default(),

@@ -12,11 +12,15 @@
 //! steps on a non-trivial excitation: a six-DOF sinusoidal base vibration
 //! (Table 2's amplitudes) fading in, a chirp and a step of direct force,
 //! sensor noise and bias on (so the seeded generator runs), two RK4 sub-steps,
-//! moving coil commands including out-of-limit and non-finite ones.
+//! moving coil commands including out-of-limit and non-finite ones. Both coil
+//! models: the exact lag and `[plant.coil_drive] drive = "circuit"` (its DAC,
+//! current loops and back-EMF), whose stage currents live in a buffer the
+//! plant allocated when it was built.
 
 use model::sensors::SensorGeometry;
 use model::Params;
 use msgs::Coils;
+use plant::coil_drive::{CoilDriveFile, DriveKind};
 use plant::{Component, Excitation, Plant, PlantSetup, SensorNoiseFile, Signal};
 use runtime::alloc_check::{counting, CountingAllocator};
 use runtime::{LockstepClock, Node};
@@ -33,7 +37,7 @@ fn paper_noise() -> SensorNoiseFile {
     SensorNoiseFile::paper()
 }
 
-fn plant() -> Plant {
+fn plant(coil_drive: CoilDriveFile) -> Plant {
     let excitation = Excitation {
         // Table 2 (config/scenarios/table2.toml), faded in over 0.1 s so the
         // measured steps run both inside and past the ramp.
@@ -65,6 +69,7 @@ fn plant() -> Plant {
         rate_hz: RATE_HZ,
         substeps: 2,
         compute_latency_ticks: 0,
+        coil_drive,
         excitation,
         initial_rel_pose: [0.5e-3, -0.3e-3, 0.2e-3, 1e-3, -0.5e-3, 0.8e-3],
         initial_current_a: [0.0; model::N_COILS],
@@ -97,7 +102,19 @@ fn coils(k: u64) -> Coils {
 
 #[test]
 fn plant_step_does_not_allocate() {
-    let mut plant = plant();
+    steps_without_allocating(CoilDriveFile::default());
+}
+
+#[test]
+fn plant_step_with_the_circuit_drive_does_not_allocate() {
+    steps_without_allocating(CoilDriveFile {
+        drive: DriveKind::Circuit,
+        ..CoilDriveFile::default()
+    });
+}
+
+fn steps_without_allocating(coil_drive: CoilDriveFile) {
+    let mut plant = plant(coil_drive);
     let clock = LockstepClock::new(RATE_HZ, 1.0);
     let first = plant.initial_output();
     assert!(first.sensors.psd_m.iter().all(|v| v.is_finite()));

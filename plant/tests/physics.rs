@@ -29,6 +29,7 @@ fn setup(params: Params, rate_hz: f64, substeps: u32, rel0: [f64; 6]) -> PlantSe
         rate_hz,
         substeps,
         compute_latency_ticks: 0,
+        coil_drive: Default::default(),
         excitation: Excitation::default(),
         initial_rel_pose: rel0,
         initial_current_a: [0.0; 8],

@@ -240,6 +240,7 @@ impl NodeSpecs {
                 rate_hz: rate,
                 substeps: c.plant.substeps,
                 compute_latency_ticks: c.plant.compute_latency_ticks,
+                coil_drive: c.plant.coil_drive.clone(),
                 excitation: Excitation {
                     base: [
                         signal(&b.x),

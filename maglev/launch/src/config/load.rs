@@ -163,6 +163,26 @@ fn check_config(c: &ConfigFile) -> Result<(model::Params, model::sensors::Sensor
     Ok((params, geometry))
 }
 
+/// `[plant.coil_drive]`, checked against the plant it drives (the truth's
+/// τ and current limit) by building the drive as the plant will, so that a
+/// bad value is an input error naming its key, not a plant that fails to
+/// start. The lag checks the keys' ranges only (`CoilDriveFile::validate`).
+fn check_coil_drive(c: &ConfigFile, truth: &model::Params) -> Result<(), Failed> {
+    let file = &c.plant.coil_drive;
+    let result = match file.drive {
+        plant::coil_drive::DriveKind::Lag => file.validate(truth.current_limit_a),
+        plant::coil_drive::DriveKind::Circuit => plant::coil_drive::CoilDrive::new(
+            file,
+            truth.amplifier_time_constant_s,
+            truth.current_limit_a,
+            1.0 / c.control.rate_hz,
+            c.plant.substeps,
+        )
+        .map(|_| ()),
+    };
+    result.map_err(|e| failed(e.key, e.reason))
+}
+
 /// The configuration's `[truth]` table, taken out of it (empty if none).
 fn take_truth(cfg: &mut toml::Table, sources: &[&Source]) -> Result<toml::Table, ConfigError> {
     match cfg.remove("truth") {
@@ -299,7 +319,8 @@ impl Loaded {
             deserialize(scen, &[scenario], &scenario.name, &set_keys)?;
         let window_note = follow_duration(&mut scenario_file, &set_keys)?;
         let (params, geometry) = check_config(&config_file).map_err(located)?;
-        check_physics(&truth_file, "truth.").map_err(located)?;
+        let (truth_params, _) = check_physics(&truth_file, "truth.").map_err(located)?;
+        check_coil_drive(&config_file, &truth_params).map_err(located)?;
         check_scenario(&scenario_file).map_err(located)?;
         Ok(Loaded {
             name: scenario_name(scenario),

@@ -424,4 +424,60 @@ mod tests {
         assert_eq!(q.scenario.analysis_window_s, [1.0, 120.0]);
         assert!(q.scenario.noise);
     }
+
+    /// `[plant.coil_drive]`: the lag by default (a file without the table
+    /// too), the circuit on request, and a bad value a one-line error naming
+    /// its key, checked against the plant as built.
+    #[test]
+    fn the_coil_drive_is_configured_and_checked() {
+        use plant::coil_drive::{CoilDriveFile, DriveKind};
+        let t2 = Source::scenario("table2").unwrap();
+        let load = |sets: &[&str]| {
+            let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+            Loaded::load(&Source::paper(), &t2, &sets)
+        };
+        let l = load(&[]).unwrap();
+        assert_eq!(l.config.plant.coil_drive, CoilDriveFile::default());
+        let old = Source {
+            name: "old.toml".into(),
+            text: PAPER_TOML
+                .split("[plant.coil_drive]")
+                .next()
+                .unwrap()
+                .to_string()
+                + &PAPER_TOML[PAPER_TOML.find("[estimator]").unwrap()..],
+        };
+        let l = Loaded::load(&old, &t2, &[]).unwrap();
+        assert_eq!(l.config.plant.coil_drive.drive, DriveKind::Lag);
+        let l = load(&["plant.coil_drive.drive=circuit"]).unwrap();
+        assert_eq!(l.config.plant.coil_drive.drive, DriveKind::Circuit);
+        let key = |sets: &[&str]| load(sets).unwrap_err().key;
+        assert_eq!(key(&["plant.coil_drive.drive=ideal"]), "plant.coil_drive.drive");
+        assert_eq!(
+            key(&["plant.coil_drive.inductance_h=0"]),
+            "plant.coil_drive.inductance_h"
+        );
+        assert_eq!(
+            key(&["plant.coil_drive.dac_bits=2"]),
+            "plant.coil_drive.dac_bits"
+        );
+        assert_eq!(
+            key(&["plant.coil_drive.inductance_mh=2"]),
+            "plant.coil_drive.inductance_mh"
+        );
+        // 4 Ω × 3 A needs 12 V: only the circuit has a supply to check.
+        let low = "plant.coil_drive.supply_voltage_v=11";
+        assert!(load(&[low]).is_ok());
+        let e = load(&[low, "plant.coil_drive.drive=circuit"]).unwrap_err();
+        assert_eq!(e.key, "plant.coil_drive.supply_voltage_v", "{e}");
+        assert!(!e.to_string().contains('\n'), "{e}");
+        // Against the current limit as built.
+        let e = load(&[
+            "plant.coil_drive.drive=circuit",
+            "plant.coil_drive.supply_voltage_v=13",
+            "truth.actuators.current_limit_a=3.5",
+        ])
+        .unwrap_err();
+        assert_eq!(e.key, "plant.coil_drive.supply_voltage_v", "{e}");
+    }
 }
