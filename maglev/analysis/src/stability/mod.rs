@@ -1,6 +1,7 @@
 //! Stability of the whole loop, not of a short run: the closed loop linearised
 //! about rest — plant (M, C, K of `model::linear`), the amplifier lag, the
-//! one-tick hold of the coil command, the estimator (v1's relative-velocity
+//! one-tick hold of the coil command (and with `[plant.coil_drive] drive =
+//! "circuit"` the back-EMF of its current loops, `coil`), the estimator (v1's relative-velocity
 //! observer, or v2's per-DOF Kalman filter at its steady-state gain and its
 //! fusion low-pass), both controllers' crossover filters and model terms — as
 //! one discrete-time state transition per control tick, and its eigenvalues.
@@ -19,15 +20,18 @@ use nalgebra::DMatrix;
 use serde::Serialize;
 use smc::ControlFile;
 
+mod coil;
 mod margins;
 mod tick_map;
 
+pub use coil::{unit_effectiveness_about_origin, CoilCircuit};
 pub use margins::{
     frequency_response, loop_margins, LoopMargins, MIN_GAIN_MARGIN_DB, MIN_PHASE_MARGIN_DEG,
 };
 pub use tick_map::{open_loops, tick_map, OpenLoops};
 
-/// Number of states: plant q, q̇, wrench (18), the estimator's
+/// Number of states: plant q, q̇, wrench (18; with a circuit drive 12 more,
+/// its back-EMF, `coil`), the estimator's
 /// ([`EstimatorModel::states`]), the absolute loop's acceleration filters and
 /// the relative loop's feedback filters, of the isolation blend and of the
 /// centring blend (4 × 24).
@@ -126,6 +130,10 @@ pub struct AsBuilt {
     /// and its 100 ppm scale errors are left out.
     pub anti_alias_hz: f64,
     pub adc_delay_s: f64,
+    /// `[plant.coil_drive] drive = "circuit"`: the back-EMF of its current
+    /// loops ([`CoilCircuit`]; `None` for the lag). Its DAC does not act
+    /// about rest.
+    pub coil: Option<CoilCircuit>,
 }
 
 impl AsBuilt {
@@ -139,6 +147,7 @@ impl AsBuilt {
             latency_ticks,
             anti_alias_hz: 0.0,
             adc_delay_s: 0.0,
+            coil: None,
         }
     }
 
@@ -165,6 +174,7 @@ impl AsBuilt {
         built.anti_alias_hz =
             cfg.truth.sensor_noise.anti_alias_per_rate * cfg.config.control.rate_hz;
         built.adc_delay_s = cfg.truth.sensor_noise.adc_delay_s;
+        built.coil = CoilCircuit::new(&truth, &cfg.config.plant.coil_drive);
         Ok(built)
     }
 
@@ -200,6 +210,7 @@ impl AsBuilt {
             latency_ticks,
             anti_alias_hz: 0.0,
             adc_delay_s: 0.0,
+            coil: None,
         }
     }
 }
@@ -601,9 +612,23 @@ mod tests {
             "truth.actuators.force_constant_scale=[1.05,1.05,1.05,1.05,1.05,1.05,1.05,1.05]",
             "truth.cables.stiffness_n_per_m=[390.0, 390.0, 390.0]",
             "plant.compute_latency_ticks=2",
+            "plant.coil_drive.drive=circuit",
         ]))
         .unwrap();
         assert!((b.wrench_gain - Mat6::identity() * 1.05).abs().max() < 1e-12);
+        // The back-EMF of the coils as built: k_a·k_e,a = (1.05·20)².
+        let d_nominal = CoilCircuit::new(
+            &load(&[]).params,
+            &plant::coil_drive::CoilDriveFile {
+                drive: plant::coil_drive::DriveKind::Circuit,
+                ..Default::default()
+            },
+        )
+        .unwrap()
+        .d_e;
+        let d = b.coil.as_ref().expect("circuit").d_e;
+        assert!((d - d_nominal * 1.1025).abs().max() < 1e-9 * d.abs().max());
+        assert!(AsBuilt::from_config(&load(&[])).unwrap().coil.is_none());
         assert_eq!(b.params.cables[0].stiffness_n_per_m.x, 390.0);
         assert_eq!(b.latency_ticks, 2);
         // One PSD channel turned: the estimator's pose is no longer the true one.

@@ -9,11 +9,15 @@ use msgs::Topic;
 use nalgebra::DMatrix;
 use smc::{Blend, ControlFile, CrossoverFilter6};
 
+use super::coil::{CoilCircuit, STATES_PER_DOF};
 use super::{zoh, AsBuilt, EstimatorModel, FILTERS, PLANT};
 
 /// The loop about rest: everything one column of the tick map needs.
 struct LinearLoop<'a> {
     estimator: &'a EstimatorModel,
+    /// Plant states: q, q̇, w, and with a circuit drive its back-EMF states
+    /// ([`plant_states`]).
+    plant_n: usize,
     /// Number of states, first estimator state, estimator states per DOF,
     /// first filter state, first delayed command (`latency` of them, 6
     /// states each, the newest first).
@@ -78,9 +82,15 @@ impl FrontEnd {
     }
 }
 
+/// Plant states: q, q̇ and the lag's wrench w (18), then with a circuit
+/// drive the back-EMF's η and z per DOF (12 more, `coil`).
+fn plant_states(built: &AsBuilt) -> usize {
+    PLANT + built.coil.as_ref().map_or(0, |_| 6 * STATES_PER_DOF)
+}
+
 /// Number of states of the tick map.
 pub(super) fn states(built: &AsBuilt, control: &ControlFile, estimator: &EstimatorModel) -> usize {
-    PLANT
+    plant_states(built)
         + estimator.states()
         + FILTERS
         + 6 * built.latency_ticks as usize
@@ -138,8 +148,9 @@ impl<'a> LinearLoop<'a> {
         }
         // Plant: p = [q, q̇, w], q̈ = M⁻¹(w − C q̇ − K q), ẇ = (w_cmd − w)/τ.
         let tau = truth.amplifier_time_constant_s;
-        let mut a = DMatrix::<f64>::zeros(18, 18);
-        let mut b = DMatrix::<f64>::zeros(18, 6);
+        let plant_n = plant_states(built);
+        let mut a = DMatrix::<f64>::zeros(plant_n, plant_n);
+        let mut b = DMatrix::<f64>::zeros(plant_n, 6);
         let mk = -minv * lin.stiffness;
         let mc = -minv * lin.damping;
         for i in 0..6 {
@@ -152,19 +163,33 @@ impl<'a> LinearLoop<'a> {
                 a[(6 + i, 12 + j)] = minv[(i, j)];
             }
         }
+        if let Some(circuit) = &built.coil {
+            // p = [q, q̇, w, (η, z) per DOF]: the back-EMF states are driven
+            // by q̇ and their wrench z adds to w in q̈ (`coil`).
+            let (ac, bc) = circuit.continuous(tau);
+            a.view_mut((PLANT, PLANT), (ac.nrows(), ac.ncols()))
+                .copy_from(&ac);
+            a.view_mut((PLANT, 6), (bc.nrows(), 6)).copy_from(&bc);
+            for i in 0..6 {
+                for j in 0..6 {
+                    a[(6 + i, PLANT + CoilCircuit::wrench_index(j))] = minv[(i, j)];
+                }
+            }
+        }
         let (phi, gamma) = zoh(&a, &b, dt);
         let gains = |g: &smc::SlidingGains| (g.linear_stiffness(), g.linear_damping());
         let (kp_a, kv_a) = gains(&control.abs);
         let (kp_r, kv_r) = gains(&control.rel);
         let latency = built.latency_ticks as usize;
         let front = FrontEnd::new(built, control.rate_hz);
-        let delay0 = PLANT + estimator.states() + FILTERS;
+        let delay0 = plant_n + estimator.states() + FILTERS;
         LinearLoop {
             estimator,
+            plant_n,
             n: states(built, control, estimator),
-            est0: PLANT,
+            est0: plant_n,
             per_dof: estimator.per_dof(),
-            filt0: PLANT + estimator.states(),
+            filt0: plant_n + estimator.states(),
             delay0,
             latency,
             front0: delay0 + 6 * latency,
@@ -205,7 +230,7 @@ impl<'a> LinearLoop<'a> {
         let dt = self.dt;
         let q_true = Vec6::from_fn(|i, _| s[i]);
         let qd = Vec6::from_fn(|i, _| s[6 + i]);
-        let w = Vec6::from_fn(|i, _| s[12 + i]);
+        let w = self.wrench(s);
         let acc_true = self.minv * (w - self.lin.damping * qd - self.lin.stiffness * q_true);
         let q_read: Vec6 = self.psd_map * q_true;
         let acc_read: Vec6 = self.accel_map * acc_true;
@@ -261,6 +286,19 @@ impl<'a> LinearLoop<'a> {
             }
         }
         e
+    }
+
+    /// The wrench on the platform about the origin in state `s`: the lag's,
+    /// and with a circuit drive the back-EMF's on top.
+    fn wrench(&self, s: &[f64]) -> Vec6 {
+        Vec6::from_fn(|i, _| {
+            let back_emf = if self.plant_n > PLANT {
+                s[PLANT + CoilCircuit::wrench_index(i)]
+            } else {
+                0.0
+            };
+            s[12 + i] + back_emf
+        })
     }
 
     /// Signal `j` (pose 0–5, acceleration 6–11) through the front end.
@@ -404,10 +442,10 @@ impl<'a> LinearLoop<'a> {
             Some(u) => std::mem::replace(&mut w_cmd, u),
             None => Vec6::zeros(),
         };
-        let pv = nalgebra::DVector::from_vec(s[..PLANT].to_vec());
+        let pv = nalgebra::DVector::from_vec(s[..self.plant_n].to_vec());
         let uv = nalgebra::DVector::from_iterator(6, w_cmd.iter().copied());
         let next = &self.phi * pv + &self.gamma * uv;
-        out[..PLANT].copy_from_slice(next.as_slice());
+        out[..self.plant_n].copy_from_slice(next.as_slice());
         Ok((out, returned))
     }
 
@@ -522,18 +560,22 @@ mod tests {
     }
 
     /// Opening the loops and closing them again (u = y) is the tick map
-    /// itself, with the latency's states and without.
+    /// itself, with the latency's states and without, with the circuit
+    /// drive's back-EMF states and without.
     #[test]
     fn the_open_loops_closed_are_the_tick_map() {
         let cfg = paper();
         let est = EstimatorModel::V1 { observer_hz: 1.0 };
-        for latency in [0, 2] {
-            let built = AsBuilt::nominal(&cfg.params, latency);
+        for (latency, circuit) in [(0, false), (2, false), (1, true)] {
+            let mut built = AsBuilt::nominal(&cfg.params, latency);
+            if circuit {
+                built.coil = CoilCircuit::new(&cfg.params, &circuit_drive());
+            }
             let closed = tick_map(&cfg.params, &built, &cfg.config.control, &est, 0.5);
             let ol = open_loops(&cfg.params, &built, &cfg.config.control, &est, 0.5);
             let again = &ol.a + &ol.b * &ol.c;
             let err = (&again - &closed).abs().max() / closed.abs().max();
-            assert!(err < 1e-12, "latency {latency}: {err}");
+            assert!(err < 1e-12, "latency {latency}, circuit {circuit}: {err}");
             // The loops are really open: the applied command is not the
             // computed one, and every DOF's command is computed.
             assert!((&ol.a - &closed).abs().max() > 1e-3);
@@ -541,5 +583,48 @@ mod tests {
                 assert!(ol.c.row(k).abs().max() > 0.0 && ol.b.column(k).abs().max() > 0.0);
             }
         }
+    }
+
+    fn circuit_drive() -> plant::coil_drive::CoilDriveFile {
+        plant::coil_drive::CoilDriveFile {
+            drive: plant::coil_drive::DriveKind::Circuit,
+            ..Default::default()
+        }
+    }
+
+    /// The circuit drive adds 12 plant states and nothing else, and its
+    /// back-EMF reaches the loop: a velocity of the platform moves the
+    /// back-EMF states within the tick, and their wrench moves the platform
+    /// and what the estimator reads (its acceleration) in the next.
+    #[test]
+    fn the_circuit_drive_adds_its_back_emf_to_the_plant_block() {
+        let cfg = paper();
+        let est = EstimatorModel::V1 { observer_hz: 1.0 };
+        let lag = AsBuilt::nominal(&cfg.params, 1);
+        let mut circ = lag.clone();
+        circ.coil = CoilCircuit::new(&cfg.params, &circuit_drive());
+        let control = &cfg.config.control;
+        assert_eq!(
+            states(&circ, control, &est),
+            states(&lag, control, &est) + 12
+        );
+        let m_circ = tick_map(&cfg.params, &circ, control, &est, 0.0);
+        let lin = LinearLoop::new(&cfg.params, &circ, control, &est, 0.0);
+        // A unit x velocity: the back-EMF's x wrench builds up against it.
+        let z_x = PLANT + CoilCircuit::wrench_index(0);
+        assert!(m_circ[(z_x, 6)] < 0.0, "{}", m_circ[(z_x, 6)]);
+        // A back-EMF wrench pushes the platform as the lag's wrench does.
+        for i in 0..12 {
+            let (a, b) = (m_circ[(i, z_x)], m_circ[(i, 12)]);
+            assert!(
+                (a - b).abs() <= 1e-9 * b.abs().max(1e-30),
+                "row {i}: {a} vs {b}"
+            );
+        }
+        // The estimator reads the wrench's acceleration.
+        let mut s = vec![0.0; lin.n];
+        s[z_x] = 1.0;
+        let w = lin.wrench(&s);
+        assert_eq!(w[0], 1.0);
     }
 }
