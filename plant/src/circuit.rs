@@ -3,9 +3,13 @@
 //! back-EMF, and the velocity that back-EMF is made of.
 
 use glam::{DMat3, DVec3};
+use model::cables::BaseMotion;
+use model::dynamics::PlatformState;
+use model::kinematics::{attitude_matrix, euler_from_matrix};
 use model::{Params, N_COILS};
 
-use crate::coil_drive::{CoilDrive, CoilDriveFile, DriveError};
+use crate::coil_drive::{CoilDrive, CoilDriveFile, DriveError, DriveKind};
+use crate::PlantSetup;
 
 /// The eight drives and the currents of their last tick at the plant's RK4
 /// stage times, kept in the plant so that a tick allocates nothing.
@@ -22,6 +26,25 @@ pub(crate) struct CircuitDrive {
 }
 
 impl CircuitDrive {
+    /// The drives `setup` asks for at a tick of `dt_s` (s): none for the lag.
+    /// Boxed so that a lag plant keeps its size.
+    pub(crate) fn for_setup(
+        setup: &PlantSetup,
+        dt_s: f64,
+    ) -> Result<Option<Box<Self>>, DriveError> {
+        if setup.coil_drive.drive == DriveKind::Lag {
+            return Ok(None);
+        }
+        let drive = Self::new(
+            &setup.coil_drive,
+            &setup.params,
+            dt_s,
+            setup.substeps,
+            &setup.initial_current_a,
+        )?;
+        Ok(Some(Box::new(drive)))
+    }
+
     /// The drives of plant `p` at a control tick of `dt_s` (s) with `substeps`
     /// RK4 sub-steps, started in equilibrium at the currents `initial_a` (A):
     /// the bias a ground run starts levitated on must not start a transient.
@@ -73,6 +96,24 @@ impl CircuitDrive {
     }
 }
 
+/// [`coil_velocities_mps`] of the platform in state `s` (absolute, as the
+/// plant integrates it) over a base moving as `base` with attitude `c_b`.
+pub(crate) fn coil_velocities_of(
+    p: &Params,
+    s: &PlatformState,
+    base: &BaseMotion,
+    c_b: DMat3,
+) -> [f64; N_COILS] {
+    let c = attitude_matrix(s.theta_rad);
+    let c_rel = c_b.transpose() * c;
+    let omega_bb = c_b.transpose() * base.omega_radps;
+    let r_rel = c_b.transpose() * (s.pos_m - base.pos_m);
+    // ṙ_rel in the base frame, which turns at ω_b.
+    let rel_vel = c_b.transpose() * (s.vel_mps - base.vel_mps) - omega_bb.cross(r_rel);
+    let omega_rel = s.omega_body_radps - c.transpose() * base.omega_radps;
+    coil_velocities_mps(p, c_rel, euler_from_matrix(c_rel), rel_vel, omega_rel)
+}
+
 /// Each coil's velocity w (m/s) along its force axis relative to its magnet,
 /// the velocity its back-EMF k_e·w is made of.
 ///
@@ -105,7 +146,7 @@ pub fn coil_velocities_mps(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use model::kinematics::{attitude_matrix, euler_from_matrix, EulerTrig};
+    use model::kinematics::EulerTrig;
 
     /// A platform and a base both moving and turning, at a tilted attitude:
     /// w of every coil is the finite difference of its displacement from its
@@ -129,17 +170,24 @@ mod tests {
             let r_rel = c_b.transpose() * (pos0 + vel * t - bpos0 - bvel * t);
             (r_rel, c_b.transpose() * c)
         };
-        // The rates at t = 0 the way the plant forms them from its state.
-        let (r0, c_rel) = rel(0.0);
+        // The plant's state and base motion at t = 0, as it integrates them.
+        let s = PlatformState {
+            pos_m: pos0,
+            theta_rad: th0,
+            vel_mps: vel,
+            omega_body_radps: EulerTrig::new(th0).rate_matrix_body() * thd,
+        };
+        let base = BaseMotion {
+            pos_m: bpos0,
+            theta_rad: bth0,
+            vel_mps: bvel,
+            omega_radps: EulerTrig::new(bth0).rate_matrix_inertial() * bthd,
+            acc_mps2: DVec3::ZERO,
+            alpha_radps2: DVec3::ZERO,
+        };
+        let w = coil_velocities_of(&p, &s, &base, attitude_matrix(bth0));
+        let (_, c_rel) = rel(0.0);
         let theta_rel = euler_from_matrix(c_rel);
-        let c_b = attitude_matrix(bth0);
-        let c = attitude_matrix(th0);
-        let omega_b = EulerTrig::new(bth0).rate_matrix_inertial() * bthd;
-        let omega_body = EulerTrig::new(th0).rate_matrix_body() * thd;
-        let omega_bb = c_b.transpose() * omega_b;
-        let rel_vel = c_b.transpose() * (vel - bvel) - omega_bb.cross(r0);
-        let omega_rel = omega_body - c.transpose() * omega_b;
-        let w = coil_velocities_mps(&p, c_rel, theta_rel, rel_vel, omega_rel);
         let h = 1e-5;
         let (rp, cp) = rel(h);
         let (rm, cm) = rel(-h);

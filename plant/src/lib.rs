@@ -127,8 +127,7 @@ pub struct Plant {
     /// every tick.
     still_base_accel: Option<[f64; 6]>,
     delay: CommandDelay,
-    /// `drive = "circuit"`: the coil drives that replace the lag. Boxed so
-    /// the lag plant keeps its size.
+    /// `drive = "circuit"`: the coil drives that replace the lag.
     circuit: Option<Box<CircuitDrive>>,
 }
 
@@ -166,16 +165,7 @@ impl Plant {
         let dt_s = 1.0 / setup.rate_hz;
         let tau = setup.params.amplifier_time_constant_s;
         let h = dt_s / setup.substeps as f64;
-        let circuit = match setup.coil_drive.drive {
-            coil_drive::DriveKind::Lag => None,
-            coil_drive::DriveKind::Circuit => Some(Box::new(CircuitDrive::new(
-                &setup.coil_drive,
-                &setup.params,
-                dt_s,
-                setup.substeps,
-                &setup.initial_current_a,
-            )?)),
-        };
+        let circuit = CircuitDrive::for_setup(&setup, dt_s)?;
         let mut plant = Plant {
             gravity,
             weight_n: gravity * setup.params.mass_kg,
@@ -192,7 +182,11 @@ impl Plant {
             rng,
             excitation: setup.excitation,
             state: PlatformState::default(),
-            current_a: setup.initial_current_a,
+            // The drive clamps the start-up bias to ±I_max as it would any
+            // current; the truth must report what flows.
+            current_a: circuit
+                .as_ref()
+                .map_or(setup.initial_current_a, |c| c.currents_a()),
             dt_s,
             substeps: setup.substeps,
             still: None,
@@ -202,11 +196,6 @@ impl Plant {
             delay: CommandDelay::new(setup.compute_latency_ticks, setup.initial_current_a),
             circuit,
         };
-        if let Some(c) = &plant.circuit {
-            // The drive clamps the start-up bias to ±I_max as it would any
-            // current; the truth must report what flows.
-            plant.current_a = c.currents_a();
-        }
         if plant.excitation.is_still() {
             let env = plant.surroundings(0.0);
             plant.still = Some(env);
@@ -488,21 +477,7 @@ impl Plant {
             Some((t, env)) if t == t0 => env,
             _ => self.surroundings(t0),
         };
-        let (s, base, c_b) = (&self.state, &env.base, env.c_base);
-        let c = attitude_matrix(s.theta_rad);
-        let c_rel = c_b.transpose() * c;
-        let omega_bb = c_b.transpose() * base.omega_radps;
-        let r_rel = c_b.transpose() * (s.pos_m - base.pos_m);
-        // ṙ_rel in the base frame, which turns at ω_b.
-        let rel_vel = c_b.transpose() * (s.vel_mps - base.vel_mps) - omega_bb.cross(r_rel);
-        let omega_rel = s.omega_body_radps - c.transpose() * base.omega_radps;
-        let w = coil_velocities_mps(
-            &self.params,
-            c_rel,
-            euler_from_matrix(c_rel),
-            rel_vel,
-            omega_rel,
-        );
+        let w = circuit::coil_velocities_of(&self.params, &self.state, &env.base, env.c_base);
         if let Some(circuit) = self.circuit.as_mut() {
             circuit.advance(cmd_a, &w);
         }
