@@ -172,3 +172,31 @@ fn the_margins_predict_where_the_loop_goes_unstable() {
     assert!(stable(&latency(base + (extra - 0.3).floor())), "{extra}");
     assert!(!stable(&latency(base + (extra + 0.3).ceil())), "{extra}");
 }
+
+/// `[plant.coil_drive] drive = "circuit"`: the back-EMF's 12 states join the
+/// plant block, and the loop stays stable with its margins (docs/coil.md:
+/// they move by tenths of a dB and of a degree).
+#[test]
+fn the_circuit_drive_is_modelled_and_stable() {
+    use maglev_analysis::stability::analyse_with_margins;
+    let load = |sets: &[&str]| {
+        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        Loaded::load(
+            &Source::paper(),
+            &Source::scenario("table2").unwrap(),
+            &sets,
+        )
+        .unwrap()
+    };
+    let lag = load(&[]);
+    let circ = load(&["plant.coil_drive.drive=circuit"]);
+    let est = EstimatorModel::from_config(&circ).unwrap();
+    let built = AsBuilt::from_config(&circ).unwrap();
+    assert!(built.coil.is_some());
+    let r = analyse_with_margins("table2", &circ.params, &built, &circ.config.control, &est);
+    let lag_built = AsBuilt::from_config(&lag).unwrap();
+    let r_lag = analyse("table2", &lag.params, &lag_built, &lag.config.control, &est);
+    assert_eq!(r.states, r_lag.states + 12);
+    assert!(r.stable, "|λ|^N {}", r.spectral_radius_over_span);
+    assert_eq!(r.margins_met, Some(true));
+}
