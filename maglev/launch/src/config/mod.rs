@@ -452,7 +452,10 @@ mod tests {
         let l = load(&["plant.coil_drive.drive=circuit"]).unwrap();
         assert_eq!(l.config.plant.coil_drive.drive, DriveKind::Circuit);
         let key = |sets: &[&str]| load(sets).unwrap_err().key;
-        assert_eq!(key(&["plant.coil_drive.drive=ideal"]), "plant.coil_drive.drive");
+        assert_eq!(
+            key(&["plant.coil_drive.drive=ideal"]),
+            "plant.coil_drive.drive"
+        );
         assert_eq!(
             key(&["plant.coil_drive.inductance_h=0"]),
             "plant.coil_drive.inductance_h"
