@@ -4,6 +4,17 @@
 use maglev_analysis::stability::{analyse, AsBuilt, EstimatorModel};
 use maglev_launch::config::{Loaded, Source, BUILTIN_SCENARIOS};
 
+/// table2's configuration with these `--set`s.
+fn table2<S: AsRef<str>>(sets: &[S]) -> Loaded {
+    let sets: Vec<String> = sets.iter().map(|s| s.as_ref().to_string()).collect();
+    Loaded::load(
+        &Source::paper(),
+        &Source::scenario("table2").unwrap(),
+        &sets,
+    )
+    .unwrap()
+}
+
 #[test]
 fn every_builtin_gain_set_is_stable_with_either_estimator() {
     for (name, _) in BUILTIN_SCENARIOS {
@@ -90,13 +101,7 @@ fn an_unstable_loop_is_detected() {
 #[test]
 fn the_sensor_and_timing_chain_is_modelled() {
     let analysed = |sets: &[&str]| {
-        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
-        let cfg = Loaded::load(
-            &Source::paper(),
-            &Source::scenario("table2").unwrap(),
-            &sets,
-        )
-        .unwrap();
+        let cfg = table2(sets);
         let est = EstimatorModel::from_config(&cfg).unwrap();
         let built = AsBuilt::from_config(&cfg).unwrap();
         analyse("table2", &cfg.params, &built, &cfg.config.control, &est)
@@ -129,9 +134,7 @@ fn the_sensor_and_timing_chain_is_modelled() {
 #[test]
 fn the_margins_predict_where_the_loop_goes_unstable() {
     use maglev_analysis::stability::{dof_margins, radius_over_span, tick_map};
-    let load = |sets: &[String]| {
-        Loaded::load(&Source::paper(), &Source::scenario("table2").unwrap(), sets).unwrap()
-    };
+    let load = |sets: &[String]| table2(sets);
     let nominal = load(&[]);
     let est = EstimatorModel::from_config(&nominal).unwrap();
     let built = AsBuilt::from_config(&nominal).unwrap();
@@ -179,15 +182,7 @@ fn the_margins_predict_where_the_loop_goes_unstable() {
 #[test]
 fn the_circuit_drive_is_modelled_and_stable() {
     use maglev_analysis::stability::analyse_with_margins;
-    let load = |sets: &[&str]| {
-        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
-        Loaded::load(
-            &Source::paper(),
-            &Source::scenario("table2").unwrap(),
-            &sets,
-        )
-        .unwrap()
-    };
+    let load = |sets: &[&str]| table2(sets);
     let lag = load(&[]);
     let circ = load(&["plant.coil_drive.drive=circuit"]);
     let est = EstimatorModel::from_config(&circ).unwrap();
