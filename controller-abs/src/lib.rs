@@ -118,6 +118,9 @@ pub struct ControllerAbs {
     isolation: HighPassedLoop,
     /// The centring blend's high-pass half (higher crossover).
     centring: HighPassedLoop,
+    /// Gravity on: the ground start-up levitates on a quiet base, so the
+    /// loop starts from rest when the levitation ends.
+    ground: bool,
 }
 
 impl ControllerAbs {
@@ -132,6 +135,7 @@ impl ControllerAbs {
             gains: control.abs,
             isolation: HighPassedLoop::new(control, Blend::Isolation),
             centring: HighPassedLoop::new(control, Blend::Centring),
+            ground: params.gravity_m_per_s2 > 0.0,
         }
     }
 }
@@ -164,6 +168,15 @@ impl Node for ControllerAbs {
         let acc = finite6(&est.platform_acc);
         let (mx, cancel) = model_terms(&self.model, &rel_pose, &rel_vel);
         let captured = !input.isolating();
+        if self.ground && input.supervision.mode == msgs::Mode::Levitate {
+            // On the ground the platform levitates at rest on a quiet base
+            // while the estimator levels (docs/estimator.md, "Ground mode"):
+            // what the acceleration band-pass integrated meanwhile is the
+            // levelling's settling, not motion, and would be a velocity of
+            // mm/s at the hand-over. The isolation starts from rest.
+            self.isolation.acc.reset();
+            self.centring.acc.reset();
+        }
         let cancel_arr: [f64; 6] = std::array::from_fn(|i| cancel[i]);
         let mut sliding = [0.0; 6];
         let mut sliding_centring = [0.0; 6];
@@ -309,6 +322,44 @@ mod tests {
             re_anchored.abs() < 0.02 * isolated.abs(),
             "{re_anchored} vs {isolated}"
         );
+    }
+
+    #[test]
+    fn on_the_ground_the_isolation_starts_from_rest_after_levitating() {
+        // 0.1 m/s² read for 8 ms while levitating (a levelling that has not
+        // settled yet), 2 ms of rest still levitating, then one isolating
+        // tick. In orbit the loop keeps the velocity it integrated (0.8 mm/s)
+        // and brakes against it; on the ground the levitation leaves it
+        // nothing to brake.
+        let run = |gravity: f64| {
+            let mut params = Params::paper();
+            params.gravity_m_per_s2 = gravity;
+            let mut c = ControllerAbs::new(params, &control());
+            let mut w = Wrench::default();
+            for k in 0..51u64 {
+                let a = if k < 40 { 0.1 } else { 0.0 };
+                let mut input = isolate(Estimate {
+                    tick: k,
+                    platform_acc: [a, 0.0, 0.0, 0.0, 0.0, 0.0],
+                    ..Default::default()
+                });
+                if k < 50 {
+                    input.supervision.mode = Mode::Levitate;
+                }
+                w = c.step(
+                    Tick {
+                        index: k,
+                        dt_s: 2e-4,
+                    },
+                    &input,
+                );
+            }
+            w.filtered[0]
+        };
+        let orbit = run(0.0);
+        let ground = run(9.80665);
+        assert!(orbit < -1.0, "brakes the remembered velocity: {orbit}");
+        assert!(ground.abs() < 1e-9, "{ground}");
     }
 
     #[test]

@@ -11,6 +11,15 @@
 //! set of gains gives the capture law, unfiltered, that the supervisor
 //! switches to at start-up and in an emergency at the hard gap limit.
 //!
+//! On the ground the coils carry the weight: the allocator adds the nominal
+//! weight wrench, and what it misses (a mass or force constant off by a few
+//! %, the centre of mass off, the slope of a platform not quite level) the
+//! capture law would hold only by sagging, 3 mm for 0.5 m/s² at its 2 Hz.
+//! So while the platform levitates the capture law integrates its own
+//! wrench into a trim (time constant `control.levitate_trim_s`), which is
+//! then held and added to every wrench this loop sends: the bias currents
+//! learnt before the isolation starts.
+//!
 //! What it must never do: read the wall clock, do I/O, allocate in `step`.
 
 use model::dynamics::PaperModel;
@@ -62,6 +71,10 @@ pub struct ControllerRel {
     isolation: LowPassedLoop,
     /// The centring blend's low-pass half (higher crossover).
     centring: LowPassedLoop,
+    /// Ground mode: the learnt trim of the weight wrench (N, N·m).
+    trim: [f64; 6],
+    /// dt / `levitate_trim_s` on the ground, else 0 (no trim).
+    trim_gain: f64,
 }
 
 impl ControllerRel {
@@ -78,7 +91,18 @@ impl ControllerRel {
             feedforward: control.base_accel_feedforward,
             isolation: LowPassedLoop::new(control, Blend::Isolation),
             centring: LowPassedLoop::new(control, Blend::Centring),
+            trim: [0.0; 6],
+            trim_gain: if params.gravity_m_per_s2 > 0.0 && control.levitate_trim_s > 0.0 {
+                1.0 / (control.rate_hz * control.levitate_trim_s)
+            } else {
+                0.0
+            },
         }
+    }
+
+    /// The trim learnt while levitating (N, N·m): zero in orbit.
+    pub fn trim(&self) -> [f64; 6] {
+        self.trim
     }
 }
 
@@ -127,16 +151,36 @@ impl Node for ControllerRel {
             let base = finite6(&est.base_acc);
             feedback += mx * Vec6::from_row_slice(&base);
         }
-        let unfiltered = mx * a_cap + model;
+        let capture = mx * a_cap;
+        if self.trim_gain > 0.0 && input.supervision.mode == msgs::Mode::Levitate {
+            // The integral of the capture law: at rest its wrench is the
+            // weight error, which the trim takes over.
+            for (t, c) in self.trim.iter_mut().zip(capture.iter()) {
+                if c.is_finite() {
+                    *t += self.trim_gain * c;
+                }
+            }
+        }
+        let unfiltered = capture + model;
         let feedback: [f64; 6] = std::array::from_fn(|i| feedback[i]);
         let model: [f64; 6] = std::array::from_fn(|i| model[i]);
-        Wrench {
+        let mut out = Wrench {
             tick: tick.index,
             filtered: self.isolation.update(&feedback, &model),
             unfiltered: std::array::from_fn(|i| unfiltered[i]),
             centring: self.centring.update(&feedback, &model),
             sliding,
+        };
+        // In orbit nothing is added (not even a zero: −0 + 0 is +0, and the
+        // recordings of before replay bit for bit).
+        if self.trim_gain > 0.0 {
+            for i in 0..6 {
+                out.filtered[i] += self.trim[i];
+                out.unfiltered[i] += self.trim[i];
+                out.centring[i] += self.trim[i];
+            }
         }
+        out
     }
 }
 
@@ -220,5 +264,98 @@ mod tests {
             &captured,
         );
         assert!((w.filtered[0] - 0.06).abs() < 1e-3, "{}", w.filtered[0]);
+    }
+
+    /// The paper's plant on the ground.
+    fn ground() -> Params {
+        let mut p = Params::paper();
+        p.gravity_m_per_s2 = 9.80665;
+        p
+    }
+
+    fn levitating(estimate: Estimate) -> LoopInput {
+        let mut input = isolate(estimate);
+        input.supervision.mode = Mode::Levitate;
+        input
+    }
+
+    #[test]
+    fn levitating_on_the_ground_learns_a_trim_that_is_then_held() {
+        // Sagged 1 mm on z at rest for 1 s of levitation at 5 kHz: the
+        // capture law's feedback wrench is m·K·X = 16·(4π)²·1e-3 = 2.527 N
+        // every tick, so with levitate_trim_s = 1 s the trim integrates to
+        // 5000 · (1/5000) · 2.527 N.
+        let ctl = ControlFile {
+            levitate_trim_s: 1.0,
+            ..control()
+        };
+        let sag = Estimate {
+            rel_pose: [0.0, 0.0, -1e-3, 0.0, 0.0, 0.0],
+            ..Default::default()
+        };
+        let tick = |k| Tick {
+            index: k,
+            dt_s: 2e-4,
+        };
+        let wc = 4.0 * std::f64::consts::PI;
+        let per_tick = 16.0 * wc * wc * 1e-3;
+        let mut c = ControllerRel::new(ground(), &ctl);
+        // The same loop without the trim, fed the same.
+        let mut twin = ControllerRel::new(
+            ground(),
+            &ControlFile {
+                levitate_trim_s: 0.0,
+                ..ctl
+            },
+        );
+        for k in 0..5000 {
+            let input = levitating(Estimate { tick: k, ..sag });
+            c.step(tick(k), &input);
+            twin.step(tick(k), &input);
+        }
+        let trim = c.trim();
+        assert!(
+            (trim[2] - per_tick).abs() < 1e-9,
+            "{} vs {per_tick}",
+            trim[2]
+        );
+        for i in [0, 1, 3, 4, 5] {
+            assert!(trim[i].abs() < 1e-9 * per_tick, "{i}: {}", trim[i]);
+        }
+        // Isolating, centred: the trim is held and rides on every wrench.
+        let centred = isolate(Estimate {
+            tick: 5000,
+            ..Default::default()
+        });
+        let w = c.step(tick(5000), &centred);
+        let w_twin = twin.step(tick(5000), &centred);
+        assert_eq!(c.trim(), trim);
+        for i in 0..6 {
+            for (a, b) in [
+                (w.unfiltered[i], w_twin.unfiltered[i]),
+                (w.filtered[i], w_twin.filtered[i]),
+                (w.centring[i], w_twin.centring[i]),
+            ] {
+                assert!(
+                    (a - b - trim[i]).abs() < 1e-12,
+                    "{i}: {a} − {b} vs {}",
+                    trim[i]
+                );
+            }
+        }
+        // In orbit, or with the key at 0, nothing is learnt.
+        for (params, secs) in [(Params::paper(), 1.0), (ground(), 0.0)] {
+            let mut c = ControllerRel::new(
+                params,
+                &ControlFile {
+                    levitate_trim_s: secs,
+                    ..control()
+                },
+            );
+            for k in 0..100 {
+                c.step(tick(k), &levitating(Estimate { tick: k, ..sag }));
+            }
+            assert_eq!(c.trim(), [0.0; 6]);
+        }
     }
 }

@@ -52,6 +52,12 @@ pub struct EstimatorFile {
     /// (µg/√s): how fast the filter lets δ drift.
     #[serde(default = "default_bias_random_walk")]
     pub bias_random_walk_ug_per_rts: f64,
+    /// v2, gravity on: the levelling window (s) at the start, over which the
+    /// mean sensor error of the fused platform and the base accelerations is
+    /// taken, then removed (`level.rs`); the base must be quiet in it. 0 =
+    /// off. Absent (a recording made before it): 0, as those runs were flown.
+    #[serde(default)]
+    pub level_s: f64,
 }
 
 impl EstimatorFile {
@@ -64,6 +70,7 @@ impl EstimatorFile {
             psd_iterations: 2,
             fusion_corner_hz: default_fusion_corner_hz(),
             bias_random_walk_ug_per_rts: default_bias_random_walk(),
+            level_s: 8.0,
         }
     }
 
@@ -99,6 +106,15 @@ impl EstimatorFile {
             return Err(EstimatorError::estimator(
                 "bias_random_walk_ug_per_rts",
                 "must be a finite number in (0, 1000] µg/√s",
+            ));
+        }
+        let tick_s = 1.0 / rate_hz;
+        if !(self.level_s == 0.0
+            || (self.level_s.is_finite() && self.level_s >= 10.0 * tick_s && self.level_s <= 1e6))
+        {
+            return Err(EstimatorError::estimator(
+                "level_s",
+                "must be 0 (off) or a finite time of at least ten ticks and at most 1e6 s",
             ));
         }
         Ok(())

@@ -43,6 +43,7 @@
 mod config;
 mod integrators;
 mod kf;
+mod level;
 mod node;
 mod noise;
 mod solve;
@@ -133,7 +134,12 @@ impl Estimator {
             &psd_cov_all,
             rate_hz,
         );
-        let v2 = V2::new(dof_noise, cfg.fusion_corner_hz, rate_hz);
+        let level_s = if gravity_m_per_s2 > 0.0 {
+            cfg.level_s
+        } else {
+            0.0
+        };
+        let v2 = V2::new(dof_noise, cfg.fusion_corner_hz, level_s, rate_hz);
         Ok(Estimator {
             kind: cfg.kind,
             geometry,

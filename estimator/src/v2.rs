@@ -8,6 +8,7 @@ use msgs::Estimate;
 
 use crate::integrators::Section;
 use crate::kf::{Biquad, BiquadState, DofKf, DofNoise};
+use crate::level::Levelling;
 use crate::node::Solved;
 use crate::solve::Pose;
 use crate::Estimator;
@@ -55,12 +56,29 @@ pub(crate) struct V2 {
     /// The tilt low-pass and its state per specific-force axis of the base.
     tilt_lowpass: Biquad,
     tilt: [[BiquadState; 2]; 3],
+    /// Ground mode: the mean sensor error removed from the platform's and
+    /// the base's solved accelerations before anything uses them (off in
+    /// orbit).
+    platform_level: Levelling,
+    base_level: Levelling,
+    /// The filter's relative acceleration of the last tick (0 while it
+    /// settles): the platform's own motion on a quiet base.
+    rel_acc: [f64; 6],
+    /// The filter's velocity at the last tick `rel_acc` counted (0 at the
+    /// start: the platform starts at rest).
+    level_v: [f64; 6],
 }
 
 impl V2 {
     /// At rest, with the prior covariance of `noise`; `fusion_corner_hz` of
-    /// `[estimator]`; `rate_hz`: the control (and sampling) rate.
-    pub(crate) fn new(noise: [DofNoise; 6], fusion_corner_hz: f64, rate_hz: f64) -> V2 {
+    /// `[estimator]`; `level_s`: the levelling window, 0 = off (in orbit it is
+    /// off whatever the key says); `rate_hz`: the control (and sampling) rate.
+    pub(crate) fn new(
+        noise: [DofNoise; 6],
+        fusion_corner_hz: f64,
+        level_s: f64,
+        rate_hz: f64,
+    ) -> V2 {
         let dt = 1.0 / rate_hz;
         V2 {
             noise,
@@ -74,6 +92,10 @@ impl V2 {
             ticks: 0,
             tilt_lowpass: Biquad::butterworth_lowpass(TILT_CORNER_HZ, dt),
             tilt: [[BiquadState::default(); 2]; 3],
+            platform_level: Levelling::new(level_s, dt),
+            base_level: Levelling::new(level_s, dt),
+            rel_acc: [0.0; 6],
+            level_v: [0.0; 6],
         }
     }
 }
@@ -90,8 +112,18 @@ impl Estimator {
             rejected,
             ..
         } = *solved;
-        let (u, a_p) = self.filter_input(&pose, platform_acc, base_acc);
+        // Ground mode: gravity, through the channels' scale and axis errors
+        // and the PSDs' zero error, leaves a constant in both solves (mg for
+        // 0.5° of axis error), which a quiet base and a levitated platform
+        // show during the levelling window (`level.rs`). Removed here, before
+        // the filter: a constant the filter's correction had to absorb would
+        // reach the fused acceleration through the fusion low-pass's 1 s
+        // transient, which no later mean removes cleanly.
+        let levelled_platform = self.v2.platform_level.step(platform_acc, self.v2.rel_acc);
+        let levelled_base = self.v2.base_level.step(base_acc, [0.0; 6]);
+        let (u, a_p) = self.filter_input(&pose, levelled_platform, levelled_base);
         let base_tilt_rad = self.base_tilt(base_acc);
+        let was_started = self.started;
         let correction = self.filter_step(pose, u);
         let v2 = &mut self.v2;
         v2.u_prev = u;
@@ -106,11 +138,27 @@ impl Estimator {
             rejected_channels: rejected,
             ..Default::default()
         };
-        for i in 0..6 {
-            let kf = &v2.kf[i];
+        let fused: [f64; 6] = std::array::from_fn(|i| {
             let c = if fusing { correction[i] } else { 0.0 };
             let lp = v2.fusion[i].step(&v2.lowpass, c);
-            let fused = a_p[i] - v2.noise[i].fusion_weight * (kf.z[2] - lp);
+            a_p[i] - v2.noise[i].fusion_weight * (v2.kf[i].z[2] - lp)
+        });
+        // The platform's own motion for the levelling: what the filter's
+        // velocity gained since the last tick counted. Not while the filter
+        // settles (after the start, after missed ticks): its velocity then
+        // converges from a prior, which is no motion (differentiated PSD
+        // noise of mm/s). The first tick counted takes the whole gain since
+        // the start, when the platform was at rest (velocity 0), so a sag in
+        // the first 0.1 s is not lost.
+        v2.rel_acc = if was_started && fusing {
+            let gained = std::array::from_fn(|i| (v2.kf[i].z[1] - v2.level_v[i]) / self.dt_s);
+            v2.level_v = std::array::from_fn(|i| v2.kf[i].z[1]);
+            gained
+        } else {
+            [0.0; 6]
+        };
+        for (i, &fused) in fused.iter().enumerate() {
+            let kf = &v2.kf[i];
             let (av, ax) = self.abs[i].step(fused);
             out.platform_acc[i] = fused;
             out.abs_vel[i] = av;

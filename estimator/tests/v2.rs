@@ -636,3 +636,92 @@ fn base_tilt_from_gravity_in_ground_mode() {
     }
     assert_eq!(last_o.base_tilt_rad, [0.0; 2]);
 }
+
+#[test]
+fn ground_levelling_removes_what_gravity_leaves_and_keeps_the_motion() {
+    // On the ground, a quiet base, the platform levitated and sagging 1 mm
+    // on z and coming back over the first second (a weight error the trim
+    // takes out), every accelerometer channel off by a constant of up to
+    // 0.4 mg — what gravity leaves through axis and scale errors — noise
+    // off. After the levelling, the fused acceleration is the platform's
+    // true one: the constants are gone, and the sag was not averaged away
+    // with them.
+    let g = 9.80665;
+    let geo = geometry();
+    // The filter's gains are the paper's noise model's; the channels here
+    // carry no noise, so the errors are the levelling's alone.
+    let cfg = EstimatorFile::paper();
+    assert_eq!(cfg.level_s, 8.0);
+    let run = |level_s: f64| {
+        let cfg = EstimatorFile {
+            level_s,
+            ..cfg.clone()
+        };
+        let mut est =
+            Estimator::with_noise(&cfg, geometry(), RATE_HZ, g, 6e-3, &noise(0.0)).unwrap();
+        let off_p = [3e-3, -2e-3, 1e-3, 4e-3, -1e-3, 2e-3];
+        let off_b = [-1e-3, 2.5e-3, 0.5e-3, -3e-3, 1.5e-3, -2e-3];
+        let (sag_m, period_s) = (1e-3, 1.0);
+        let w = 2.0 * std::f64::consts::PI / period_s;
+        let gravity = DVec3::new(0.0, 0.0, -g);
+        let base_ch = geo.accel_channels(
+            attitude_matrix(DVec3::ZERO),
+            DVec3::ZERO,
+            DVec3::ZERO,
+            DVec3::ZERO,
+            gravity,
+        );
+        let (mut worst_sag, mut worst_after): (f64, f64) = (0.0, 0.0);
+        for k in 0..(12.0 * RATE_HZ) as u64 {
+            let t = k as f64 * DT;
+            let (z, a_z) = if t < period_s {
+                (
+                    -sag_m * (1.0 - (w * t).cos()),
+                    -sag_m * w * w * (w * t).cos(),
+                )
+            } else {
+                (0.0, 0.0)
+            };
+            let att = attitude_matrix(DVec3::ZERO);
+            let ch = geo.accel_channels(
+                att,
+                DVec3::new(0.0, 0.0, a_z),
+                DVec3::ZERO,
+                DVec3::ZERO,
+                gravity,
+            );
+            let mut s = Sensors {
+                tick: k,
+                psd_m: geo.psd_channels(DVec3::new(0.0, 0.0, z), att),
+                ..Default::default()
+            };
+            for c in 0..6 {
+                s.platform_accel_mps2[c] = ch[c] + off_p[c];
+                s.base_accel_mps2[c] = base_ch[c] + off_b[c];
+            }
+            let e = step(&mut est, k, &s);
+            let err = (0..6)
+                .map(|i| (e.platform_acc[i] - if i == 2 { a_z } else { 0.0 }).abs())
+                .fold(0.0, f64::max);
+            if (0.3..period_s).contains(&t) {
+                worst_sag = worst_sag.max(err);
+            } else if t >= 8.5 {
+                worst_after = worst_after.max(err);
+            }
+        }
+        (worst_sag, worst_after)
+    };
+    let (worst_sag, worst_after) = run(cfg.level_s);
+    println!(
+        "worst error: during the sag {worst_sag:.3e}, after the levelling {worst_after:.3e} m/s²"
+    );
+    // The sag's acceleration peaks at 0.039 m/s²: averaged away with the
+    // constants it would be wrong by that much. What is left in the sag is
+    // the filter settling in its first 0.1 s (measured 1.5e-3).
+    assert!(worst_sag < 4e-3, "{worst_sag}");
+    // Below the 0.1 µg residual bias of a calibrated accelerometer.
+    assert!(worst_after < 1e-6, "{worst_after}");
+    // Without the levelling the constants stay.
+    let (_, unlevelled) = run(0.0);
+    assert!(unlevelled > 1e-3, "{unlevelled}");
+}

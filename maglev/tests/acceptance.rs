@@ -51,6 +51,44 @@ fn table2_isolation_meets_the_paper() {
     );
 }
 
+/// `maglev run --scenario table2-ground` (issue 11): the paper's experiment
+/// as it was run — gravity on, bias currents trimmed while levitating, the
+/// estimator levelled on a quiet base — with noise and the realistic chain,
+/// and a plant 3 % lighter and a coil set 5 % weaker than the model: above
+/// Table 2 in every DOF, no capture after the levitation, no collision.
+#[test]
+fn table2_on_the_ground_meets_the_paper() {
+    for sets in [
+        &[][..],
+        &[
+            "truth.platform.mass_kg=15.52",
+            "truth.actuators.force_constant_n_per_a=19.0",
+        ][..],
+    ] {
+        let r = Run::new(&load("table2-ground", sets), ON)
+            .analysed()
+            .unwrap()
+            .summary;
+        assert!(r.noise);
+        for (i, d) in r.isolation.as_array().iter().enumerate() {
+            let ratio = d.ratio.expect("every DOF is excited");
+            assert!(
+                ratio >= PAPER_TABLE2_RATIO[i],
+                "{sets:?} {}: ratio {ratio:.4} < Table 2's {}",
+                DOF_NAMES[i],
+                PAPER_TABLE2_RATIO[i]
+            );
+        }
+        assert_eq!(r.collisions, 0, "{sets:?}");
+        assert_eq!(r.metrics.capture_episodes_after_levitate, 0, "{sets:?}");
+        assert!(
+            r.max_gap_fraction < 0.85,
+            "{sets:?}: gap {}",
+            r.max_gap_fraction
+        );
+    }
+}
+
 /// The passive platform (control off) is what the cables allow: at 5 Hz it
 /// isolates far less than the loop.
 #[test]

@@ -47,6 +47,7 @@ impl Excitation {
                 accel_pp: Some(accel_pp),
                 freq_hz: 5.0,
                 phase_deg,
+                start_s: 0.0,
             }],
         };
         Excitation {

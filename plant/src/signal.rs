@@ -10,9 +10,11 @@ use std::f64::consts::PI;
 #[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq)]
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum Component {
-    /// `A sin(2π f t + φ)`, faded in over the scenario's ramp. Give either the
-    /// displacement amplitude `amplitude` or the peak-to-peak acceleration
-    /// `accel_pp` (m/s² or rad/s²), from which `A = accel_pp / (2 (2πf)²)`.
+    /// `A sin(2π f t + φ)`, faded in over the scenario's ramp from `start_s`
+    /// (s, default 0: zero before it; the phase still counts from t = 0).
+    /// Give either the displacement amplitude `amplitude` or the peak-to-peak
+    /// acceleration `accel_pp` (m/s² or rad/s²), from which
+    /// `A = accel_pp / (2 (2πf)²)`.
     Sine {
         #[serde(default)]
         amplitude: Option<f64>,
@@ -21,6 +23,9 @@ pub enum Component {
         freq_hz: f64,
         #[serde(default)]
         phase_deg: f64,
+        /// Left out when 0, so specs written before it serialise the same.
+        #[serde(default, skip_serializing_if = "is_zero")]
+        start_s: f64,
     },
     /// Logarithmic sweep `A sin(φ(t))` from `f_start_hz` to `f_end_hz` over
     /// `duration_s`, starting at `start_s`, faded in over the ramp.
@@ -39,6 +44,10 @@ pub enum Component {
         start_s: f64,
         rise_s: f64,
     },
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 /// Value, first and second time derivative.
@@ -109,9 +118,13 @@ impl Component {
                 accel_pp,
                 freq_hz,
                 phase_deg,
+                start_s,
             } => {
                 if !(freq_hz.is_finite() && freq_hz > 0.0) {
                     return bad("freq_hz", "must be a finite number > 0");
+                }
+                if !(start_s.is_finite() && start_s >= 0.0) {
+                    return bad("start_s", "must be a finite number ≥ 0");
                 }
                 if !phase_deg.is_finite() {
                     return bad("phase_deg", "must be finite");
@@ -176,6 +189,7 @@ impl Component {
                 accel_pp,
                 freq_hz,
                 phase_deg,
+                start_s,
             } => {
                 let w = 2.0 * PI * freq_hz;
                 let amp = amplitude.unwrap_or_else(|| accel_pp.unwrap_or(0.0) / (2.0 * w * w));
@@ -186,7 +200,7 @@ impl Component {
                     v: amp * w * c,
                     a: -amp * w * w * s,
                 };
-                modulate(envelope(t, 0.0, ramp_s), raw)
+                modulate(envelope(t, start_s, ramp_s), raw)
             }
             Component::Chirp {
                 amplitude,
@@ -290,9 +304,21 @@ mod tests {
                 accel_pp: None,
                 freq_hz: 5.0,
                 phase_deg: 30.0,
+                start_s: 0.0,
             },
             2.0,
             &[0.5, 1.3, 3.1],
+        );
+        check_derivatives(
+            Component::Sine {
+                amplitude: Some(1e-3),
+                accel_pp: None,
+                freq_hz: 5.0,
+                phase_deg: 30.0,
+                start_s: 4.0,
+            },
+            2.0,
+            &[4.5, 5.3, 7.1],
         );
         check_derivatives(
             Component::Chirp {
@@ -317,12 +343,35 @@ mod tests {
     }
 
     #[test]
+    fn a_sine_is_zero_before_its_start_and_faded_in_after_it() {
+        let c = Component::Sine {
+            amplitude: Some(1e-3),
+            accel_pp: None,
+            freq_hz: 5.0,
+            phase_deg: 90.0,
+            start_s: 10.0,
+        };
+        for t in [0.0, 3.0, 9.999] {
+            assert_eq!(c.eval(t, 2.0), Sample::default(), "at {t}");
+        }
+        // Half-way up the 2 s raised cosine: half the amplitude; after the
+        // ramp, the full sine with its phase counted from t = 0.
+        let t = 11.0;
+        let full = 1e-3 * (2.0 * PI * 5.0 * t + PI / 2.0).sin();
+        assert!((c.eval(t, 2.0).x - 0.5 * full).abs() < 1e-15);
+        let t = 12.3;
+        let full = 1e-3 * (2.0 * PI * 5.0 * t + PI / 2.0).sin();
+        assert!((c.eval(t, 2.0).x - full).abs() < 1e-15);
+    }
+
+    #[test]
     fn accel_pp_sets_the_peak_to_peak_acceleration() {
         let c = Component::Sine {
             amplitude: None,
             accel_pp: Some(1.0),
             freq_hz: 5.0,
             phase_deg: 0.0,
+            start_s: 0.0,
         };
         let (mut lo, mut hi) = (f64::MAX, f64::MIN);
         for i in 0..2000 {
@@ -340,8 +389,17 @@ mod tests {
             accel_pp: None,
             freq_hz: 1.0,
             phase_deg: 0.0,
+            start_s: 0.0,
         };
         assert_eq!(c.validate().unwrap_err().field, "amplitude");
+        let c = Component::Sine {
+            amplitude: Some(1.0),
+            accel_pp: None,
+            freq_hz: 1.0,
+            phase_deg: 0.0,
+            start_s: -1.0,
+        };
+        assert_eq!(c.validate().unwrap_err().field, "start_s");
         let c = Component::Step {
             amplitude: 1.0,
             start_s: 0.0,

@@ -16,6 +16,7 @@ fn run(substeps: u32) -> ([f64; 6], [f64; 6]) {
         accel_pp: None,
         freq_hz: f,
         phase_deg: ph,
+        start_s: 0.0,
     };
     let mut base: [Signal; 6] = Default::default();
     for (i, b) in base.iter_mut().enumerate() {

@@ -476,6 +476,14 @@ pub struct ControlFile {
     pub centring_crossover_hz: f64,
     /// Crossover of the centring blend for the rotations (Hz, binomial).
     pub centring_rotation_crossover_hz: f64,
+    /// Ground mode: time constant (s) of the capture law's integral while
+    /// the platform levitates — the trim of the bias currents, which carries
+    /// what the nominal weight wrench does not (a mass or force constant
+    /// off by a few %, the centre of mass off, a tilted platform's slope) and
+    /// is held from then on (`controller-rel`). 0 = off; in orbit it is off
+    /// whatever the key says. Absent (an older recording): 0.
+    #[serde(default)]
+    pub levitate_trim_s: f64,
 }
 
 /// Which of the two complementary blends a filter bank belongs to.
@@ -529,6 +537,7 @@ impl ControlFile {
             crossover_real_pole_ratio: 0.2513,
             centring_crossover_hz: 0.025,
             centring_rotation_crossover_hz: 0.1,
+            levitate_trim_s: 1.0,
         }
     }
 
@@ -622,6 +631,18 @@ impl ControlFile {
             return Err(GainError {
                 key: "control.centring_rotation_crossover_hz",
                 reason: "must be at least rotation_crossover_hz and below a hundredth of the rate",
+            });
+        }
+        // Slower than the 2 Hz capture law by far, so the integral does not
+        // spoil its damping; 0 turns it off.
+        if !(self.levitate_trim_s == 0.0
+            || (self.levitate_trim_s.is_finite()
+                && self.levitate_trim_s >= 0.1
+                && self.levitate_trim_s <= 1e4))
+        {
+            return Err(GainError {
+                key: "control.levitate_trim_s",
+                reason: "must be 0 (off) or between 0.1 and 10000 s",
             });
         }
         Ok(())

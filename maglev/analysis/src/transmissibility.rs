@@ -179,6 +179,7 @@ pub fn transmissibility_point(
         accel_pp: None,
         freq_hz,
         phase_deg: 0.0,
+        start_s: 0.0,
     };
     let mut dofs: [Vec<Component>; 6] = Default::default();
     dofs[axis].push(sine);

@@ -34,10 +34,14 @@ use serde::Deserialize;
 pub const PAPER_TOML: &str = include_str!("../../../../config/paper.toml");
 
 /// The built-in scenarios: name and text.
-pub const BUILTIN_SCENARIOS: [(&str, &str); 9] = [
+pub const BUILTIN_SCENARIOS: [(&str, &str); 10] = [
     (
         "table2",
         include_str!("../../../../config/scenarios/table2.toml"),
+    ),
+    (
+        "table2-ground",
+        include_str!("../../../../config/scenarios/table2-ground.toml"),
     ),
     (
         "sweep",
