@@ -195,3 +195,60 @@ fn the_circuit_drive_is_modelled_and_stable() {
     assert!(r.stable, "|λ|^N {}", r.spectral_radius_over_span);
     assert_eq!(r.margins_met, Some(true));
 }
+
+/// On the ground the bias currents carry the weight, and a PSD axis error
+/// turns translation into a misread tilt: the weight is then turned
+/// sideways by the difference, and gravity enters the solved acceleration
+/// through it — a spring the absolute loop cannot see. The analysis models
+/// both (`tick_map::weight_stiffness`, the estimator's gravity put back),
+/// and predicts what the nonlinear run shows: with the PSD axis errors of
+/// a drawn plant (`maglev montecarlo --scenario table2-ground`, seed 5) the
+/// loop is stable in orbit and unstable on the ground, where the run keeps
+/// being captured; without them both are stable and the run is not.
+#[test]
+fn the_ground_weight_and_tilt_are_modelled() {
+    let psd_axes = "truth.sensor_geometry.psd_axis_error_deg=[[-0.47178585339883683, 0.2985185572463589, 0.4618128640059227], [0.19858018665370392, 0.20345984485496615, -0.3586953055143496], [-0.26168025711629034, 0.43942533177840115, 0.39887965688121874], [-0.32759563545227244, 0.35359008561991523, 0.32823922024336616], [0.21285538730732945, 0.05774729026833947, 0.3773650842774301], [-0.39104285182197795, -0.2421110420333185, -0.036386010808298175], [-0.0004953472435841322, -0.47412780711858327, 0.38798469126549917], [0.3968802119887065, -0.14390253735428898, 0.4382628119419505]]";
+    let load = |scenario: &str, sets: &[&str]| {
+        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        Loaded::load(
+            &Source::paper(),
+            &Source::scenario(scenario).unwrap(),
+            &sets,
+        )
+        .unwrap()
+    };
+    let verdict = |cfg: &Loaded| {
+        let est = EstimatorModel::from_config(cfg).unwrap();
+        let built = AsBuilt::from_config(cfg).unwrap();
+        analyse("ground", &cfg.params, &built, &cfg.config.control, &est)
+    };
+    let cfg = load("table2-ground", &[]);
+    let nominal = maglev_analysis::stability::analyse_with_margins(
+        "table2-ground",
+        &cfg.params,
+        &AsBuilt::from_config(&cfg).unwrap(),
+        &cfg.config.control,
+        &EstimatorModel::from_config(&cfg).unwrap(),
+    );
+    assert!(nominal.stable, "{}", nominal.spectral_radius_over_span);
+    assert_eq!(nominal.margins_met, Some(true));
+    assert!(verdict(&load("table2", &[psd_axes])).stable);
+    assert!(!verdict(&load("table2-ground", &[psd_axes])).stable);
+    use maglev_analysis::Analysed;
+    let captures = |sets: &[&str]| {
+        maglev_launch::Run::new(
+            &load("table2-ground", sets),
+            maglev_launch::sim::RunOptions {
+                control_on: true,
+                seed: 1,
+            },
+        )
+        .analysed()
+        .unwrap()
+        .summary
+        .metrics
+        .capture_episodes_after_levitate
+    };
+    assert_eq!(captures(&[]), 0);
+    assert!(captures(&[psd_axes]) > 0);
+}

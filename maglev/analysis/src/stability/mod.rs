@@ -222,7 +222,9 @@ pub struct Pole {
     pub magnitude_over_span: f64,
     /// |λ| per tick.
     pub magnitude: f64,
-    /// Time constant −dt / ln|λ| (s); infinite when not decaying.
+    /// Time constant −dt / ln|λ| (s) of a decaying pole; of a growing one
+    /// whose power overflowed (an unstable loop), its e-folding time of
+    /// growth dt / ln|λ|; infinite when neither is known.
     pub time_constant_s: f64,
 }
 
@@ -471,10 +473,15 @@ pub fn analyse_with_margins(
 ) -> StabilityReport {
     let mut r = analyse(scenario, params, built, control, estimator);
     let margins = dof_margins(params, built, control, estimator);
+    // Loop-at-a-time margins assume the loop opened is stable with the
+    // other five closed; a closed loop that is unstable has no margin to
+    // meet (on the ground a PSD axis error can make it so through two DOFs
+    // at once while each loop's own crossing looks fine).
     r.margins_met = Some(
-        margins
-            .iter()
-            .all(|d| d.by_centring_weight.iter().all(|w| w.margins.met())),
+        r.stable
+            && margins
+                .iter()
+                .all(|d| d.by_centring_weight.iter().all(|w| w.margins.met())),
     );
     r.margins = Some(margins);
     r
@@ -539,6 +546,27 @@ fn poles_over_span(map: &DMatrix<f64>, dt: f64) -> (Vec<Pole>, f64) {
         // overflow.
         let norm = m.norm();
         if rho < 1.0 || k == MAX_POWER_OF_TWO || norm.is_nan() || norm >= 1e100 {
+            if !rho.is_finite() {
+                // The power overflowed (an unstable loop): the map's own
+                // eigenvalues still say how fast it diverges, |λ| per tick
+                // and the growth time, where the power only says "inf".
+                let own = poles_of_power(&balance(map.clone()), dt, 1.0);
+                if own.first().is_some_and(|p| p.magnitude.is_finite()) {
+                    let growth = own
+                        .into_iter()
+                        .map(|p| Pole {
+                            magnitude_over_span: p.magnitude.powf(ticks),
+                            time_constant_s: if p.magnitude > 1.0 {
+                                dt / p.magnitude.ln()
+                            } else {
+                                p.time_constant_s
+                            },
+                            ..p
+                        })
+                        .collect();
+                    return (growth, ticks);
+                }
+            }
             return (poles, ticks);
         }
         m = &m * &m;

@@ -53,6 +53,12 @@ struct LinearLoop<'a> {
     kv_r: f64,
     banks: [CrossoverFilter6; 2],
     weights: [f64; 2],
+    /// Gravity (m/s², 0 in orbit) and the nominal weight the allocator's
+    /// bias currents carry (N): on the ground a tilt the PSDs misread turns
+    /// that weight sideways and puts gravity into the solved acceleration
+    /// ([`LinearLoop::gravity_wrench`]).
+    gravity: f64,
+    weight_n: f64,
 }
 
 /// Every sensor channel's anti-alias filter and ADC delay. The same on
@@ -95,6 +101,26 @@ pub(super) fn states(built: &AsBuilt, control: &ControlFile, estimator: &Estimat
         + FILTERS
         + 6 * built.latency_ticks as usize
         + 12 * FrontEnd::new(built, control.rate_hz).per_signal()
+}
+
+/// Ground mode: the wrench about the origin per true pose q (N/m, N, N·m)
+/// of the bias currents' weight force W, through the centre of mass r_c,
+/// turned with the platform's attitude θ: F = W·(θ_y, −θ_x, 0) (θ × ẑ W),
+/// and its moment r_c × F. Gravity itself, at the same point, adds the
+/// moment (θ × r_c) × (−W ẑ), which the weight force's own turn of the
+/// lever cancels to first order when the trim makes W the true weight.
+fn weight_stiffness(weight_n: f64, com_m: glam::DVec3) -> Mat6 {
+    let mut g = Mat6::zeros();
+    // F_x = W θ_y, F_y = −W θ_x.
+    g[(0, 4)] = weight_n;
+    g[(1, 3)] = -weight_n;
+    // r_c × F with F_z = 0.
+    let (rx, ry, rz) = (com_m.x, com_m.y, com_m.z);
+    g[(3, 3)] = rz * weight_n;
+    g[(4, 4)] = rz * weight_n;
+    g[(5, 3)] = -rx * weight_n;
+    g[(5, 4)] = -ry * weight_n;
+    g
 }
 
 /// The estimate about rest: relative pose and velocity, and the platform
@@ -176,6 +202,20 @@ impl<'a> LinearLoop<'a> {
                 }
             }
         }
+        let gravity = truth.gravity_m_per_s2;
+        let weight_n = params.mass_kg * gravity;
+        if gravity > 0.0 {
+            // The bias currents' weight force turns with the platform's true
+            // attitude at once; the allocator turns it back by the attitude
+            // it estimates (in `allocate`, through the lag).
+            let g_q = weight_stiffness(weight_n, truth.com_offset_m);
+            let m = minv * g_q;
+            for i in 0..6 {
+                for j in 0..6 {
+                    a[(6 + i, j)] += m[(i, j)];
+                }
+            }
+        }
         let (phi, gamma) = zoh(&a, &b, dt);
         let gains = |g: &smc::SlidingGains| (g.linear_stiffness(), g.linear_damping());
         let (kp_a, kv_a) = gains(&control.abs);
@@ -214,6 +254,8 @@ impl<'a> LinearLoop<'a> {
                 CrossoverFilter6::for_blend(control, Blend::Centring),
             ],
             weights: [1.0 - centring_weight, centring_weight],
+            gravity,
+            weight_n,
         }
     }
 
@@ -233,9 +275,20 @@ impl<'a> LinearLoop<'a> {
         let w = self.wrench(s);
         let acc_true = self.minv * (w - self.lin.damping * qd - self.lin.stiffness * q_true);
         let q_read: Vec6 = self.psd_map * q_true;
-        let acc_read: Vec6 = self.accel_map * acc_true;
+        // On the ground the channels read the specific force, gravity tilted
+        // by the true attitude, (−gθ_y, gθ_x) on x, y (small angles), and
+        // the estimator puts gravity back along the attitude its PSDs read
+        // this tick: (+gθ_y, −gθ_x) of the front-ended pose. Equal when the
+        // PSDs are right; a PSD axis error makes the difference.
+        let g = self.gravity;
+        let mut specific = acc_true;
+        specific[0] -= g * q_true[4];
+        specific[1] += g * q_true[3];
+        let acc_read: Vec6 = self.accel_map * specific;
         let q = Vec6::from_fn(|i, _| self.front_end(i, q_read[i], s, out));
-        let acc = Vec6::from_fn(|i, _| self.front_end(6 + i, acc_read[i], s, out));
+        let mut acc = Vec6::from_fn(|i, _| self.front_end(6 + i, acc_read[i], s, out));
+        acc[0] += g * q[4];
+        acc[1] -= g * q[3];
         let mut e = LinearEstimate {
             rel_pose: Vec6::zeros(),
             rel_vel: Vec6::zeros(),
@@ -370,6 +423,12 @@ impl<'a> LinearLoop<'a> {
     fn allocate(&self, e: &LinearEstimate, abs: &[Vec6; 2], rel: &[Vec6; 2]) -> Vec6 {
         let cancel: Vec6 = self.cx * e.rel_vel + self.kx * e.rel_pose;
         let mut wrench_cm: Vec6 = cancel;
+        if self.gravity > 0.0 {
+            // The weight wrench solved at the estimated attitude: turned
+            // back by it (the plant turns it forward by the true one).
+            wrench_cm[0] -= self.weight_n * e.rel_pose[4];
+            wrench_cm[1] += self.weight_n * e.rel_pose[3];
+        }
         for b in 0..2 {
             wrench_cm += self.weights[b] * (abs[b] + rel[b]);
         }

@@ -36,8 +36,19 @@ pub struct DispersionsFile {
     pub sensor_position_mm: f64,
     /// Each component of each channel's axis error (deg).
     pub sensor_axis_deg: f64,
+    /// Each component of each PSD channel's axis error (deg), apart from
+    /// the accelerometers': a PSD head may be aligned against gravity after
+    /// assembly (docs/ground.md: on the ground a PSD axis error is a tilt
+    /// misread per metre of translation). Absent (older files): 0.5, as
+    /// `sensor_axis_deg`'s default. Drawn only where `sensor_axis_deg` > 0.
+    #[serde(default = "default_psd_axis_deg")]
+    pub psd_axis_deg: f64,
     /// The amplifier's first-order lag is drawn in this range (s).
     pub amplifier_time_constant_s: [f64; 2],
+}
+
+fn default_psd_axis_deg() -> f64 {
+    0.5
 }
 
 impl Default for DispersionsFile {
@@ -54,6 +65,7 @@ impl Default for DispersionsFile {
             force_constant_rel: 0.05,
             sensor_position_mm: 0.5,
             sensor_axis_deg: 0.5,
+            psd_axis_deg: default_psd_axis_deg(),
             amplifier_time_constant_s: [1e-4, 1e-3],
         }
     }
@@ -90,6 +102,11 @@ impl DispersionsFile {
             (
                 "sensor_axis_deg",
                 self.sensor_axis_deg,
+                model::sensors::MAX_AXIS_ERROR_DEG / root3,
+            ),
+            (
+                "psd_axis_deg",
+                self.psd_axis_deg,
                 model::sensors::MAX_AXIS_ERROR_DEG / root3,
             ),
         ];
@@ -182,16 +199,21 @@ impl DispersionsFile {
         }
         if self.sensor_axis_deg > 0.0 {
             let t = self.sensor_axis_deg;
-            for (key, base) in [
+            // The PSDs' draws are scaled, never skipped: the same seed draws
+            // the same plant but for their size.
+            let t_psd = self.psd_axis_deg;
+            for (key, base, t) in [
                 (
                     "platform_accel_axis_error_deg",
                     &g.platform_accel_axis_error_deg[..],
+                    t,
                 ),
                 (
                     "base_accel_axis_error_deg",
                     &g.base_accel_axis_error_deg[..],
+                    t,
                 ),
-                ("psd_axis_error_deg", &g.psd_axis_error_deg[..]),
+                ("psd_axis_error_deg", &g.psd_axis_error_deg[..], t_psd),
             ] {
                 let m = drawn(t, base);
                 sets.push(format!("truth.sensor_geometry.{key}={}", matrix(&m)));
@@ -303,6 +325,38 @@ mod tests {
     }
 
     #[test]
+    fn the_psd_axis_tolerance_scales_the_psd_draws_alone() {
+        // The same seed draws the same plant; only the PSD axis errors are
+        // smaller, by the ratio of the tolerances.
+        let n = nominal();
+        let draw = |psd: f64| {
+            let d = DispersionsFile {
+                psd_axis_deg: psd,
+                ..DispersionsFile::default()
+            };
+            d.draw(&n.config, &mut rand_chacha::ChaCha8Rng::seed_from_u64(3))
+        };
+        let (wide, narrow) = (draw(0.5), draw(0.05));
+        assert_eq!(wide.len(), narrow.len());
+        for (w, k) in wide.iter().zip(&narrow) {
+            if w.starts_with("truth.sensor_geometry.psd_axis_error_deg=") {
+                let parse = |s: &str| -> Vec<f64> {
+                    let v = s.split_once('=').unwrap().1;
+                    v.replace(['[', ']'], "")
+                        .split(',')
+                        .map(|x| x.trim().parse().unwrap())
+                        .collect()
+                };
+                for (a, b) in parse(w).iter().zip(parse(k)) {
+                    assert!((a * 0.1 - b).abs() < 1e-15, "{a} {b}");
+                }
+            } else {
+                assert_eq!(w, k);
+            }
+        }
+    }
+
+    #[test]
     fn zero_tolerances_draw_nothing() {
         let n = nominal();
         let d = DispersionsFile {
@@ -314,6 +368,7 @@ mod tests {
             force_constant_rel: 0.0,
             sensor_position_mm: 0.0,
             sensor_axis_deg: 0.0,
+            psd_axis_deg: 0.0,
             amplifier_time_constant_s: [5e-4, 5e-4],
         };
         let sets = d.draw(&n.config, &mut rand_chacha::ChaCha8Rng::seed_from_u64(1));
