@@ -15,7 +15,7 @@ use crate::cmd::transmissibility::Axis;
     Tolerances: config/paper.toml [dispersions] (--set dispersions.cable_stiffness_rel=0.1)."
 )]
 pub struct MonteCarloArgs {
-    /// table2, sweep, step, sine-track, table2-{2,10,20,50}hz, quiet, or a scenario file.
+    /// table2, table2-ground, sweep, step, sine-track, table2-{2,10,20,50}hz, quiet, or a scenario file.
     #[arg(long, default_value = "table2")]
     pub scenario: String,
     #[command(flatten)]

@@ -16,7 +16,7 @@ use crate::cli::{
 
 #[derive(clap::Args)]
 pub struct RunArgs {
-    /// table2, sweep, step, sine-track, table2-{2,10,20,50}hz, quiet, or a scenario file.
+    /// table2, table2-ground, sweep, step, sine-track, table2-{2,10,20,50}hz, quiet, or a scenario file.
     #[arg(long, default_value = "table2")]
     pub scenario: String,
     #[command(flatten)]
