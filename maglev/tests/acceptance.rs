@@ -25,6 +25,19 @@ const ON: RunOptions = RunOptions {
     seed: 1,
 };
 
+/// Every DOF's ratio at or above Table 2's.
+fn assert_above_table2(r: &maglev_analysis::summary::Summary, what: &str) {
+    for (i, d) in r.isolation.as_array().iter().enumerate() {
+        let ratio = d.ratio.expect("every DOF is excited");
+        assert!(
+            ratio >= PAPER_TABLE2_RATIO[i],
+            "{what} {}: ratio {ratio:.4} < Table 2's {}",
+            DOF_NAMES[i],
+            PAPER_TABLE2_RATIO[i]
+        );
+    }
+}
+
 /// `maglev run --scenario table2`, sensor noise on: ratio ≥ Table 2 in every
 /// DOF, no collision, gap never reached.
 #[test]
@@ -34,15 +47,7 @@ fn table2_isolation_meets_the_paper() {
         .unwrap()
         .summary;
     assert!(r.noise);
-    for (i, d) in r.isolation.as_array().iter().enumerate() {
-        let ratio = d.ratio.expect("every DOF is excited");
-        assert!(
-            ratio >= PAPER_TABLE2_RATIO[i],
-            "{}: ratio {ratio:.4} < Table 2's {}",
-            DOF_NAMES[i],
-            PAPER_TABLE2_RATIO[i]
-        );
-    }
+    assert_above_table2(&r, "table2");
     assert_eq!(r.collisions, 0);
     assert!(
         r.max_gap_fraction < 1.0,
@@ -70,15 +75,7 @@ fn table2_on_the_ground_meets_the_paper() {
             .unwrap()
             .summary;
         assert!(r.noise);
-        for (i, d) in r.isolation.as_array().iter().enumerate() {
-            let ratio = d.ratio.expect("every DOF is excited");
-            assert!(
-                ratio >= PAPER_TABLE2_RATIO[i],
-                "{sets:?} {}: ratio {ratio:.4} < Table 2's {}",
-                DOF_NAMES[i],
-                PAPER_TABLE2_RATIO[i]
-            );
-        }
+        assert_above_table2(&r, &format!("table2-ground {sets:?}"));
         assert_eq!(r.collisions, 0, "{sets:?}");
         assert_eq!(r.metrics.capture_episodes_after_levitate, 0, "{sets:?}");
         assert!(
