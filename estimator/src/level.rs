@@ -1,17 +1,20 @@
-//! Ground mode: the levelling of the fused platform acceleration.
+//! Ground mode: the levelling of the solved accelerations.
 //!
 //! On the ground every accelerometer channel carries 1 g, and whatever makes
 //! the estimator put gravity back along a slightly wrong direction leaves a
-//! constant acceleration in its output: the PSDs' zero error (2 µm over a
+//! constant acceleration in its solves: the PSDs' zero error (2 µm over a
 //! 0.22 m lever, ≈ 10 µrad, is 10 µg of false horizontal acceleration), a
 //! base that is not level, the channels' axis errors (0.5° is 8.7 mg) and
 //! scale factors (100 ppm of 1 g is 100 µg). The absolute loop integrates
 //! the acceleration twice through its band-pass, which has no DC response
 //! but a transient of ≈ b/ω² for a bias b that appears at once: 10 µg at the
-//! 0.02 Hz crossover is 6 mm, beyond the gap (docs/estimator.md, "Ground
-//! mode"). A platform inside a gap cannot sustain an acceleration — (2πf)²X
-//! at f, 0.01 µg at 0.0008 Hz for 5 mm — so the mean of the fused
-//! acceleration is error, and is removed.
+//! 0.02 Hz crossover is 6 mm, beyond the gap (docs/ground.md). A platform
+//! in a gap over a base on the ground cannot sustain an acceleration, so
+//! the mean is error, and is removed — from the platform's and the base's
+//! solves, before the filter (`v2.rs` says why there).
+//!
+//! What it must never do: hide the platform's own motion (hence the
+//! relative acceleration taken out of the mean), or run on in orbit.
 //!
 //! The mean is taken over a levelling window at the start, `level_s`, while
 //! the base is quiet and the platform levitated: the plain running mean
