@@ -62,6 +62,11 @@ impl Levelling {
         self.window > 0
     }
 
+    /// Whether it still takes ticks into its mean (on, window not over).
+    pub(crate) fn averaging(&self) -> bool {
+        self.on() && self.count < self.window
+    }
+
     /// Takes this tick's acceleration `acc` and relative acceleration
     /// `rel_acc` (the platform's with respect to the base, as the relative
     /// filter estimates it; zero for the base itself) into the mean of their

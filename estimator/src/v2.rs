@@ -149,8 +149,11 @@ impl Estimator {
         // converges from a prior, which is no motion (differentiated PSD
         // noise of mm/s). The first tick counted takes the whole gain since
         // the start, when the platform was at rest (velocity 0), so a sag in
-        // the first 0.1 s is not lost.
-        v2.rel_acc = if was_started && fusing {
+        // the first 0.1 s is not lost. Only while the levelling averages (in
+        // orbit, and after the window, nothing reads it).
+        v2.rel_acc = if !v2.platform_level.averaging() {
+            [0.0; 6]
+        } else if was_started && fusing {
             let gained = std::array::from_fn(|i| (v2.kf[i].z[1] - v2.level_v[i]) / self.dt_s);
             v2.level_v = std::array::from_fn(|i| v2.kf[i].z[1]);
             gained
