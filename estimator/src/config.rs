@@ -58,6 +58,16 @@ pub struct EstimatorFile {
     /// off. Absent (a recording made before it): 0, as those runs were flown.
     #[serde(default)]
     pub level_s: f64,
+    /// v2, gravity on: the share of the base branch (a_b + r̈) in the fused
+    /// x and y accelerations below `fusion_corner_hz`, in place of the noise
+    /// model's 0.5 (1 = the base branch alone). On the ground the platform's
+    /// horizontal accelerometers read its tilt times g, taken out along the
+    /// PSD attitude, which the PSDs' axis errors couple to the translation:
+    /// a sideways spring g·E that the platform branch passes on and the base
+    /// branch does not (docs/ground.md). Absent (a recording made before
+    /// it): the noise model's share, as those runs were flown.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ground_xy_base_share: Option<f64>,
 }
 
 impl EstimatorFile {
@@ -71,6 +81,7 @@ impl EstimatorFile {
             fusion_corner_hz: default_fusion_corner_hz(),
             bias_random_walk_ug_per_rts: default_bias_random_walk(),
             level_s: 8.0,
+            ground_xy_base_share: Some(1.0),
         }
     }
 
@@ -116,6 +127,14 @@ impl EstimatorFile {
                 "level_s",
                 "must be 0 (off) or a finite time of at least ten ticks and at most 1e6 s",
             ));
+        }
+        if let Some(share) = self.ground_xy_base_share {
+            if !(share.is_finite() && (0.0..=1.0).contains(&share)) {
+                return Err(EstimatorError::estimator(
+                    "ground_xy_base_share",
+                    "must be a number from 0 (the platform branch alone) to 1 (the base branch alone)",
+                ));
+            }
         }
         Ok(())
     }

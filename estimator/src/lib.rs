@@ -128,12 +128,16 @@ impl Estimator {
         let w_e = 2.0 * std::f64::consts::PI * cfg.abs_highpass_hz;
         let hth_inv = geometry.psd_matrix_pinv * geometry.psd_matrix_pinv.transpose();
         let psd_cov_all: [f64; 6] = std::array::from_fn(|i| hth_inv[(i, i)]);
-        let dof_noise = noise.per_dof(
+        let mut dof_noise = noise.per_dof(
             cfg.bias_random_walk_ug_per_rts,
             &geometry,
             &psd_cov_all,
             rate_hz,
         );
+        if let (Some(share), true) = (cfg.ground_xy_base_share, gravity_m_per_s2 > 0.0) {
+            dof_noise[0].fusion_weight = share;
+            dof_noise[1].fusion_weight = share;
+        }
         let level_s = if gravity_m_per_s2 > 0.0 {
             cfg.level_s
         } else {

@@ -725,3 +725,33 @@ fn ground_levelling_removes_what_gravity_leaves_and_keeps_the_motion() {
     let (_, unlevelled) = run(0.0);
     assert!(unlevelled > 1e-3, "{unlevelled}");
 }
+
+/// On the ground x and y take the base branch's share `ground_xy_base_share`
+/// below the fusion corner (docs/ground.md); z, the rotations and every DOF
+/// in orbit keep the noise model's share (equal accelerometers: ½); a file
+/// without the key (an old recording's) keeps it on the ground too.
+#[test]
+fn on_the_ground_x_and_y_take_the_base_branch_share() {
+    let noise = noise(0.0);
+    let share = |g: f64, key: Option<f64>| {
+        let cfg = EstimatorFile {
+            ground_xy_base_share: key,
+            ..EstimatorFile::paper()
+        };
+        let est = Estimator::with_noise(&cfg, geometry(), RATE_HZ, g, 6e-3, &noise).unwrap();
+        est.steady_state().map(|s| s.fusion_weight)
+    };
+    assert_eq!(EstimatorFile::paper().ground_xy_base_share, Some(1.0));
+    assert_eq!(share(G0, Some(1.0)), [1.0, 1.0, 0.5, 0.5, 0.5, 0.5]);
+    assert_eq!(share(G0, Some(0.8)), [0.8, 0.8, 0.5, 0.5, 0.5, 0.5]);
+    assert_eq!(share(0.0, Some(1.0)), [0.5; 6]);
+    assert_eq!(share(G0, None), [0.5; 6]);
+    for bad in [-0.1, 1.5, f64::NAN, f64::INFINITY] {
+        let cfg = EstimatorFile {
+            ground_xy_base_share: Some(bad),
+            ..EstimatorFile::paper()
+        };
+        let err = Estimator::with_noise(&cfg, geometry(), RATE_HZ, G0, 6e-3, &noise).unwrap_err();
+        assert!(err.to_string().contains("ground_xy_base_share"), "{err}");
+    }
+}

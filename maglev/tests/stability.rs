@@ -232,8 +232,48 @@ fn the_ground_weight_and_tilt_are_modelled() {
     );
     assert!(nominal.stable, "{}", nominal.spectral_radius_over_span);
     assert_eq!(nominal.margins_met, Some(true));
+    // The ground's low-frequency gain-down margin in x: the weight turned
+    // by the tilt, less what the estimator's share of the base branch in x
+    // and y takes out of the loop (docs/ground.md): 58.9 dB at 0.0155 Hz
+    // with the paper's share 1, 26.5 dB at 0.0046 Hz with the noise model's
+    // 0.5.
+    let gain_down_x = |r: &maglev_analysis::stability::StabilityReport| {
+        r.margins.as_ref().unwrap()[0]
+            .least
+            .gain_margin_down_db
+            .unwrap()
+    };
+    let half = load("table2-ground", &["estimator.ground_xy_base_share=0.5"]);
+    let half_share = maglev_analysis::stability::analyse_with_margins(
+        "table2-ground",
+        &half.params,
+        &AsBuilt::from_config(&half).unwrap(),
+        &half.config.control,
+        &EstimatorModel::from_config(&half).unwrap(),
+    );
+    assert!(gain_down_x(&nominal) > 50.0, "{}", gain_down_x(&nominal));
+    assert!(
+        gain_down_x(&half_share) < 30.0,
+        "{}",
+        gain_down_x(&half_share)
+    );
     assert!(verdict(&load("table2", &[psd_axes])).stable);
-    assert!(!verdict(&load("table2-ground", &[psd_axes])).stable);
+    // Seed 5's PSD axes: unstable on the ground either way (the platform
+    // truly tilts by −E·x below the crossover, where the relative loop is
+    // all there is), but slower with the base branch (e-folding in 17 s
+    // instead of 2 s).
+    let with_base = verdict(&load("table2-ground", &[psd_axes]));
+    let with_half = verdict(&load(
+        "table2-ground",
+        &[psd_axes, "estimator.ground_xy_base_share=0.5"],
+    ));
+    assert!(!with_base.stable);
+    assert!(
+        with_base.spectral_radius - 1.0 < 0.5 * (with_half.spectral_radius - 1.0),
+        "{} vs {}",
+        with_base.spectral_radius,
+        with_half.spectral_radius
+    );
     use maglev_analysis::Analysed;
     let captures = |sets: &[&str]| {
         maglev_launch::Run::new(
