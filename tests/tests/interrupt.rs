@@ -55,7 +55,20 @@ fn interrupt(whole_group: bool, tag: &str) {
         .spawn()
         .unwrap();
     let run = wait_for_run(&tmp);
-    std::thread::sleep(Duration::from_millis(300));
+    // Interrupt once the recorder has written its first chunk (the file
+    // holds only its header and schemas, ≈ 31 kB, until then), not after a
+    // fixed time: on a loaded machine the nodes may not have stepped yet
+    // 300 ms after they exist, and a recording without messages is not
+    // what this test is about.
+    let record = tmp.join("interrupted.mcap");
+    let waited = Instant::now();
+    while std::fs::metadata(&record).map_or(0, |m| m.len()) < 200_000 {
+        assert!(
+            waited.elapsed() < Duration::from_secs(60),
+            "no chunk recorded in 60 s"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
     let target = if whole_group {
         -(child.id() as i32)
     } else {
