@@ -49,6 +49,56 @@ pub fn effectiveness(p: &Params, c: DMat3, theta_rel_rad: DVec3) -> Mat6x8 {
     b
 }
 
+/// The position s_a (m) of coil `a` in its magnet gap: its displacement
+/// from the magnet's centre along the magnet's axis (the coil's force
+/// direction at rest, fixed in the base), exactly from the relative pose:
+/// `rel_pos_m` the platform origin in the base frame, `c_rel` the platform
+/// attitude relative to the base. To first order n_a·(t + θ × p_a).
+#[inline]
+pub fn gap_position_m(p: &Params, a: usize, rel_pos_m: DVec3, c_rel: DMat3) -> f64 {
+    p.actuators[a]
+        .direction()
+        .dot(p.coil_displacement_m(a, rel_pos_m, c_rel))
+}
+
+/// Coil `a`'s force constant over its value at the centre of the gap at
+/// gap position `s_m` (m): `1 + γ_a·s + κ·s²` (exactly 1 for a flat
+/// profile, γ = κ = 0).
+#[inline]
+pub fn force_constant_factor(p: &Params, a: usize, s_m: f64) -> f64 {
+    1.0 + (p.force_constant_gradient_per_m[a] + p.force_constant_curvature_per_m2 * s_m) * s_m
+}
+
+/// Whether any coil's force constant varies with its position in the gap.
+#[inline]
+pub fn has_force_constant_profile(p: &Params) -> bool {
+    p.force_constant_curvature_per_m2 != 0.0
+        || p.force_constant_gradient_per_m.iter().any(|g| *g != 0.0)
+}
+
+/// The coil forces f_0 of eq. (16) (N, coil 1…8) for the currents
+/// `current_a` (A) at a relative pose (`rel_pos_m`, m, platform origin in
+/// the base frame; `c_rel`, platform attitude relative to the base):
+/// `f_a = k_a(s_a)·i_a`, `k_a(s) = k_a0·(1 + γ_a·s + κ·s²)` with s_a from
+/// [`gap_position_m`]. A flat profile skips the pose and gives `k_a0·i_a`
+/// to the bit, as before the profile existed.
+#[inline]
+pub fn coil_forces(
+    p: &Params,
+    current_a: &[f64; N_COILS],
+    rel_pos_m: DVec3,
+    c_rel: DMat3,
+) -> [f64; N_COILS] {
+    let k0 = &p.coil_force_constant_n_per_a;
+    if !has_force_constant_profile(p) {
+        return std::array::from_fn(|a| k0[a] * current_a[a]);
+    }
+    std::array::from_fn(|a| {
+        let s = gap_position_m(p, a, rel_pos_m, c_rel);
+        k0[a] * force_constant_factor(p, a, s) * current_a[a]
+    })
+}
+
 /// Total actuator force (N, platform frame) and moment about the centre of mass
 /// (N·m, platform frame) for coil forces `f0_n` (eq. 16 order: coil 1…8).
 #[inline]
@@ -126,6 +176,65 @@ mod tests {
         assert!((u1.x - 0.01f64.cos()).abs() < 1e-15);
         let u3 = unit_force_body(&p, 2, th);
         assert_eq!(u3.y, 1.0, "actuator 3 uses cos θy, which is 1 here");
+    }
+
+    /// Coil 2 pushes +z from p = r_F2 + r_c = (0.0902, 0.20229, 0.03491) m
+    /// (from the geometric centre). Platform 1 mm up and turned 1 mrad about x:
+    /// s_2 = n·(t + C_rel·p − p) with n = +z; C_rel·p − p about x by θ is
+    /// (0, p_y(cos θ − 1) − p_z sin θ, p_y sin θ + p_z(cos θ − 1)), so
+    /// s_2 = 1e-3 + p_y sin θ + p_z(cos θ − 1). Its force at 1.5 A with
+    /// γ_2 = 3 /m, κ = −800 /m²: 20·(1 + 3 s + −800 s²)·1.5 N.
+    #[test]
+    fn a_coils_force_constant_follows_its_gap_position() {
+        let mut p = Params::paper();
+        p.force_constant_gradient_per_m = [0.0, 3.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+        p.force_constant_curvature_per_m2 = -800.0;
+        let th: f64 = 1e-3;
+        let c_rel = crate::kinematics::attitude_matrix(DVec3::new(th, 0.0, 0.0));
+        let t = DVec3::new(0.0, 0.0, 1e-3);
+        let pos = p.actuators[1].position_m;
+        assert!((pos - DVec3::new(0.0902, 0.20229, 0.03491)).length() < 1e-15);
+        let s2 = 1e-3 + pos.y * th.sin() + pos.z * (th.cos() - 1.0);
+        let got = gap_position_m(&p, 1, t, c_rel);
+        // C·p − p cancels 0.2 m to 1e-3: rounding of ε·0.2 m.
+        assert!((got - s2).abs() < 1e-16, "{got} vs {s2}");
+        let mut i = [0.0; N_COILS];
+        i[1] = 1.5;
+        i[3] = -0.5;
+        let f = coil_forces(&p, &i, t, c_rel);
+        let want = 20.0 * (1.0 + 3.0 * s2 - 800.0 * s2 * s2) * 1.5;
+        assert!(
+            (f[1] - want).abs() < 1e-12 * want.abs(),
+            "{} vs {want}",
+            f[1]
+        );
+        // Coil 4 pushes −z: moving up takes it −1 mm (and more) into its
+        // gap; κ alone acts on it, symmetric in s.
+        let s4 = gap_position_m(&p, 3, t, c_rel);
+        assert!((s4 + 1e-3).abs() < 2e-4, "{s4}");
+        let want4 = 20.0 * (1.0 - 800.0 * s4 * s4) * -0.5;
+        assert!((f[3] - want4).abs() < 1e-12 * want4.abs());
+        // Coils without current make no force whatever the profile.
+        assert_eq!(f[0], 0.0);
+    }
+
+    /// A flat profile is the constant force constant to the bit, whatever
+    /// the pose.
+    #[test]
+    fn a_flat_profile_is_the_constant_force_constant() {
+        let mut p = Params::paper();
+        p.force_constant_gradient_per_m = [0.0; N_COILS];
+        p.force_constant_curvature_per_m2 = 0.0;
+        let i = [0.3, -1.2, 0.7, 2.0, -0.4, 0.1, 0.9, -1.5];
+        let c_rel = crate::kinematics::attitude_matrix(DVec3::new(2e-3, -1e-3, 3e-3));
+        let f = coil_forces(&p, &i, DVec3::new(1e-3, -2e-3, 4e-3), c_rel);
+        for a in 0..N_COILS {
+            assert_eq!(
+                f[a].to_bits(),
+                (p.coil_force_constant_n_per_a[a] * i[a]).to_bits()
+            );
+            assert_eq!(force_constant_factor(&p, a, 4e-3), 1.0);
+        }
     }
 
     #[test]

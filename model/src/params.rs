@@ -38,6 +38,14 @@ fn unit_scales() -> [f64; N_COILS] {
     [1.0; N_COILS]
 }
 
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
+}
+
+fn all_zero(v: &[f64; N_COILS]) -> bool {
+    v.iter().all(|x| *x == 0.0)
+}
+
 #[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct ActuatorsFile {
@@ -52,6 +60,24 @@ pub struct ActuatorsFile {
     /// given: a `[truth]` sets a built platform's spread here.
     #[serde(default = "unit_scales")]
     pub force_constant_scale: [f64; N_COILS],
+    /// Each coil's linear gradient γ_a (1/m) of its force constant with its
+    /// position s_a in its magnet gap, coils 1–8: the plant's coil makes
+    /// `k_a(s) = k_a0·(1 + γ_a·s + κ·s²)` (κ below), s_a (m) the coil's
+    /// displacement from its magnet's centre along its own force axis. A coil
+    /// assembled off the centre of a symmetric field profile sees a local
+    /// gradient 2·κ·(offset). The plant alone uses it: the allocator and the
+    /// controllers are linear about the centre and do not compensate it.
+    /// Zero when not given, and then left out when written, so files and
+    /// recordings made before it load, replay and serialise as before.
+    #[serde(default, skip_serializing_if = "all_zero")]
+    pub force_constant_gradient_per_m: [f64; N_COILS],
+    /// κ (1/m²): the curvature of every coil's force constant with its
+    /// position s in the gap (`force_constant_gradient_per_m`). An overhung
+    /// coil's field falls off symmetrically about the centre, so κ < 0;
+    /// −800 is 2 % less force at ±5 mm. Zero (a flat profile) when not
+    /// given, and then left out when written.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub force_constant_curvature_per_m2: f64,
     /// Current limit of every coil amplifier (A), symmetric.
     pub current_limit_a: f64,
     /// First-order lag of the current amplifier (s).
@@ -154,6 +180,12 @@ pub struct Params {
     /// Each coil's force constant (N/A): `force_constant_n_per_a` × its
     /// `force_constant_scale`.
     pub coil_force_constant_n_per_a: [f64; N_COILS],
+    /// γ_a (1/m): each coil's force constant's linear gradient with its
+    /// position s_a (m) in its gap, `k_a(s) = k_a0·(1 + γ_a·s + κ·s²)`
+    /// (`model::actuators::coil_forces`; the plant's truth only).
+    pub force_constant_gradient_per_m: [f64; N_COILS],
+    /// κ (1/m²): the curvature of that profile, common to every coil.
+    pub force_constant_curvature_per_m2: f64,
     pub current_limit_a: f64,
     pub amplifier_time_constant_s: f64,
     pub clearance_m: DVec3,
@@ -223,6 +255,8 @@ impl ParamsFile {
             coil_force_constant_n_per_a: a
                 .force_constant_scale
                 .map(|s| a.force_constant_n_per_a * s),
+            force_constant_gradient_per_m: a.force_constant_gradient_per_m,
+            force_constant_curvature_per_m2: a.force_constant_curvature_per_m2,
             current_limit_a: a.current_limit_a,
             amplifier_time_constant_s: a.amplifier_time_constant_s,
             clearance_m: v3(a.clearance_mm, MM),
@@ -300,6 +334,39 @@ impl ActuatorsFile {
         if self.clearance_mm.iter().any(|c| *c <= 0.0) {
             return Err(err("actuators.clearance_mm", "every clearance must be > 0"));
         }
+        self.check_force_constant_profile()
+    }
+
+    /// The force constant's profile in the gap must keep every coil pushing
+    /// the way it is commanded wherever the clearance lets it go: the factor
+    /// `1 + γ_a·s + κ·s²` > 0 for |s| ≤ the clearance along the coil's axis.
+    fn check_force_constant_profile(&self) -> Result<(), ParamError> {
+        const GRADIENT: &str = "actuators.force_constant_gradient_per_m";
+        const CURVATURE: &str = "actuators.force_constant_curvature_per_m2";
+        finite(GRADIENT, &self.force_constant_gradient_per_m)?;
+        let kappa = self.force_constant_curvature_per_m2;
+        finite(CURVATURE, &[kappa])?;
+        let widest = self.clearance_mm.iter().fold(0.0f64, |m, c| m.max(*c)) * MM;
+        if 1.0 + kappa * widest * widest <= 0.0 {
+            return Err(err(
+                CURVATURE,
+                "the force constant 1 + κ·s² must stay > 0 within the clearance",
+            ));
+        }
+        for (a, gamma) in self.force_constant_gradient_per_m.iter().enumerate() {
+            let c = self.clearance_mm[ActuatorsFile::AXIS[a]] * MM;
+            if force_constant_factor_min(*gamma, kappa, c) <= 0.0 {
+                return Err(err(
+                    GRADIENT,
+                    &format!(
+                        "coil {}: the force constant 1 + γ·s + κ·s² must stay > 0 for \
+                         |s| ≤ its clearance ({} mm)",
+                        a + 1,
+                        c / MM
+                    ),
+                ));
+            }
+        }
         Ok(())
     }
 
@@ -307,16 +374,32 @@ impl ActuatorsFile {
     fn layout(&self, com: DVec3) -> [Actuator; N_COILS] {
         let r1 = v3(self.r_f1m_mm, MM);
         let r2 = v3(self.r_f2m_mm, MM);
-        // Axis and sign per actuator, eq. (3)–(5) and (16):
-        // 1: +x, 2: +z, 3: +y, 4: −z, 5: −x, 6: +z, 7: −y, 8: −z.
-        const AXIS: [usize; N_COILS] = [0, 2, 1, 2, 0, 2, 1, 2];
-        const SIGN: [f64; N_COILS] = [1.0, 1.0, 1.0, -1.0, -1.0, 1.0, -1.0, -1.0];
         std::array::from_fn(|i| {
             let base = if i % 2 == 0 { r1 } else { r2 };
             let lever = turn_cw(base, i / 2);
-            Actuator::new(lever + com, lever, AXIS[i], SIGN[i])
+            Actuator::new(lever + com, lever, Self::AXIS[i], Self::SIGN[i])
         })
     }
+
+    // Axis and sign per actuator, eq. (3)–(5) and (16):
+    // 1: +x, 2: +z, 3: +y, 4: −z, 5: −x, 6: +z, 7: −y, 8: −z.
+    const AXIS: [usize; N_COILS] = [0, 2, 1, 2, 0, 2, 1, 2];
+    const SIGN: [f64; N_COILS] = [1.0, 1.0, 1.0, -1.0, -1.0, 1.0, -1.0, -1.0];
+}
+
+/// The least of `1 + γ·s + κ·s²` over |s| ≤ `c` (γ in 1/m, κ in 1/m², s and
+/// c in m): at an end of the range, or at the vertex of a profile that curves
+/// up (κ > 0) when the vertex lies within it.
+fn force_constant_factor_min(gamma: f64, kappa: f64, c: f64) -> f64 {
+    let f = |s: f64| 1.0 + gamma * s + kappa * s * s;
+    let ends = f(-c).min(f(c));
+    if kappa > 0.0 {
+        let vertex = -gamma / (2.0 * kappa);
+        if vertex.abs() <= c {
+            return ends.min(f(vertex));
+        }
+    }
+    ends
 }
 
 impl CablesFile {
@@ -384,6 +467,8 @@ impl ParamsFile {
                 r_f2m_mm: [80.2, 192.29, 32.91],
                 force_constant_n_per_a: 20.0,
                 force_constant_scale: [1.0; N_COILS],
+                force_constant_gradient_per_m: [0.0; N_COILS],
+                force_constant_curvature_per_m2: -800.0,
                 current_limit_a: 3.0,
                 amplifier_time_constant_s: 5e-4,
                 clearance_mm: [5.0, 5.0, 5.0],
@@ -457,6 +542,8 @@ mod tests {
                 r_f2m_mm: [0.0; 3],
                 force_constant_n_per_a: 1.0,
                 force_constant_scale: [1.0; N_COILS],
+                force_constant_gradient_per_m: [0.0; N_COILS],
+                force_constant_curvature_per_m2: 0.0,
                 current_limit_a: 1.0,
                 amplifier_time_constant_s: 1e-3,
                 clearance_mm: [1.0; 3],
@@ -503,5 +590,81 @@ mod tests {
         )
         .unwrap();
         assert_eq!(old.force_constant_scale, [1.0; N_COILS]);
+    }
+
+    /// The profile's limits by hand, clearance 5 mm: κ = −800 /m² is
+    /// 1 − 800·25e-6 = 0.98 at ±5 mm; κ = −40 000 is exactly 0 there, and
+    /// refused. With κ = 0 a gradient of 200 /m is 1 − 200·5e-3 = 0 at
+    /// −5 mm: refused, 199 /m passes. κ = +1e5 with γ = 680: the vertex
+    /// s = −3.4 mm is inside the clearance and 1 − 680²/(4e5) = −0.156 there
+    /// (both ends are > 0, 0.1 and 6.9): refused, naming the gradient; with
+    /// γ = 600 the vertex is 1 − 0.9 = 0.1 and passes. Non-finite values
+    /// are refused by key.
+    #[test]
+    fn a_force_constant_profile_that_reverses_a_coil_is_refused() {
+        const G: &str = "actuators.force_constant_gradient_per_m";
+        const K: &str = "actuators.force_constant_curvature_per_m2";
+        let key = |f: &ParamsFile| f.to_si().err().map(|e| e.key);
+        let mut f = ParamsFile::paper();
+        assert_eq!(f.actuators.force_constant_curvature_per_m2, -800.0);
+        let p = f.to_si().unwrap();
+        assert_eq!(p.force_constant_curvature_per_m2, -800.0);
+        assert_eq!(p.force_constant_gradient_per_m, [0.0; N_COILS]);
+        f.actuators.force_constant_curvature_per_m2 = -40_000.0;
+        assert_eq!(key(&f).as_deref(), Some(K));
+        f.actuators.force_constant_curvature_per_m2 = -39_999.0;
+        assert_eq!(key(&f), None);
+        f.actuators.force_constant_curvature_per_m2 = f64::NAN;
+        assert_eq!(key(&f).as_deref(), Some(K));
+        f.actuators.force_constant_curvature_per_m2 = 0.0;
+        f.actuators.force_constant_gradient_per_m[4] = 200.0;
+        let e = f.to_si().unwrap_err();
+        assert_eq!(e.key, G);
+        assert!(e.reason.contains("coil 5"), "{}", e.reason);
+        f.actuators.force_constant_gradient_per_m[4] = -199.0;
+        assert_eq!(key(&f), None);
+        f.actuators.force_constant_gradient_per_m[4] = 0.0;
+        f.actuators.force_constant_curvature_per_m2 = 1e5;
+        f.actuators.force_constant_gradient_per_m[1] = 680.0;
+        assert!(1.0 + 680.0 * 5e-3 + 1e5 * 25e-6 > 0.0 && 1.0 - 680.0 * 5e-3 + 1e5 * 25e-6 > 0.0);
+        assert_eq!(key(&f).as_deref(), Some(G));
+        f.actuators.force_constant_gradient_per_m[1] = 600.0; // 1 − 0.9 > 0
+        assert_eq!(key(&f), None);
+        f.actuators.force_constant_gradient_per_m[1] = f64::INFINITY;
+        assert_eq!(key(&f).as_deref(), Some(G));
+        // The clearance along the coil's own axis counts: coil 1 pushes x.
+        let mut f = ParamsFile::paper();
+        f.actuators.force_constant_curvature_per_m2 = 0.0;
+        f.actuators.clearance_mm = [2.0, 5.0, 5.0];
+        f.actuators.force_constant_gradient_per_m[0] = 400.0; // 1 − 0.8 at −2 mm
+        assert_eq!(key(&f), None);
+        f.actuators.force_constant_gradient_per_m[2] = 400.0; // coil 3 pushes y: 1 − 2
+        assert_eq!(key(&f).as_deref(), Some(G));
+    }
+
+    /// Without the profile's keys (an older file, an older recording) the
+    /// profile is flat, and a flat profile is left out when written, so the
+    /// file serialises as it did before the keys existed.
+    #[test]
+    fn an_older_file_has_a_flat_profile_and_writes_as_before() {
+        let text = "r_f1m_mm = [0.0, 0.0, 0.0]\nr_f2m_mm = [0.0, 0.0, 0.0]\n\
+                    force_constant_n_per_a = 2.0\ncurrent_limit_a = 1.0\n\
+                    amplifier_time_constant_s = 1e-3\nclearance_mm = [1.0, 1.0, 1.0]\n";
+        let old: ActuatorsFile = toml::from_str(text).unwrap();
+        assert_eq!(old.force_constant_gradient_per_m, [0.0; N_COILS]);
+        assert_eq!(old.force_constant_curvature_per_m2, 0.0);
+        let written = toml::to_string(&old).unwrap();
+        assert!(!written.contains("force_constant_gradient"), "{written}");
+        assert!(!written.contains("force_constant_curvature"), "{written}");
+        let mut curved = old.clone();
+        curved.force_constant_curvature_per_m2 = -800.0;
+        curved.force_constant_gradient_per_m[3] = 0.5;
+        let written = toml::to_string(&curved).unwrap();
+        assert!(
+            written.contains("force_constant_curvature_per_m2 = -800.0"),
+            "{written}"
+        );
+        let back: ActuatorsFile = toml::from_str(&written).unwrap();
+        assert_eq!(back, curved);
     }
 }
