@@ -72,12 +72,24 @@ impl CircuitDrive {
     }
 
     /// Advance one tick with the acting command `cmd_a` (A) and the coil
-    /// velocities `w_mps` (m/s) held over it; the currents at the stage times
-    /// are then in [`Self::stage`].
-    pub(crate) fn advance(&mut self, cmd_a: &[f64; N_COILS], w_mps: &[f64; N_COILS]) {
+    /// velocities `w_mps` (m/s) held over it, each coil's back-EMF constant
+    /// scaled by `gap_factor` (its force constant's factor `1 + γ·s + κ·s²`
+    /// where the coil sits in its gap; `None` for a flat profile, the
+    /// constant to the bit); the currents at the stage times are then in
+    /// [`Self::stage`].
+    pub(crate) fn advance(
+        &mut self,
+        cmd_a: &[f64; N_COILS],
+        w_mps: &[f64; N_COILS],
+        gap_factor: Option<&[f64; N_COILS]>,
+    ) {
+        let k_e = match gap_factor {
+            None => self.back_emf_v_per_mps,
+            Some(f) => std::array::from_fn(|a| self.back_emf_v_per_mps[a] * f[a]),
+        };
         let ok = self
             .drive
-            .advance_tick(cmd_a, &self.back_emf_v_per_mps, w_mps, &mut self.stages)
+            .advance_tick(cmd_a, &k_e, w_mps, &mut self.stages)
             .is_ok();
         // The buffer was sized by the drive itself: the one error it reports
         // cannot happen.

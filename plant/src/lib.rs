@@ -11,6 +11,13 @@
 //! with seeded noise, bias, quantisation and saturation, and reports the truth
 //! for analysis.
 //!
+//! Each coil's force constant varies with where the coil sits in its magnet
+//! gap, `k_a(s) = k_a0·(1 + γ_a·s + κ·s²)` (`[actuators]
+//! force_constant_gradient_per_m`, `force_constant_curvature_per_m2`;
+//! `model::actuators::coil_forces`), evaluated at every Runge–Kutta stage
+//! from the relative pose; with the circuit drive the back-EMF constant
+//! follows it (it is the same constant), at the tick's start.
+//!
 //! With `[plant.coil_drive] drive = "circuit"` the currents are instead those
 //! of `coil_drive`'s circuits (DAC, voltage-limited PI current loop, R–L coil
 //! with back-EMF), at the same stage times (`circuit`, `docs/coil.md`).
@@ -325,15 +332,12 @@ impl Plant {
         let theta_rel = euler_from_matrix(c_rel);
         let omega_rel_body = s.omega_body_radps - c.transpose() * base.omega_radps;
 
-        // Eq. (16)–(20): Lorentz forces at the current relative attitude.
-        let mut f0 = [0.0; N_COILS];
-        for ((f, i), k) in f0
-            .iter_mut()
-            .zip(current_a)
-            .zip(&p.coil_force_constant_n_per_a)
-        {
-            *f = k * i;
-        }
+        // Eq. (16): each coil's force f_0,a = k_a(s_a)·i_a, its force constant
+        // taken where the relative pose puts the coil in its magnet gap (the
+        // plant's truth; the allocator assumes k_a0). Eq. (17)–(20): those
+        // forces at the current relative attitude, summed into a wrench.
+        let r_rel = c_b.transpose() * (s.pos_m - base.pos_m);
+        let f0 = model::actuators::coil_forces(p, current_a, r_rel, c_rel);
         let (f_act_body, m_act_body) = model::actuators::body_wrench(p, &f0, theta_rel);
         // Eq. (21)–(25): cables.
         let platform = PlatformMotion {
@@ -477,9 +481,22 @@ impl Plant {
             Some((t, env)) if t == t0 => env,
             _ => self.surroundings(t0),
         };
-        let w = circuit::coil_velocities_of(&self.params, &self.state, &env.base, env.c_base);
+        let p = &self.params;
+        let w = circuit::coil_velocities_of(p, &self.state, &env.base, env.c_base);
+        // The back-EMF constant is the force constant, so it follows the
+        // coil's place in its gap as the force does (held over the tick, as
+        // the velocity is): the power balance f·w = k_e·w·i holds.
+        let gap_factor = model::actuators::has_force_constant_profile(p).then(|| {
+            let c_b = env.c_base;
+            let c_rel = c_b.transpose() * attitude_matrix(self.state.theta_rad);
+            let r_rel = c_b.transpose() * (self.state.pos_m - env.base.pos_m);
+            std::array::from_fn(|a| {
+                let s = model::actuators::gap_position_m(p, a, r_rel, c_rel);
+                model::actuators::force_constant_factor(p, a, s)
+            })
+        });
         if let Some(circuit) = self.circuit.as_mut() {
-            circuit.advance(cmd_a, &w);
+            circuit.advance(cmd_a, &w, gap_factor.as_ref());
         }
     }
 
@@ -840,5 +857,155 @@ mod tests {
         let mut p = Plant::new(setup).expect("builds");
         let out = p.initial_output();
         assert_eq!(&out.truth.coil_current_a[..2], &[1.0, -3.0]);
+    }
+
+    /// A plant at rest, without noise, in orbit, at `pose` (m, rad) with
+    /// `current_a` (A) flowing.
+    fn at_rest(params: Params, pose: [f64; 6], current_a: [f64; N_COILS]) -> Plant {
+        Plant::new(PlantSetup {
+            params,
+            geometry: SensorGeometry::new(0.2, std::f64::consts::FRAC_PI_2, 0.22),
+            noise: SensorNoiseFile::paper(),
+            rate_hz: 5000.0,
+            substeps: 1,
+            compute_latency_ticks: 0,
+            coil_drive: CoilDriveFile::default(),
+            excitation: Excitation::default(),
+            initial_rel_pose: pose,
+            initial_current_a: current_a,
+            seed: 1,
+            noise_on: false,
+        })
+        .expect("the plant builds")
+    }
+
+    /// The inertial z force (N) that the currents of `with` make beyond
+    /// those of `without`, both at the same state: m·(Δa_o + Δα × C·r_c),
+    /// the load of `rigid_body_accelerations` taken back out of the truth.
+    fn coil_force_z(p: &Params, with: &Truth, without: &Truth) -> f64 {
+        let c = attitude_matrix(DVec3::from_slice(&with.platform_pose[3..]));
+        let d = |i: usize| with.platform_acc[i] - without.platform_acc[i];
+        let (da, dalpha) = (DVec3::new(d(0), d(1), d(2)), DVec3::new(d(3), d(4), d(5)));
+        (p.mass_kg * (da + dalpha.cross(c * p.com_offset_m))).z
+    }
+
+    /// Coil 2 pushes +z. The platform 1 mm up (s_2 = +1 mm), at rest, coil 2
+    /// at 1.2 A alone, γ_2 = 2.5 /m, κ = −800 /m²: its force is
+    /// 20·(1 + 2.5·1e-3 − 800·1e-6)·1.2 = 24.0408 N, against 24 N with a
+    /// flat profile. Checked at the start and after one tick with the
+    /// current held (the lag holds it exactly), where s_2 is what the
+    /// truth's relative pose says; the cables' load is taken out by a plant
+    /// at the same state without current.
+    #[test]
+    fn a_coils_force_follows_its_place_in_the_gap() {
+        let mut params = Params::paper();
+        params.force_constant_gradient_per_m[1] = 2.5;
+        params.force_constant_curvature_per_m2 = -800.0;
+        let mut i = [0.0; N_COILS];
+        i[1] = 1.2;
+        let pose = [0.0, 0.0, 1e-3, 0.0, 0.0, 0.0];
+        let mut p = at_rest(params.clone(), pose, i);
+        let mut none = at_rest(params.clone(), pose, [0.0; N_COILS]);
+        let (out, reference) = (p.initial_output(), none.initial_output());
+        let f = coil_force_z(&params, &out.truth, &reference.truth);
+        let want: f64 = 20.0 * (1.0 + 2.5 * 1e-3 - 800.0 * 1e-6) * 1.2;
+        assert!((want - 24.0408).abs() < 1e-12);
+        assert!((f - want).abs() < 1e-12 * want, "{f} vs {want} N");
+        // One tick on: the platform has moved (by ~1e-8 m); the force is the
+        // profile's at the new gap position.
+        let coils = Coils {
+            current_cmd_a: i,
+            ..Default::default()
+        };
+        let out = p.step(
+            Tick {
+                index: 0,
+                dt_s: 2e-4,
+            },
+            &coils,
+        );
+        assert_eq!(out.truth.coil_current_a, i);
+        let mut none = at_rest(params.clone(), pose, [0.0; N_COILS]);
+        none.state = p.state;
+        let reference = none.initial_output();
+        let r = out.truth.rel_pose;
+        let c_rel = attitude_matrix(DVec3::new(r[3], r[4], r[5]));
+        let s2 = model::actuators::gap_position_m(&params, 1, DVec3::new(r[0], r[1], r[2]), c_rel);
+        assert!(s2 != 1e-3 && (s2 - 1e-3).abs() < 1e-6, "{s2}");
+        let f = coil_force_z(&params, &out.truth, &reference.truth);
+        let want = 20.0 * (1.0 + 2.5 * s2 - 800.0 * s2 * s2) * 1.2;
+        assert!((f - want).abs() < 1e-12 * want, "{f} vs {want} N");
+        // A flat profile at the same place: the constant 24 N.
+        params.force_constant_gradient_per_m = [0.0; N_COILS];
+        params.force_constant_curvature_per_m2 = 0.0;
+        let mut flat = at_rest(params.clone(), pose, i);
+        let mut none = at_rest(params.clone(), pose, [0.0; N_COILS]);
+        let f = coil_force_z(
+            &params,
+            &flat.initial_output().truth,
+            &none.initial_output().truth,
+        );
+        assert!((f - 24.0).abs() < 1e-12 * 24.0, "{f} N");
+    }
+
+    /// The plant of `params` stepped 400 ticks (a shaking base, varying
+    /// commands, noise on, two sub-steps, one tick of latency; the lag and
+    /// the circuit drive): a digest of its sensors and truth per drive.
+    fn digest_of_400_ticks(params: Params) -> [u64; 2] {
+        [CoilDriveFile::default(), circuit(18)].map(|drive| {
+            let mut p = Plant::new(PlantSetup {
+                params: params.clone(),
+                geometry: SensorGeometry::new(0.2, std::f64::consts::FRAC_PI_2, 0.22),
+                noise: SensorNoiseFile::paper(),
+                rate_hz: 5000.0,
+                substeps: 2,
+                compute_latency_ticks: 1,
+                coil_drive: drive,
+                excitation: Excitation::table2(0.1),
+                initial_rel_pose: [0.5e-3, -0.3e-3, 0.2e-3, 1e-3, -0.5e-3, 0.8e-3],
+                initial_current_a: [0.1; N_COILS],
+                seed: 5,
+                noise_on: true,
+            })
+            .expect("the plant builds");
+            let mut d = msgs::Digest::default();
+            let out = p.initial_output();
+            d.add(&out.sensors);
+            d.add(&out.truth);
+            let clock = runtime::LockstepClock::new(5000.0, 1.0);
+            for k in 0..400u64 {
+                let mut coils = Coils {
+                    tick: k,
+                    saturation_scale: 1.0,
+                    ..Default::default()
+                };
+                for (a, i) in coils.current_cmd_a.iter_mut().enumerate() {
+                    *i = 0.8 * ((k as f64) * 0.013 * (1.0 + a as f64)).sin();
+                }
+                let out = p.step(clock.tick(k), &coils);
+                d.add(&out.sensors);
+                d.add(&out.truth);
+            }
+            d.0
+        })
+    }
+
+    /// A flat profile leaves the plant's bits as they were before the
+    /// profile existed: the digests below were computed at 2f187e6 (before
+    /// the profile) with this very function on `Params::paper()`, which had
+    /// no profile then. A curved profile changes them, with either drive.
+    #[test]
+    fn a_flat_profile_changes_no_bit_and_a_curved_one_does() {
+        let before = [0x9d3d_163e_2449_fe4a, 0xfba8_869f_8d0c_6093];
+        let mut params = Params::paper();
+        params.force_constant_curvature_per_m2 = 0.0;
+        assert_eq!(digest_of_400_ticks(params.clone()), before);
+        params.force_constant_curvature_per_m2 = -800.0;
+        let curved = digest_of_400_ticks(params.clone());
+        assert!(curved[0] != before[0] && curved[1] != before[1]);
+        params.force_constant_curvature_per_m2 = 0.0;
+        params.force_constant_gradient_per_m[6] = 0.8;
+        let sloped = digest_of_400_ticks(params);
+        assert!(sloped[0] != before[0] && sloped[1] != before[1]);
     }
 }
