@@ -135,8 +135,9 @@ pub fn digests_and_summary(
 /// The `--set`s that turn the realistic sensor and timing chain off (issue
 /// 11): the fixtures were made before it existed, with the ideal loop, and
 /// keep proving that the ideal loop's bits have not changed.
-pub const IDEAL_CHAIN: [&str; 6] = [
+pub const IDEAL_CHAIN: [&str; 7] = [
     "plant.compute_latency_ticks=0",
+    "actuators.force_constant_curvature_per_m2=0",
     "sensor_noise.flicker_ug_per_rthz_at_1hz=0",
     "sensor_noise.bias_random_walk_ug_per_rts=0",
     "sensor_noise.scale_factor_sigma_ppm=0",

@@ -301,6 +301,7 @@ mod tests {
         assert_eq!(l.config.sensor_noise, plant::SensorNoiseFile::paper());
         assert_eq!(l.config.estimator, estimator::EstimatorFile::paper());
         assert_eq!(l.config.supervisor, supervisor::SupervisorFile::paper());
+        assert_eq!(l.config.clone().params_file(), model::ParamsFile::paper());
     }
 
     #[test]

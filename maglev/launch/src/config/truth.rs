@@ -149,6 +149,52 @@ mod tests {
         assert!(e.contains("truth.actuators.force_constant_scale"), "{e}");
     }
 
+    /// The force constant's profile in the gap is the plant's alone: the
+    /// allocator and the controllers keep the nominal (they are linear
+    /// about the centre). A truth that would reverse a coil is refused at
+    /// its truth key.
+    #[test]
+    fn the_force_constant_profile_is_a_truth_key() {
+        let l = load(
+            &table2(),
+            &[
+                "truth.actuators.force_constant_gradient_per_m=[0.8, -0.8, 0, 0, 0, 0, 0, 0.5]",
+                "truth.actuators.force_constant_curvature_per_m2=-1000",
+            ],
+        )
+        .unwrap();
+        let sp = specs(&l);
+        let a = &sp.plant.params.actuators;
+        assert_eq!(a.force_constant_gradient_per_m[1], -0.8);
+        assert_eq!(a.force_constant_curvature_per_m2, -1000.0);
+        for nominal in [
+            &sp.allocator.params.actuators,
+            &sp.controller.params.actuators,
+        ] {
+            assert_eq!(nominal.force_constant_gradient_per_m, [0.0; 8]);
+            assert_eq!(nominal.force_constant_curvature_per_m2, -800.0);
+        }
+        assert_eq!(l.params.force_constant_curvature_per_m2, -800.0);
+        let e = load(
+            &table2(),
+            &["truth.actuators.force_constant_gradient_per_m=[300, 0, 0, 0, 0, 0, 0, 0]"],
+        )
+        .unwrap_err();
+        assert!(
+            e.contains("truth.actuators.force_constant_gradient_per_m"),
+            "{e}"
+        );
+        let e = load(
+            &table2(),
+            &["actuators.force_constant_curvature_per_m2=-5e4"],
+        )
+        .unwrap_err();
+        assert!(
+            e.contains("actuators.force_constant_curvature_per_m2"),
+            "{e}"
+        );
+    }
+
     #[test]
     fn sensor_mounting_errors_are_truth_keys() {
         let l = load(
