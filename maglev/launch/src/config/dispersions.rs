@@ -45,11 +45,29 @@ pub struct DispersionsFile {
     pub psd_axis_deg: f64,
     /// The amplifier's first-order lag is drawn in this range (s).
     pub amplifier_time_constant_s: [f64; 2],
+    /// Each coil's force-constant gradient γ_a (1/m), drawn within ± this
+    /// of the nominal (`[actuators] force_constant_gradient_per_m`): a coil
+    /// assembled off the centre of its gap's profile. Drawn after every
+    /// other key, so adding it changed no other key's draw for a seed.
+    /// Absent (older files): 0.8, the documented default.
+    #[serde(default = "default_force_constant_gradient_per_m")]
+    pub force_constant_gradient_per_m: f64,
 }
 
 fn default_psd_axis_deg() -> f64 {
     0.5
 }
+
+/// A coil assembled 0.5 mm off centre on the −800 /m² profile of
+/// `config/paper.toml`: 2·800·5e-4 = 0.8 /m (`docs/montecarlo.md`).
+fn default_force_constant_gradient_per_m() -> f64 {
+    0.8
+}
+
+/// The largest gradient tolerance (1/m): 50 /m is 25 % of the force
+/// constant at 5 mm, far beyond any assembly error; the drawn truth is
+/// checked again against its clearance and curvature when loaded.
+const MAX_FORCE_CONSTANT_GRADIENT_PER_M: f64 = 50.0;
 
 impl Default for DispersionsFile {
     /// The documented defaults (`docs/montecarlo.md`); `config/paper.toml`
@@ -67,6 +85,7 @@ impl Default for DispersionsFile {
             sensor_axis_deg: 0.5,
             psd_axis_deg: default_psd_axis_deg(),
             amplifier_time_constant_s: [1e-4, 1e-3],
+            force_constant_gradient_per_m: default_force_constant_gradient_per_m(),
         }
     }
 }
@@ -120,6 +139,13 @@ impl DispersionsFile {
             return Err((
                 "amplifier_time_constant_s",
                 "must be [low, high] with 0 < low ≤ high ≤ 0.1 s",
+            ));
+        }
+        let g = self.force_constant_gradient_per_m;
+        if !(g.is_finite() && (0.0..=MAX_FORCE_CONSTANT_GRADIENT_PER_M).contains(&g)) {
+            return Err((
+                "force_constant_gradient_per_m",
+                "must be finite, ≥ 0 and ≤ 50 /m",
             ));
         }
         Ok(())
@@ -219,6 +245,16 @@ impl DispersionsFile {
                 sets.push(format!("truth.sensor_geometry.{key}={}", matrix(&m)));
             }
         }
+        // Last: a key added later must not shift the stream the keys above
+        // are drawn from, or a seed would draw another plant than before.
+        if self.force_constant_gradient_per_m > 0.0 {
+            let t = self.force_constant_gradient_per_m;
+            let g = a.force_constant_gradient_per_m.map(|v| v + t * unit());
+            sets.push(format!(
+                "truth.actuators.force_constant_gradient_per_m={}",
+                row(&g)
+            ));
+        }
         sets
     }
 }
@@ -298,6 +334,10 @@ mod tests {
             for s in t.actuators.force_constant_scale {
                 assert!((s - 1.0).abs() <= 0.05 + 1e-12);
             }
+            let g = t.actuators.force_constant_gradient_per_m;
+            assert!(g.iter().all(|g| g.abs() <= 0.8), "{g:?}");
+            assert!(g.iter().any(|g| *g != 0.0));
+            assert_eq!(c.actuators.force_constant_gradient_per_m, [0.0; 8]);
         }
     }
 
@@ -370,6 +410,7 @@ mod tests {
             sensor_axis_deg: 0.0,
             psd_axis_deg: 0.0,
             amplifier_time_constant_s: [5e-4, 5e-4],
+            force_constant_gradient_per_m: 0.0,
         };
         let sets = d.draw(&n.config, &mut rand_chacha::ChaCha8Rng::seed_from_u64(1));
         assert!(sets.is_empty(), "{sets:?}");
@@ -391,6 +432,14 @@ mod tests {
                 "dispersions.amplifier_time_constant_s=[1e-3, 1e-4]",
                 "dispersions.amplifier_time_constant_s",
             ),
+            (
+                "dispersions.force_constant_gradient_per_m=-0.8",
+                "dispersions.force_constant_gradient_per_m",
+            ),
+            (
+                "dispersions.force_constant_gradient_per_m=inf",
+                "dispersions.force_constant_gradient_per_m",
+            ),
         ] {
             let e = Loaded::load(
                 &Source::paper(),
@@ -400,6 +449,53 @@ mod tests {
             .unwrap_err()
             .to_string();
             assert!(e.contains(key), "{set}: {e}");
+        }
+    }
+
+    /// The gradient tolerance came after the other keys: with it the same
+    /// seed draws every other key's value as without it (the stream the
+    /// older keys take is unchanged), and one key more, the gradients,
+    /// within ± the tolerance around the nominal 0.
+    #[test]
+    fn the_gradient_is_drawn_last_and_moves_no_other_draw() {
+        let n = nominal();
+        let draw = |tol: f64, seed: u64| {
+            let d = DispersionsFile {
+                force_constant_gradient_per_m: tol,
+                ..DispersionsFile::default()
+            };
+            d.draw(&n.config, &mut rand_chacha::ChaCha8Rng::seed_from_u64(seed))
+        };
+        for seed in [1, 2, 9] {
+            let (with, without) = (draw(0.8, seed), draw(0.0, seed));
+            assert_eq!(with.len(), without.len() + 1);
+            assert_eq!(with[..without.len()], without[..]);
+            let last = with.last().unwrap();
+            let v = last
+                .strip_prefix("truth.actuators.force_constant_gradient_per_m=")
+                .unwrap_or_else(|| panic!("{last}"));
+            let g: Vec<f64> = v
+                .replace(['[', ']'], "")
+                .split(',')
+                .map(|x| x.trim().parse().unwrap())
+                .collect();
+            assert_eq!(g.len(), 8);
+            assert!(g.iter().all(|g| g.abs() <= 0.8), "{g:?}");
+            // Twice the tolerance, the same unit draws: twice the gradients.
+            let wide = draw(1.6, seed);
+            let w: Vec<f64> = wide
+                .last()
+                .unwrap()
+                .split_once('=')
+                .unwrap()
+                .1
+                .replace(['[', ']'], "")
+                .split(',')
+                .map(|x| x.trim().parse().unwrap())
+                .collect();
+            for (a, b) in g.iter().zip(&w) {
+                assert!((2.0 * a - b).abs() < 1e-15, "{a} {b}");
+            }
         }
     }
 }
