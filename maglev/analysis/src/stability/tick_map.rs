@@ -4,12 +4,12 @@
 use maglev_launch::sim::{Stage, STAGES};
 use model::kinematics::skew;
 use model::linear::linearize;
-use model::{Mat6, Params, Vec6};
+use model::{Mat6, Params, Vec6, N_COILS};
 use msgs::Topic;
 use nalgebra::DMatrix;
 use smc::{Blend, ControlFile, CrossoverFilter6};
 
-use super::coil::{CoilCircuit, STATES_PER_DOF};
+use super::coil::{unit_effectiveness_about_origin, CoilCircuit, STATES_PER_DOF};
 use super::{zoh, AsBuilt, EstimatorModel, FILTERS, PLANT};
 
 /// The loop about rest: everything one column of the tick map needs.
@@ -123,6 +123,47 @@ fn weight_stiffness(weight_n: f64, com_m: glam::DVec3) -> Mat6 {
     g
 }
 
+/// The coil currents at rest (A): those the nominal allocator solves to
+/// carry the weight `weight_n` (N, along +z about the nominal centre of
+/// mass, all coils working: its minimum-norm solve `B_n⁺`, divided by each
+/// coil's nominal force constant); zero in orbit.
+fn rest_currents_a(nominal: &Params, weight_n: f64) -> [f64; N_COILS] {
+    if weight_n == 0.0 {
+        return [0.0; N_COILS];
+    }
+    use glam::{DMat3, DVec3};
+    let b = model::actuators::effectiveness(nominal, DMat3::IDENTITY, DVec3::ZERO);
+    let f = b.transpose()
+        * (b * b.transpose())
+            .try_inverse()
+            .unwrap_or_else(Mat6::zeros)
+        * Vec6::new(0.0, 0.0, weight_n, 0.0, 0.0, 0.0);
+    std::array::from_fn(|a| f[a] / nominal.coil_force_constant_n_per_a[a])
+}
+
+/// The stiffness (wrench about the origin per pose q: N/m, N, N·m/m,
+/// N·m/rad) of the force constant's gradient with position where the coils
+/// carry the currents `rest_current_a` (A) at rest: coil a's force
+/// k_a(s)·i0_a changes by k_a0·γ_a·i0_a·s_a, s_a = b_aᵀ·q its place in its
+/// gap (b_a its unit force and moment about the origin, as built), so
+/// `dW/dq = Σ_a b_a·(k_a0·γ_a·i0_a)·b_aᵀ`. Symmetric; a positive
+/// k·γ·i0 pulls the coil further the way it moved, a negative spring. The
+/// curvature κ acts at second order only.
+pub(super) fn gradient_stiffness(truth: &Params, rest_current_a: &[f64; N_COILS]) -> Mat6 {
+    let b = unit_effectiveness_about_origin(truth);
+    let mut g = Mat6::zeros();
+    for a in 0..N_COILS {
+        let k = truth.coil_force_constant_n_per_a[a]
+            * truth.force_constant_gradient_per_m[a]
+            * rest_current_a[a];
+        if k != 0.0 {
+            let col = b.column(a);
+            g += col * col.transpose() * k;
+        }
+    }
+    g
+}
+
 /// The estimate about rest: relative pose and velocity, and the platform
 /// acceleration the absolute loop integrates.
 #[derive(Clone, Copy)]
@@ -208,7 +249,11 @@ impl<'a> LinearLoop<'a> {
             // The bias currents' weight force turns with the platform's true
             // attitude at once; the allocator turns it back by the attitude
             // it estimates (in `allocate`, through the lag).
-            let g_q = weight_stiffness(weight_n, truth.com_offset_m);
+            // The truth's force constants change with the coils' places in
+            // their gaps where the bias currents flow (the allocator, linear
+            // about the centre, does not know).
+            let g_q = weight_stiffness(weight_n, truth.com_offset_m)
+                + gradient_stiffness(truth, &rest_currents_a(params, weight_n));
             let m = minv * g_q;
             for i in 0..6 {
                 for j in 0..6 {
@@ -685,5 +730,133 @@ mod tests {
         s[z_x] = 1.0;
         let w = lin.wrench(&s);
         assert_eq!(w[0], 1.0);
+    }
+
+    fn ground(sets: &[&str]) -> maglev_launch::config::Loaded {
+        use maglev_launch::config::{Loaded, Source};
+        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        Loaded::load(
+            &Source::paper(),
+            &Source::scenario("table2-ground").unwrap(),
+            &sets,
+        )
+        .unwrap()
+    }
+
+    /// One coil by hand: coil 2 pushes +z from p = (0.0902, 0.20229,
+    /// 0.03491) m (from the origin), so b = (0, 0, 1, p_y, −p_x, 0); with
+    /// k = 20 N/A, γ = 2.5 /m and 1.2 A at rest, k·γ·i0 = 60 N/m and
+    /// G = 60·b·bᵀ: G_zz = 60, G_z,rx = 60·0.20229 = 12.1374, G_z,ry =
+    /// −60·0.0902 = −5.412, G_rx,rx = 60·0.20229² = 2.455274646, G_rx,ry =
+    /// −60·0.20229·0.0902 = −1.09479348, G_ry,ry = 60·0.0902² = 0.4881624,
+    /// symmetric, 0 elsewhere. Without a gradient or without current: 0.
+    #[test]
+    fn the_gradient_stiffness_of_one_coil_by_hand() {
+        let mut p = Params::paper();
+        p.force_constant_gradient_per_m[1] = 2.5;
+        let mut i0 = [0.0; N_COILS];
+        i0[1] = 1.2;
+        i0[3] = 0.7; // no gradient there
+        let g = gradient_stiffness(&p, &i0);
+        let mut want = Mat6::zeros();
+        for (r, c, v) in [
+            (2, 2, 60.0),
+            (2, 3, 12.1374),
+            (2, 4, -5.412),
+            (3, 3, 2.455274646),
+            (3, 4, -1.09479348),
+            (4, 4, 0.4881624),
+        ] {
+            want[(r, c)] = v;
+            want[(c, r)] = v;
+        }
+        assert!((g - want).abs().max() < 1e-12, "{g}");
+        assert_eq!(gradient_stiffness(&p, &[0.0; N_COILS]), Mat6::zeros());
+        p.force_constant_gradient_per_m = [0.0; N_COILS];
+        assert_eq!(gradient_stiffness(&p, &[1.0; N_COILS]), Mat6::zeros());
+    }
+
+    /// The rest currents are the ground allocator's bias currents; in
+    /// orbit none flow.
+    #[test]
+    fn the_rest_currents_are_the_allocators_bias() {
+        let cfg = ground(&[]);
+        let weight = cfg.params.mass_kg * cfg.params.gravity_m_per_s2;
+        assert!(weight > 150.0);
+        let i0 = rest_currents_a(&cfg.params, weight);
+        let alloc = allocator::Allocator::new(
+            cfg.params.clone(),
+            &allocator::AllocatorFile {
+                failed_coils: vec![],
+            },
+        )
+        .unwrap();
+        let bias = alloc.bias_currents_a();
+        for a in 0..N_COILS {
+            assert!(
+                (i0[a] - bias[a]).abs() < 1e-12,
+                "coil {a}: {} vs {}",
+                i0[a],
+                bias[a]
+            );
+        }
+        assert!(bias[1].abs() > 1.0);
+        assert_eq!(rest_currents_a(&cfg.params, 0.0), [0.0; N_COILS]);
+    }
+
+    /// The gradient acts about rest where a current flows at rest: on the
+    /// ground its stiffness enters the plant's velocity rows of the tick
+    /// over one tick as dt·M⁻¹·G (to the ZOH's O(dt²) terms, ≈ 3e-4
+    /// relative here); in orbit, and on the ground with γ = 0, the map has
+    /// the same bits as without it, and the curvature κ (second order about
+    /// rest) changes no bit either.
+    #[test]
+    fn the_gradient_reaches_the_tick_map_on_the_ground_only() {
+        let est = EstimatorModel::V1 { observer_hz: 1.0 };
+        let grad =
+            "truth.actuators.force_constant_gradient_per_m=[0.8,-0.8,0.8,0.8,-0.8,0.8,0.8,-0.8]";
+        let flat = "actuators.force_constant_curvature_per_m2=0";
+        let map = |cfg: &maglev_launch::config::Loaded| {
+            let built = AsBuilt::from_config(cfg).unwrap();
+            let lin = LinearLoop::new(&cfg.params, &built, &cfg.config.control, &est, 0.5);
+            let m = lin.map(&STAGES).unwrap();
+            (lin, m)
+        };
+        // Orbit: no rest current, so the gradient and κ change no bit.
+        let (_, orbit) = map(&paper());
+        assert_eq!(orbit, map(&load_table2(&[grad])).1);
+        assert_eq!(orbit, map(&load_table2(&[flat])).1);
+        // Ground, γ = 0: κ changes no bit.
+        let (lin0, m0) = map(&ground(&[]));
+        assert_eq!(m0, map(&ground(&[flat])).1);
+        // Ground with the gradient: the plant's stiffness moves by G.
+        let cfg = ground(&[grad]);
+        let (lin, m) = map(&cfg);
+        assert_ne!(m, m0);
+        let weight = cfg.params.mass_kg * cfg.truth.environment.g_m_per_s2;
+        let built = AsBuilt::from_config(&cfg).unwrap();
+        let g = gradient_stiffness(&built.params, &rest_currents_a(&cfg.params, weight));
+        assert!(g.abs().max() > 10.0, "{g}");
+        let want = lin.minv * g * lin.dt;
+        let got = (&lin.phi - &lin0.phi).view((6, 0), (6, 6)).into_owned();
+        let err = (&got - nalgebra::DMatrix::from_fn(6, 6, |i, j| want[(i, j)]))
+            .abs()
+            .max();
+        assert!(
+            err < 1e-3 * want.abs().max(),
+            "{err} vs {}",
+            want.abs().max()
+        );
+    }
+
+    fn load_table2(sets: &[&str]) -> maglev_launch::config::Loaded {
+        use maglev_launch::config::{Loaded, Source};
+        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        Loaded::load(
+            &Source::paper(),
+            &Source::scenario("table2").unwrap(),
+            &sets,
+        )
+        .unwrap()
     }
 }
