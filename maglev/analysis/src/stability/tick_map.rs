@@ -32,7 +32,8 @@ struct LinearLoop<'a> {
     front0: usize,
     front: FrontEnd,
     dt: f64,
-    /// The plant as built (M, C, K of the truth).
+    /// The plant as built (M, C, K of the truth; K less the force
+    /// constant's gradient stiffness where rest currents flow).
     lin: model::linear::Linearized,
     minv: Mat6,
     /// The paper's M, C, K at rest (the controllers' model terms).
@@ -200,7 +201,15 @@ impl<'a> LinearLoop<'a> {
     ) -> Self {
         let dt = 1.0 / control.rate_hz;
         let truth = &built.params;
-        let lin = linearize(truth);
+        let gravity = truth.gravity_m_per_s2;
+        let weight_n = params.mass_kg * gravity;
+        let mut lin = linearize(truth);
+        // The truth's force constants change with the coils' places in their
+        // gaps where the bias currents flow: a stiffness of the plant as
+        // built, which the accelerometers feel as they feel the cables'
+        // (so it is in K, which `estimator_step` reads them from), and which
+        // the allocator, linear about the centre, does not know.
+        lin.stiffness -= gradient_stiffness(truth, &rest_currents_a(params, weight_n));
         let minv = lin.mass.try_inverse().expect("mass matrix is invertible");
         // The controllers' model terms are the nominal ones.
         let (mx, cx, kx) =
@@ -243,17 +252,11 @@ impl<'a> LinearLoop<'a> {
                 }
             }
         }
-        let gravity = truth.gravity_m_per_s2;
-        let weight_n = params.mass_kg * gravity;
         if gravity > 0.0 {
             // The bias currents' weight force turns with the platform's true
             // attitude at once; the allocator turns it back by the attitude
             // it estimates (in `allocate`, through the lag).
-            // The truth's force constants change with the coils' places in
-            // their gaps where the bias currents flow (the allocator, linear
-            // about the centre, does not know).
-            let g_q = weight_stiffness(weight_n, truth.com_offset_m)
-                + gradient_stiffness(truth, &rest_currents_a(params, weight_n));
+            let g_q = weight_stiffness(weight_n, truth.com_offset_m);
             let m = minv * g_q;
             for i in 0..6 {
                 for j in 0..6 {
@@ -836,7 +839,10 @@ mod tests {
         let weight = cfg.params.mass_kg * cfg.truth.environment.g_m_per_s2;
         let built = AsBuilt::from_config(&cfg).unwrap();
         let g = gradient_stiffness(&built.params, &rest_currents_a(&cfg.params, weight));
-        assert!(g.abs().max() > 10.0, "{g}");
+        assert!(g.abs().max() > 1.0, "{g}");
+        // In K, so that the accelerometers the estimator reads feel it too
+        // (left out of their reading, it made the loop unstable).
+        assert_eq!(lin.lin.stiffness, lin0.lin.stiffness - g);
         let want = lin.minv * g * lin.dt;
         let got = (&lin.phi - &lin0.phi).view((6, 0), (6, 6)).into_owned();
         let err = (&got - nalgebra::DMatrix::from_fn(6, 6, |i, j| want[(i, j)]))
