@@ -252,3 +252,42 @@ fn the_ground_weight_and_tilt_are_modelled() {
     assert_eq!(captures(&[]), 0);
     assert!(captures(&[psd_axes]) > 0);
 }
+
+/// The force constant's gradient with position (`docs/chain.md`) acts about
+/// rest where the ground's bias currents flow: every coil 0.8 /m (a coil
+/// 0.5 mm off centre, the dispersion's edge) is a stiffness of ≈ ±2.7
+/// N·m/rad in rx/ry that the allocator does not know. The loop holds it,
+/// with its margins, as the nonlinear run does (it isolates and is never
+/// captured).
+#[test]
+fn the_force_constant_gradient_is_modelled_and_held() {
+    let grad = "truth.actuators.force_constant_gradient_per_m=[0.8,0.8,0.8,0.8,0.8,0.8,0.8,0.8]";
+    let cfg = Loaded::load(
+        &Source::paper(),
+        &Source::scenario("table2-ground").unwrap(),
+        &[grad.to_string()],
+    )
+    .unwrap();
+    let r = maglev_analysis::stability::analyse_with_margins(
+        "table2-ground",
+        &cfg.params,
+        &AsBuilt::from_config(&cfg).unwrap(),
+        &cfg.config.control,
+        &EstimatorModel::from_config(&cfg).unwrap(),
+    );
+    assert!(r.stable, "{}", r.spectral_radius_over_span);
+    assert_eq!(r.margins_met, Some(true));
+    use maglev_analysis::Analysed;
+    let summary = maglev_launch::Run::new(
+        &cfg,
+        maglev_launch::sim::RunOptions {
+            control_on: true,
+            seed: 1,
+        },
+    )
+    .analysed()
+    .unwrap()
+    .summary;
+    assert_eq!(summary.metrics.capture_episodes_after_levitate, 0);
+    assert_eq!(summary.metrics.collisions, 0);
+}
