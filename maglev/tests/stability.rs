@@ -289,5 +289,5 @@ fn the_force_constant_gradient_is_modelled_and_held() {
     .unwrap()
     .summary;
     assert_eq!(summary.metrics.capture_episodes_after_levitate, 0);
-    assert_eq!(summary.metrics.collisions, 0);
+    assert_eq!(summary.collisions, 0);
 }
