@@ -626,7 +626,7 @@ mod tests {
         f.actuators.force_constant_gradient_per_m[4] = 0.0;
         f.actuators.force_constant_curvature_per_m2 = 1e5;
         f.actuators.force_constant_gradient_per_m[1] = 680.0;
-        assert!(1.0 + 680.0 * 5e-3 + 1e5 * 25e-6 > 0.0 && 1.0 - 680.0 * 5e-3 + 1e5 * 25e-6 > 0.0);
+        // Both ends are > 0 (0.1 and 6.9): the vertex is what fails.
         assert_eq!(key(&f).as_deref(), Some(G));
         f.actuators.force_constant_gradient_per_m[1] = 600.0; // 1 − 0.9 > 0
         assert_eq!(key(&f), None);
