@@ -197,14 +197,16 @@ fn the_circuit_drive_is_modelled_and_stable() {
 }
 
 /// On the ground the bias currents carry the weight, and a PSD axis error
-/// turns translation into a misread tilt: the weight is then turned
-/// sideways by the difference, and gravity enters the solved acceleration
-/// through it — a spring the absolute loop cannot see. The analysis models
-/// both (`tick_map::weight_stiffness`, the estimator's gravity put back),
-/// and predicts what the nonlinear run shows: with the PSD axis errors of
-/// a drawn plant (`maglev montecarlo --scenario table2-ground`, seed 5) the
-/// loop is stable in orbit and unstable on the ground, where the run keeps
-/// being captured; without them both are stable and the run is not.
+/// turns translation into a misread tilt: gravity, put back along it,
+/// enters the platform branch of the solved acceleration as a sideways
+/// spring g·E·x. The analysis models both (`tick_map::weight_stiffness`,
+/// in the plant's K so the modelled accelerometers feel the turned support
+/// as the real ones do, and the estimator's gravity put back), and predicts
+/// what the nonlinear run shows: with the PSD axis errors of a drawn plant
+/// (`maglev montecarlo --scenario table2-ground`, seed 5) the loop is
+/// stable in orbit; on the ground it is unstable with the noise model's
+/// share of the platform branch in x and y, where the run keeps being
+/// captured, and stable with the base branch alone, where it is not.
 #[test]
 fn the_ground_weight_and_tilt_are_modelled() {
     let psd_axes = "truth.sensor_geometry.psd_axis_error_deg=[[-0.47178585339883683, 0.2985185572463589, 0.4618128640059227], [0.19858018665370392, 0.20345984485496615, -0.3586953055143496], [-0.26168025711629034, 0.43942533177840115, 0.39887965688121874], [-0.32759563545227244, 0.35359008561991523, 0.32823922024336616], [0.21285538730732945, 0.05774729026833947, 0.3773650842774301], [-0.39104285182197795, -0.2421110420333185, -0.036386010808298175], [-0.0004953472435841322, -0.47412780711858327, 0.38798469126549917], [0.3968802119887065, -0.14390253735428898, 0.4382628119419505]]";
@@ -232,48 +234,14 @@ fn the_ground_weight_and_tilt_are_modelled() {
     );
     assert!(nominal.stable, "{}", nominal.spectral_radius_over_span);
     assert_eq!(nominal.margins_met, Some(true));
-    // The ground's low-frequency gain-down margin in x: the weight turned
-    // by the tilt, less what the estimator's share of the base branch in x
-    // and y takes out of the loop (docs/ground.md): 58.9 dB at 0.0155 Hz
-    // with the paper's share 1, 26.5 dB at 0.0046 Hz with the noise model's
-    // 0.5.
-    let gain_down_x = |r: &maglev_analysis::stability::StabilityReport| {
-        r.margins.as_ref().unwrap()[0]
-            .least
-            .gain_margin_down_db
-            .unwrap()
-    };
-    let half = load("table2-ground", &["estimator.ground_xy_base_share=0.5"]);
-    let half_share = maglev_analysis::stability::analyse_with_margins(
-        "table2-ground",
-        &half.params,
-        &AsBuilt::from_config(&half).unwrap(),
-        &half.config.control,
-        &EstimatorModel::from_config(&half).unwrap(),
-    );
-    assert!(gain_down_x(&nominal) > 50.0, "{}", gain_down_x(&nominal));
-    assert!(
-        gain_down_x(&half_share) < 30.0,
-        "{}",
-        gain_down_x(&half_share)
-    );
     assert!(verdict(&load("table2", &[psd_axes])).stable);
-    // Seed 5's PSD axes: unstable on the ground either way (the platform
-    // truly tilts by −E·x below the crossover, where the relative loop is
-    // all there is), but slower with the base branch (e-folding in 17 s
-    // instead of 2 s).
-    let with_base = verdict(&load("table2-ground", &[psd_axes]));
-    let with_half = verdict(&load(
-        "table2-ground",
-        &[psd_axes, "estimator.ground_xy_base_share=0.5"],
-    ));
-    assert!(!with_base.stable);
-    assert!(
-        with_base.spectral_radius - 1.0 < 0.5 * (with_half.spectral_radius - 1.0),
-        "{} vs {}",
-        with_base.spectral_radius,
-        with_half.spectral_radius
-    );
+    // Seed 5's PSD axes on the ground: with the noise model's share of the
+    // platform branch in x and y (0.5) the spring g·E·x makes the loop
+    // unstable (e-folding in 2.8 s), with the base branch alone (the
+    // paper's share 1) it is stable — and the nonlinear runs agree below.
+    let half = "estimator.ground_xy_base_share=0.5";
+    assert!(verdict(&load("table2-ground", &[psd_axes])).stable);
+    assert!(!verdict(&load("table2-ground", &[psd_axes, half])).stable);
     use maglev_analysis::Analysed;
     let captures = |sets: &[&str]| {
         maglev_launch::Run::new(
@@ -290,7 +258,8 @@ fn the_ground_weight_and_tilt_are_modelled() {
         .capture_episodes_after_levitate
     };
     assert_eq!(captures(&[]), 0);
-    assert!(captures(&[psd_axes]) > 0);
+    assert_eq!(captures(&[psd_axes]), 0);
+    assert!(captures(&[psd_axes, half]) > 0);
 }
 
 /// The force constant's gradient with position (`docs/chain.md`) acts about

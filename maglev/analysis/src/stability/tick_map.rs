@@ -210,6 +210,18 @@ impl<'a> LinearLoop<'a> {
         // (so it is in K, which `estimator_step` reads them from), and which
         // the allocator, linear about the centre, does not know.
         lin.stiffness -= gradient_stiffness(truth, &rest_currents_a(params, weight_n));
+        if gravity > 0.0 {
+            // The bias currents' weight force turns with the platform's true
+            // attitude at once; the allocator turns it back by the attitude
+            // it estimates (in `allocate`, through the lag). A force of the
+            // coils, so in K too: the accelerometers feel the coils, and
+            // gravity, put back along the PSD attitude, then cancels it
+            // where the PSDs are right. Beside K (as until issue 11 session
+            // 5) the modelled accelerometers missed the turned support, read
+            // −g·θ of false acceleration and called plants unstable that the
+            // nonlinear loop held.
+            lin.stiffness -= weight_stiffness(weight_n, truth.com_offset_m);
+        }
         let minv = lin.mass.try_inverse().expect("mass matrix is invertible");
         // The controllers' model terms are the nominal ones.
         let (mx, cx, kx) =
@@ -249,18 +261,6 @@ impl<'a> LinearLoop<'a> {
             for i in 0..6 {
                 for j in 0..6 {
                     a[(6 + i, PLANT + CoilCircuit::wrench_index(j))] = minv[(i, j)];
-                }
-            }
-        }
-        if gravity > 0.0 {
-            // The bias currents' weight force turns with the platform's true
-            // attitude at once; the allocator turns it back by the attitude
-            // it estimates (in `allocate`, through the lag).
-            let g_q = weight_stiffness(weight_n, truth.com_offset_m);
-            let m = minv * g_q;
-            for i in 0..6 {
-                for j in 0..6 {
-                    a[(6 + i, j)] += m[(i, j)];
                 }
             }
         }
