@@ -204,12 +204,6 @@ impl<'a> LinearLoop<'a> {
         let gravity = truth.gravity_m_per_s2;
         let weight_n = params.mass_kg * gravity;
         let mut lin = linearize(truth);
-        // The truth's force constants change with the coils' places in their
-        // gaps where the bias currents flow: a stiffness of the plant as
-        // built, which the accelerometers feel as they feel the cables'
-        // (so it is in K, which `estimator_step` reads them from), and which
-        // the allocator, linear about the centre, does not know.
-        lin.stiffness -= gradient_stiffness(truth, &rest_currents_a(params, weight_n));
         if gravity > 0.0 {
             // The bias currents' weight force turns with the platform's true
             // attitude at once; the allocator turns it back by the attitude
@@ -222,6 +216,12 @@ impl<'a> LinearLoop<'a> {
             // nonlinear loop held.
             lin.stiffness -= weight_stiffness(weight_n, truth.com_offset_m);
         }
+        // The truth's force constants change with the coils' places in their
+        // gaps where the bias currents flow: a stiffness of the plant as
+        // built, which the accelerometers feel as they feel the cables'
+        // (so it is in K, which `estimator_step` reads them from), and which
+        // the allocator, linear about the centre, does not know.
+        lin.stiffness -= gradient_stiffness(truth, &rest_currents_a(params, weight_n));
         let minv = lin.mass.try_inverse().expect("mass matrix is invertible");
         // The controllers' model terms are the nominal ones.
         let (mx, cx, kx) =
