@@ -23,6 +23,7 @@ use smc::ControlFile;
 mod coil;
 mod margins;
 mod poles;
+mod stiffness;
 mod tick_map;
 
 pub use coil::{unit_effectiveness_about_origin, CoilCircuit};

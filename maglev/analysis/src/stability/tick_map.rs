@@ -4,12 +4,13 @@
 use maglev_launch::sim::{Stage, STAGES};
 use model::kinematics::skew;
 use model::linear::linearize;
-use model::{Mat6, Params, Vec6, N_COILS};
+use model::{Mat6, Params, Vec6};
 use msgs::Topic;
 use nalgebra::DMatrix;
 use smc::{Blend, ControlFile, CrossoverFilter6};
 
-use super::coil::{unit_effectiveness_about_origin, CoilCircuit, STATES_PER_DOF};
+use super::coil::{CoilCircuit, STATES_PER_DOF};
+use super::stiffness::{gradient_stiffness, rest_currents_a, weight_stiffness};
 use super::{zoh, AsBuilt, EstimatorModel, FILTERS, PLANT};
 
 /// The loop about rest: everything one column of the tick map needs.
@@ -102,67 +103,6 @@ pub(super) fn states(built: &AsBuilt, control: &ControlFile, estimator: &Estimat
         + FILTERS
         + 6 * built.latency_ticks as usize
         + 12 * FrontEnd::new(built, control.rate_hz).per_signal()
-}
-
-/// Ground mode: the wrench about the origin per true pose q (N/m, N, N·m)
-/// of the bias currents' weight force W, through the centre of mass r_c,
-/// turned with the platform's attitude θ: F = W·(θ_y, −θ_x, 0) (θ × ẑ W),
-/// and its moment r_c × F. Gravity itself, at the same point, adds the
-/// moment (θ × r_c) × (−W ẑ), which the weight force's own turn of the
-/// lever cancels to first order when the trim makes W the true weight.
-fn weight_stiffness(weight_n: f64, com_m: glam::DVec3) -> Mat6 {
-    let mut g = Mat6::zeros();
-    // F_x = W θ_y, F_y = −W θ_x.
-    g[(0, 4)] = weight_n;
-    g[(1, 3)] = -weight_n;
-    // r_c × F with F_z = 0.
-    let (rx, ry, rz) = (com_m.x, com_m.y, com_m.z);
-    g[(3, 3)] = rz * weight_n;
-    g[(4, 4)] = rz * weight_n;
-    g[(5, 3)] = -rx * weight_n;
-    g[(5, 4)] = -ry * weight_n;
-    g
-}
-
-/// The coil currents at rest (A): those the nominal allocator solves to
-/// carry the weight `weight_n` (N, along +z about the nominal centre of
-/// mass, all coils working: its minimum-norm solve `B_n⁺`, divided by each
-/// coil's nominal force constant); zero in orbit.
-fn rest_currents_a(nominal: &Params, weight_n: f64) -> [f64; N_COILS] {
-    if weight_n == 0.0 {
-        return [0.0; N_COILS];
-    }
-    use glam::{DMat3, DVec3};
-    let b = model::actuators::effectiveness(nominal, DMat3::IDENTITY, DVec3::ZERO);
-    let f = b.transpose()
-        * (b * b.transpose())
-            .try_inverse()
-            .unwrap_or_else(Mat6::zeros)
-        * Vec6::new(0.0, 0.0, weight_n, 0.0, 0.0, 0.0);
-    std::array::from_fn(|a| f[a] / nominal.coil_force_constant_n_per_a[a])
-}
-
-/// The stiffness (wrench about the origin per pose q: N/m, N, N·m/m,
-/// N·m/rad) of the force constant's gradient with position where the coils
-/// carry the currents `rest_current_a` (A) at rest: coil a's force
-/// k_a(s)·i0_a changes by k_a0·γ_a·i0_a·s_a, s_a = b_aᵀ·q its place in its
-/// gap (b_a its unit force and moment about the origin, as built), so
-/// `dW/dq = Σ_a b_a·(k_a0·γ_a·i0_a)·b_aᵀ`. Symmetric; a positive
-/// k·γ·i0 pulls the coil further the way it moved, a negative spring. The
-/// curvature κ acts at second order only.
-pub(super) fn gradient_stiffness(truth: &Params, rest_current_a: &[f64; N_COILS]) -> Mat6 {
-    let b = unit_effectiveness_about_origin(truth);
-    let mut g = Mat6::zeros();
-    for a in 0..N_COILS {
-        let k = truth.coil_force_constant_n_per_a[a]
-            * truth.force_constant_gradient_per_m[a]
-            * rest_current_a[a];
-        if k != 0.0 {
-            let col = b.column(a);
-            g += col * col.transpose() * k;
-        }
-    }
-    g
 }
 
 /// The estimate about rest: relative pose and velocity, and the platform
@@ -638,6 +578,7 @@ pub fn tick_map(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use model::N_COILS;
 
     fn paper() -> maglev_launch::config::Loaded {
         use maglev_launch::config::{Loaded, Source};
@@ -735,15 +676,20 @@ mod tests {
         assert_eq!(w[0], 1.0);
     }
 
-    fn ground(sets: &[&str]) -> maglev_launch::config::Loaded {
+    /// A built-in scenario on the paper's configuration with `sets`.
+    fn load(scenario: &str, sets: &[&str]) -> maglev_launch::config::Loaded {
         use maglev_launch::config::{Loaded, Source};
         let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
         Loaded::load(
             &Source::paper(),
-            &Source::scenario("table2-ground").unwrap(),
+            &Source::scenario(scenario).unwrap(),
             &sets,
         )
         .unwrap()
+    }
+
+    fn ground(sets: &[&str]) -> maglev_launch::config::Loaded {
+        load("table2-ground", sets)
     }
 
     /// One coil by hand: coil 2 pushes +z from p = (0.0902, 0.20229,
@@ -827,8 +773,8 @@ mod tests {
         };
         // Orbit: no rest current, so the gradient and κ change no bit.
         let (_, orbit) = map(&paper());
-        assert_eq!(orbit, map(&load_table2(&[grad])).1);
-        assert_eq!(orbit, map(&load_table2(&[flat])).1);
+        assert_eq!(orbit, map(&load("table2", &[grad])).1);
+        assert_eq!(orbit, map(&load("table2", &[flat])).1);
         // Ground, γ = 0: κ changes no bit.
         let (lin0, m0) = map(&ground(&[]));
         assert_eq!(m0, map(&ground(&[flat])).1);
@@ -853,16 +799,5 @@ mod tests {
             "{err} vs {}",
             want.abs().max()
         );
-    }
-
-    fn load_table2(sets: &[&str]) -> maglev_launch::config::Loaded {
-        use maglev_launch::config::{Loaded, Source};
-        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
-        Loaded::load(
-            &Source::paper(),
-            &Source::scenario("table2").unwrap(),
-            &sets,
-        )
-        .unwrap()
     }
 }
