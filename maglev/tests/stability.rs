@@ -15,6 +15,17 @@ fn table2<S: AsRef<str>>(sets: &[S]) -> Loaded {
     .unwrap()
 }
 
+/// `cfg` (a table2-ground configuration) analysed with its loop margins.
+fn ground_with_margins(cfg: &Loaded) -> maglev_analysis::stability::StabilityReport {
+    maglev_analysis::stability::analyse_with_margins(
+        "table2-ground",
+        &cfg.params,
+        &AsBuilt::from_config(cfg).unwrap(),
+        &cfg.config.control,
+        &EstimatorModel::from_config(cfg).unwrap(),
+    )
+}
+
 #[test]
 fn every_builtin_gain_set_is_stable_with_either_estimator() {
     for (name, _) in BUILTIN_SCENARIOS {
@@ -225,13 +236,7 @@ fn the_ground_weight_and_tilt_are_modelled() {
         analyse("ground", &cfg.params, &built, &cfg.config.control, &est)
     };
     let cfg = load("table2-ground", &[]);
-    let nominal = maglev_analysis::stability::analyse_with_margins(
-        "table2-ground",
-        &cfg.params,
-        &AsBuilt::from_config(&cfg).unwrap(),
-        &cfg.config.control,
-        &EstimatorModel::from_config(&cfg).unwrap(),
-    );
+    let nominal = ground_with_margins(&cfg);
     assert!(nominal.stable, "{}", nominal.spectral_radius_over_span);
     assert_eq!(nominal.margins_met, Some(true));
     assert!(verdict(&load("table2", &[psd_axes])).stable);
@@ -277,13 +282,7 @@ fn the_force_constant_gradient_is_modelled_and_held() {
         &[grad.to_string()],
     )
     .unwrap();
-    let r = maglev_analysis::stability::analyse_with_margins(
-        "table2-ground",
-        &cfg.params,
-        &AsBuilt::from_config(&cfg).unwrap(),
-        &cfg.config.control,
-        &EstimatorModel::from_config(&cfg).unwrap(),
-    );
+    let r = ground_with_margins(&cfg);
     assert!(r.stable, "{}", r.spectral_radius_over_span);
     assert_eq!(r.margins_met, Some(true));
     use maglev_analysis::Analysed;
