@@ -1,9 +1,12 @@
 //! The `[plant]` table and what moves the platform's surroundings: the
 //! scenario's base motion and direct force.
 
+use glam::{DMat3, DVec3};
+use model::cables::BaseMotion;
+use model::kinematics::EulerTrig;
 use serde::{Deserialize, Serialize};
 
-use crate::{Component, Signal};
+use crate::{Component, Sample, Signal};
 
 /// `[plant]` of `config/paper.toml`.
 #[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
@@ -35,6 +38,39 @@ impl Excitation {
     /// No base motion and no direct force at any time.
     pub fn is_still(&self) -> bool {
         self.base.iter().chain(&self.force).all(Signal::is_zero)
+    }
+
+    /// Base pose, rates and accelerations at `t` (s), inertial frame, and
+    /// the base attitude matrix, from one set of sines and cosines.
+    #[inline]
+    pub fn base_motion_and_attitude(&self, t: f64) -> (BaseMotion, DMat3) {
+        let ramp = self.ramp_s;
+        let s: [Sample; 6] = std::array::from_fn(|i| self.base[i].eval(t, ramp));
+        let theta = DVec3::new(s[3].x, s[4].x, s[5].x);
+        let thd = DVec3::new(s[3].v, s[4].v, s[5].v);
+        let thdd = DVec3::new(s[3].a, s[4].a, s[5].a);
+        let trig = EulerTrig::new(theta);
+        let d = trig.rate_matrix_inertial();
+        // Ḋ θ̇ of eq. (2), for the angular acceleration.
+        let EulerTrig { sx, cx, sy, cy, .. } = trig;
+        let d_dot = DMat3::from_cols(
+            DVec3::ZERO,
+            DVec3::new(0.0, -sx * thd.x, cx * thd.x),
+            DVec3::new(
+                cy * thd.y,
+                sy * sx * thd.y - cy * cx * thd.x,
+                -sx * cy * thd.x - cx * sy * thd.y,
+            ),
+        );
+        let base = BaseMotion {
+            pos_m: DVec3::new(s[0].x, s[1].x, s[2].x),
+            theta_rad: theta,
+            vel_mps: DVec3::new(s[0].v, s[1].v, s[2].v),
+            omega_radps: d * thd,
+            acc_mps2: DVec3::new(s[0].a, s[1].a, s[2].a),
+            alpha_radps2: d * thdd + d_dot * thd,
+        };
+        (base, trig.attitude_matrix())
     }
 
     /// Section 5's base vibration (`config/scenarios/table2.toml`): Table 2's

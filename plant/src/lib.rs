@@ -249,37 +249,11 @@ impl Plant {
         self.base_motion_and_attitude(t).0
     }
 
-    /// [`Self::base_motion`] and the base attitude matrix, from one set of
-    /// sines and cosines.
+    /// [`Self::base_motion`] and the base attitude matrix
+    /// ([`Excitation::base_motion_and_attitude`]).
     #[inline]
     fn base_motion_and_attitude(&self, t: f64) -> (BaseMotion, DMat3) {
-        let ramp = self.excitation.ramp_s;
-        let s: [Sample; 6] = std::array::from_fn(|i| self.excitation.base[i].eval(t, ramp));
-        let theta = DVec3::new(s[3].x, s[4].x, s[5].x);
-        let thd = DVec3::new(s[3].v, s[4].v, s[5].v);
-        let thdd = DVec3::new(s[3].a, s[4].a, s[5].a);
-        let trig = EulerTrig::new(theta);
-        let d = trig.rate_matrix_inertial();
-        // Ḋ θ̇ of eq. (2), for the angular acceleration.
-        let EulerTrig { sx, cx, sy, cy, .. } = trig;
-        let d_dot = DMat3::from_cols(
-            DVec3::ZERO,
-            DVec3::new(0.0, -sx * thd.x, cx * thd.x),
-            DVec3::new(
-                cy * thd.y,
-                sy * sx * thd.y - cy * cx * thd.x,
-                -sx * cy * thd.x - cx * sy * thd.y,
-            ),
-        );
-        let base = BaseMotion {
-            pos_m: DVec3::new(s[0].x, s[1].x, s[2].x),
-            theta_rad: theta,
-            vel_mps: DVec3::new(s[0].v, s[1].v, s[2].v),
-            omega_radps: d * thd,
-            acc_mps2: DVec3::new(s[0].a, s[1].a, s[2].a),
-            alpha_radps2: d * thdd + d_dot * thd,
-        };
-        (base, trig.attitude_matrix())
+        self.excitation.base_motion_and_attitude(t)
     }
 
     /// The base motion, its attitude matrix and the direct force at `t` (s):
