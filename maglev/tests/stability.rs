@@ -267,6 +267,43 @@ fn the_ground_weight_and_tilt_are_modelled() {
     assert!(captures(&[psd_axes, half]) > 0);
 }
 
+/// The fusion corner on the ground (`docs/ground.md`, "The fusion corner on
+/// the ground"): seed 9's PSD axes (`maglev montecarlo --scenario
+/// table2-ground`) read its translations as tilts, and what the fusion's
+/// high-pass lets through of the gravity put back along them grows a slow
+/// x–y mode at 0.015 Hz with the isolation blend alone (centring weight 0)
+/// when the corner is at orbit's 1 Hz; at table2-ground's 2 Hz the loop is
+/// stable at every weight, with its margins.
+#[test]
+fn on_the_ground_the_fusion_corner_keeps_the_psd_tilt_out() {
+    let psd_axes = "truth.sensor_geometry.psd_axis_error_deg=[[-0.331461759790457, -0.22306246365461652, 0.2517149428691927], [0.3403198116069628, -0.23744214401840485, -0.18490276792903243], [-0.23325183793587118, 0.14109847612850912, 0.4077875878803148], [-0.48521955539806627, -0.4848683689748001, 0.36153002206869833], [0.37818506456986545, 0.07225467578451761, -0.24946389847006673], [-0.05269232156655612, 0.40801011975957246, 0.0123721848233308], [-0.355396979583392, 0.4477668555747245, -0.25651465309406646], [0.25941826597955253, 0.26037443141361716, 0.4458280813360984]]";
+    let load = |sets: &[&str]| {
+        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        Loaded::load(
+            &Source::paper(),
+            &Source::scenario("table2-ground").unwrap(),
+            &sets,
+        )
+        .unwrap()
+    };
+    let cfg = load(&[psd_axes]);
+    assert_eq!(cfg.config.estimator.fusion_corner_hz, 2.0);
+    let held = ground_with_margins(&cfg);
+    assert!(held.stable, "{}", held.spectral_radius_over_span);
+    assert_eq!(held.margins_met, Some(true));
+    let cfg = load(&[psd_axes, "estimator.fusion_corner_hz=1.0"]);
+    let est = EstimatorModel::from_config(&cfg).unwrap();
+    let built = AsBuilt::from_config(&cfg).unwrap();
+    let orbit_corner = analyse("ground", &cfg.params, &built, &cfg.config.control, &est);
+    assert!(!orbit_corner.stable);
+    for w in &orbit_corner.by_centring_weight {
+        // Only the isolation blend alone grows, and slowly (|λ| per tick
+        // 1.0000025: e-folding in ≈ 80 s); the centring blend holds it.
+        assert_eq!(w.stable, w.centring_weight > 0.0, "{w:?}");
+        assert!(w.spectral_radius < 1.00001, "{w:?}");
+    }
+}
+
 /// The force constant's gradient with position (`docs/chain.md`) acts about
 /// rest where the ground's bias currents flow: every coil 0.8 /m (a coil
 /// 0.5 mm off centre, the dispersion's edge) is a stiffness of ≈ ±2.7
