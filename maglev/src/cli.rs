@@ -15,8 +15,23 @@ pub fn usage<E: std::fmt::Display>(e: E) -> Usage {
 }
 
 /// A subcommand's outcome: `Err(Usage)` for bad input (exit 2), `Ok(Err)`
-/// for a failure inside the work (exit 1).
+/// for a failure inside the work (exit 1), or, when that error is a
+/// [`RunFailed`], a run that ran to its end and failed (exit 3).
 pub type Outcome = Result<Result<(), anyhow::Error>, Usage>;
+
+/// A run that went to its end and failed — a collision, a state or command
+/// that is not a number, Safe — with the summary's one-line reason: exit 3,
+/// so that no script reads it as a success.
+#[derive(Debug)]
+pub struct RunFailed(pub String);
+
+impl std::fmt::Display for RunFailed {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "run failed: {}", self.0)
+    }
+}
+
+impl std::error::Error for RunFailed {}
 
 /// Print to standard output; a closed pipe (`maglev run | head`) is not an error.
 pub fn say(text: &str) {

@@ -4,7 +4,8 @@
 //! `cmd/<subcommand>.rs`, on top of the `maglev-launch`, `maglev-analysis` and
 //! `maglev-plots` crates. Bad input (configuration, scenario, options, output
 //! paths) ends with a one-line error and exit code 2; a failure inside a run
-//! with exit code 1.
+//! with exit code 1; a run that ran to its end and failed (a collision, a
+//! non-finite state or command, Safe) with its reason and exit code 3.
 
 mod bench;
 mod cli;
@@ -75,7 +76,11 @@ fn main() -> ExitCode {
         Ok(Ok(())) => ExitCode::SUCCESS,
         Ok(Err(e)) => {
             eprintln!("error: {e:#}");
-            ExitCode::from(1)
+            if e.downcast_ref::<cli::RunFailed>().is_some() {
+                ExitCode::from(3)
+            } else {
+                ExitCode::from(1)
+            }
         }
         Err(Usage(m)) => {
             eprintln!("error: {m}");

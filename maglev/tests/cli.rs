@@ -251,3 +251,102 @@ fn threads_transport_gives_the_same_summary() {
     }
     assert_eq!(summaries[0], summaries[1]);
 }
+
+/// A run that fails never looks like a success (issue 12): with the PSDs
+/// saturating at 0.5 mm the supervisor goes to Safe and the platform hits
+/// the stops. The run still prints its table and writes its summary, then
+/// ends with exit code 3 and a one-line reason; the summary's `failure`
+/// says the same. A run that succeeds has `failure` null and exits 0.
+#[test]
+fn a_failed_run_says_so_and_exits_3() {
+    let d = tmp("failed");
+    let s = d.join("s.json");
+    let out = maglev(&[
+        "run",
+        "--quiet",
+        "--set",
+        "sensor_noise.psd_range_mm=0.5",
+        "--set",
+        "duration_s=6",
+        "--summary",
+        s.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(3));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.lines().count(), 1, "one line: {err}");
+    assert!(
+        err.contains("run failed:") && err.contains("collision"),
+        "{err}"
+    );
+    assert!(err.contains("Safe (coils off)"), "{err}");
+    assert!(String::from_utf8_lossy(&out.stdout).contains("RUN FAILED: "));
+    let j: serde_json::Value = serde_json::from_slice(&std::fs::read(&s).unwrap()).unwrap();
+    assert!(j["collisions"].as_u64().unwrap() > 0);
+    assert!(j["failure"].as_str().unwrap().contains("collision"));
+    assert!(j["metrics"]["failures"]["safe_ticks"].as_u64().unwrap() > 0);
+
+    let out = maglev(&[
+        "run",
+        "--quiet",
+        "--set",
+        "duration_s=6",
+        "--summary",
+        s.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(0));
+    let j: serde_json::Value = serde_json::from_slice(&std::fs::read(&s).unwrap()).unwrap();
+    assert!(j["failure"].is_null(), "{}", j["failure"]);
+}
+
+/// Values no platform, base or run can have are refused with a one-line
+/// error naming the key (and for a file, the file and line), exit 2
+/// (issue 12: each was accepted, and the 1e300 sine ran to a NaN state
+/// that printed ratio 1.0000 and exited 0).
+#[test]
+fn physically_impossible_values_are_refused() {
+    let d = tmp("bounds");
+    let f = d.join("huge.toml");
+    for (body, line, key) in [
+        (
+            "amplitude = 1e300\nfreq_hz = 5.0\n",
+            6,
+            "base.x[0].amplitude",
+        ),
+        ("amplitude = 1e-3\nfreq_hz = 1e12\n", 7, "base.x[0].freq_hz"),
+        ("accel_pp = 1e9\nfreq_hz = 5.0\n", 6, "base.x[0].accel_pp"),
+    ] {
+        std::fs::write(
+            &f,
+            format!("duration_s = 5.0\nanalysis_window_s = [0.0, 5.0]\n\n[[base.x]]\nkind = \"sine\"\n{body}"),
+        )
+        .unwrap();
+        let out = maglev(&["run", "--scenario", f.to_str().unwrap(), "--quiet"]);
+        assert_eq!(out.status.code(), Some(2), "{body}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(err.lines().count(), 1, "one line: {err}");
+        assert!(
+            err.contains(&format!("huge.toml:{line}")) && err.contains(key),
+            "{body}: {err}"
+        );
+    }
+    for (set, key) in [
+        ("platform.mass_kg=1e308", "platform.mass_kg"),
+        ("environment.g_m_per_s2=1e6", "environment.g_m_per_s2"),
+        (
+            "initial_rel_pose_mm_mrad=[1e6,0,0,0,0,0]",
+            "initial_rel_pose_mm_mrad",
+        ),
+        ("duration_s=1e6", "duration_s"),
+        (
+            "supervisor.invalid_ticks_to_safe=4294967295",
+            "supervisor.invalid_ticks_to_safe",
+        ),
+        ("truth.platform.mass_kg=1e308", "truth.platform.mass_kg"),
+    ] {
+        let out = maglev(&["run", "--quiet", "--set", set]);
+        assert_eq!(out.status.code(), Some(2), "{set}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(err.lines().count(), 1, "one line: {err}");
+        assert!(err.contains(key), "{set}: {err}");
+    }
+}

@@ -223,6 +223,11 @@ fn err(key: &str, reason: &str) -> ParamError {
     }
 }
 
+/// Heaviest platform accepted (kg).
+const MAX_MASS_KG: f64 = 1000.0;
+/// Strongest gravity accepted (m/s²).
+const MAX_G_M_PER_S2: f64 = 30.0;
+
 fn finite(key: &str, vals: &[f64]) -> Result<(), ParamError> {
     if vals.iter().all(|v| v.is_finite()) {
         Ok(())
@@ -270,8 +275,10 @@ impl PlatformFile {
     /// Check `[platform]`; J in SI (kg·m²).
     fn inertia_si(&self) -> Result<DMat3, ParamError> {
         finite("platform.mass_kg", &[self.mass_kg])?;
-        if self.mass_kg <= 0.0 {
-            return Err(err("platform.mass_kg", "must be > 0"));
+        // Eight 20 N/A coils at 2 A carry a few tens of kilograms; a
+        // thousand is no platform this software flies.
+        if !(self.mass_kg > 0.0 && self.mass_kg <= MAX_MASS_KG) {
+            return Err(err("platform.mass_kg", "must be > 0 and at most 1000 kg"));
         }
         finite("platform.com_offset_mm", &self.com_offset_mm)?;
         finite("platform.disturbance_point_mm", &self.disturbance_point_mm)?;
@@ -439,8 +446,11 @@ impl EnvironmentFile {
     /// Check `[environment]`.
     fn check(&self) -> Result<(), ParamError> {
         finite("environment.g_m_per_s2", &[self.g_m_per_s2])?;
-        if self.g_m_per_s2 < 0.0 {
-            return Err(err("environment.g_m_per_s2", "must be ≥ 0"));
+        if !(0.0..=MAX_G_M_PER_S2).contains(&self.g_m_per_s2) {
+            return Err(err(
+                "environment.g_m_per_s2",
+                "must be in [0, 30] m/s² (Earth 9.81, Jupiter's cloud tops 24.8)",
+            ));
         }
         Ok(())
     }

@@ -58,7 +58,7 @@ pub use excitation::{Excitation, PlantFile};
 pub use passive::passive_acceleration;
 pub use sensors::{SensorErrors, SensorNoiseFile};
 pub use setup::{PlantSetup, PlantSpec};
-pub use signal::{Component, Sample, Signal};
+pub use signal::{Component, Peaks, Sample, Signal};
 
 /// What the plant publishes at every tick.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]

@@ -103,6 +103,65 @@ pub struct SignalError {
     pub reason: String,
 }
 
+/// The largest magnitudes a [`Component`] reaches, before its fade-in:
+/// what a scenario's physical bounds are checked against.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Peaks {
+    /// |x| (m, rad, or N for the direct disturbance).
+    pub value: f64,
+    /// |ẍ| (m/s², rad/s²).
+    pub accel: f64,
+    /// The highest frequency it holds (Hz); 0 for a step.
+    pub freq_hz: f64,
+}
+
+impl Component {
+    /// [`Peaks`] of a component that [`Component::validate`] passed.
+    pub fn peaks(&self) -> Peaks {
+        match *self {
+            Component::Sine {
+                amplitude,
+                accel_pp,
+                freq_hz,
+                ..
+            } => {
+                let w = 2.0 * PI * freq_hz;
+                let amp = amplitude.unwrap_or_else(|| accel_pp.unwrap_or(0.0) / (2.0 * w * w));
+                Peaks {
+                    value: amp.abs(),
+                    accel: amp.abs() * w * w,
+                    freq_hz,
+                }
+            }
+            // |ẍ| ≤ A(φ̇² + |φ̈|), φ̈ = φ̇·ln(f1/f0)/T (see `eval`).
+            Component::Chirp {
+                amplitude,
+                f_start_hz,
+                f_end_hz,
+                duration_s,
+                ..
+            } => {
+                let f = f_start_hz.max(f_end_hz);
+                let w = 2.0 * PI * f;
+                let sweep = (f_end_hz / f_start_hz).ln().abs() / duration_s;
+                Peaks {
+                    value: amplitude.abs(),
+                    accel: amplitude.abs() * (w * w + w * sweep),
+                    freq_hz: f,
+                }
+            }
+            // A/2·(1 − cos(πu/T)): ẍ peaks at A/2·(π/T)².
+            Component::Step {
+                amplitude, rise_s, ..
+            } => Peaks {
+                value: amplitude.abs(),
+                accel: 0.5 * amplitude.abs() * (PI / rise_s).powi(2),
+                freq_hz: 0.0,
+            },
+        }
+    }
+}
+
 impl Component {
     /// Check the parameters; a signal that passes never produces NaN.
     pub fn validate(&self) -> Result<(), SignalError> {

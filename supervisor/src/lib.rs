@@ -36,6 +36,10 @@ use msgs::{port, Estimate, Mode, Port, Supervision};
 use runtime::{Node, Tick};
 use serde::{Deserialize, Serialize};
 
+/// Longest run of invalid estimates (ticks) before Safe that a
+/// configuration may ask for.
+pub const MAX_INVALID_TICKS_TO_SAFE: u32 = 10_000;
+
 /// `[supervisor]` of `config/paper.toml`.
 #[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -161,10 +165,13 @@ impl SupervisorFile {
                 reason: "must be a finite number in [0, 60] s",
             });
         }
-        if self.invalid_ticks_to_safe == 0 {
+        // A bound in ticks, not seconds: 10 000 is 2 s at 5 kHz. More lets
+        // a dead estimator fly the coils blind for longer than the gap
+        // lasts (u32::MAX disabled Safe outright).
+        if !(1..=MAX_INVALID_TICKS_TO_SAFE).contains(&self.invalid_ticks_to_safe) {
             return Err(SupervisorError {
                 key: "invalid_ticks_to_safe",
-                reason: "must be ≥ 1",
+                reason: "must be in [1, 10000] ticks",
             });
         }
         Ok(())

@@ -177,6 +177,38 @@ pub struct Analysis {
     /// The transition whose jolt is being measured: its first tick and its
     /// index in `transitions` if kept.
     open_transition: Option<(u64, Option<usize>)>,
+    /// What makes a run a failure, however its isolation reads.
+    pub failures: FailureCounts,
+    /// A DOF whose true platform acceleration was non-finite in the window:
+    /// its peak-to-peak is NaN from then on (`f64::max` would skip it).
+    plat_nonfinite: [bool; 6],
+}
+
+/// Ticks that make a run a failure (`Summary::failure`), and when each kind
+/// first happened (s).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct FailureCounts {
+    /// Ticks whose true state (pose, velocity, acceleration, gap use) holds a
+    /// non-finite number.
+    pub nonfinite_state_ticks: u64,
+    pub first_nonfinite_state_s: Option<f64>,
+    /// Ticks whose coil command holds a non-finite current.
+    pub nonfinite_command_ticks: u64,
+    pub first_nonfinite_command_s: Option<f64>,
+    /// Ticks the estimator called its inputs invalid.
+    pub invalid_estimate_ticks: u64,
+    pub first_invalid_estimate_s: Option<f64>,
+    /// Ticks in Safe (coils off).
+    pub safe_ticks: u64,
+    pub first_safe_s: Option<f64>,
+    /// When the first contact began.
+    pub first_collision_s: Option<f64>,
+}
+
+/// Count a tick of one kind of failure at `t` (s).
+fn count_at(ticks: &mut u64, first: &mut Option<f64>, t: f64) {
+    *ticks += 1;
+    first.get_or_insert(t);
 }
 
 /// One DOF of the isolation table.
@@ -239,6 +271,8 @@ impl Analysis {
             transition_count: 0,
             worst_transition_acc: [0.0; 6],
             open_transition: None,
+            failures: FailureCounts::default(),
+            plat_nonfinite: [false; 6],
         }
     }
 
@@ -256,10 +290,15 @@ impl Analysis {
         let k = r.truth.tick;
         let t = k as f64 * self.dt_s;
         let tr = &r.truth;
-        self.max_gap_fraction = self.max_gap_fraction.max(tr.max_gap_fraction);
+        self.observe_failures(r, t);
+        // NaN once a state was not a number: stays (`max` would drop it).
+        if !self.max_gap_fraction.is_nan() {
+            self.max_gap_fraction = self.max_gap_fraction.max(tr.max_gap_fraction);
+        }
         let contact = tr.max_gap_fraction >= 1.0;
         if contact && !self.in_contact {
             self.collisions += 1;
+            self.failures.first_collision_s.get_or_insert(t);
         }
         self.in_contact = contact;
         let law = Law::of(&r.supervision);
@@ -326,6 +365,7 @@ impl Analysis {
                 self.base_max[i] = self.base_max[i].max(tr.base_acc[i]);
                 self.plat_min[i] = self.plat_min[i].min(tr.platform_acc[i]);
                 self.plat_max[i] = self.plat_max[i].max(tr.platform_acc[i]);
+                self.plat_nonfinite[i] |= !tr.platform_acc[i].is_finite();
                 self.max_rel_in_window[i] = self.max_rel_in_window[i].max(tr.rel_pose[i].abs());
             }
             self.third_octave.push(tr.platform_acc);
@@ -347,11 +387,57 @@ impl Analysis {
         }
     }
 
+    /// The failure counts of one tick: a non-finite true state or command,
+    /// an invalid estimate, Safe.
+    fn observe_failures(&mut self, r: &TickRecord, t: f64) {
+        let tr = &r.truth;
+        let f = &mut self.failures;
+        let state_finite = [
+            &tr.platform_pose[..],
+            &tr.platform_vel,
+            &tr.platform_acc,
+            &tr.rel_pose,
+            &[tr.max_gap_fraction],
+        ]
+        .iter()
+        .all(|v| v.iter().all(|x| x.is_finite()));
+        if !state_finite {
+            count_at(
+                &mut f.nonfinite_state_ticks,
+                &mut f.first_nonfinite_state_s,
+                t,
+            );
+            // A gap use that is not a number is no evidence of a free gap.
+            self.max_gap_fraction = f64::NAN;
+        }
+        if !r.coils.current_cmd_a.iter().all(|c| c.is_finite()) {
+            count_at(
+                &mut f.nonfinite_command_ticks,
+                &mut f.first_nonfinite_command_s,
+                t,
+            );
+        }
+        if r.estimate.valid == 0 {
+            count_at(
+                &mut f.invalid_estimate_ticks,
+                &mut f.first_invalid_estimate_s,
+                t,
+            );
+        }
+        if r.supervision.mode == Mode::Safe {
+            count_at(&mut f.safe_ticks, &mut f.first_safe_s, t);
+        }
+    }
+
     /// The isolation table over the analysis window.
     pub fn isolation(&self) -> [DofIsolation; 6] {
         std::array::from_fn(|i| {
             let d = (self.base_max[i] - self.base_min[i]).max(0.0);
-            let p = (self.plat_max[i] - self.plat_min[i]).max(0.0);
+            let p = if self.plat_nonfinite[i] {
+                f64::NAN
+            } else {
+                (self.plat_max[i] - self.plat_min[i]).max(0.0)
+            };
             let ratio = (d > 1e-12).then(|| 1.0 - p / d);
             DofIsolation {
                 disturbance_pp: d,
@@ -407,6 +493,71 @@ mod tests {
         assert_eq!(Law::of(&sup(Mode::Levitate, 1.0, 0.0)), Law::Levitate);
         assert_eq!(Law::of(&sup(Mode::Safe, 0.0, 0.0)), Law::Safe);
         assert_eq!(Law::of(&sup(Mode::Idle, 0.0, 0.0)), Law::Idle);
+    }
+
+    /// A state that stops being a number is never read as a quiet one: the
+    /// gap use and the DOF's peak-to-peak stay NaN after finite ticks follow
+    /// (`f64::max` would skip it), and each kind of failure is counted from
+    /// its first tick; the reason names them, the non-finite state first.
+    #[test]
+    fn a_non_finite_state_stays_a_failure() {
+        let mut a = Analysis::new(1000.0, 10, [0.0, 0.01]);
+        for k in 0..6u64 {
+            let mut r = TickRecord::default();
+            r.truth.tick = k;
+            r.estimate.valid = 1;
+            r.truth.base_acc[0] = if k % 2 == 0 { 1.0 } else { -1.0 };
+            r.truth.max_gap_fraction = 0.1;
+            if k == 2 {
+                r.truth.platform_acc[0] = f64::NAN;
+                r.truth.max_gap_fraction = f64::NAN;
+                r.estimate.valid = 0;
+            }
+            if k >= 3 {
+                r.supervision.mode = Mode::Safe;
+            }
+            if k == 4 {
+                r.coils.current_cmd_a[7] = f64::INFINITY;
+                r.truth.max_gap_fraction = 1.2;
+            }
+            a.observe(&r);
+        }
+        assert!(a.max_gap_fraction.is_nan());
+        assert_eq!(a.collisions, 1);
+        let iso = a.isolation();
+        assert!(iso[0].platform_pp.is_nan());
+        assert!(iso[0].ratio.is_some_and(f64::is_nan));
+        let f = a.failures;
+        assert_eq!(
+            (f.nonfinite_state_ticks, f.first_nonfinite_state_s),
+            (1, Some(0.002))
+        );
+        assert_eq!(
+            (f.invalid_estimate_ticks, f.first_invalid_estimate_s),
+            (1, Some(0.002))
+        );
+        assert_eq!((f.safe_ticks, f.first_safe_s), (3, Some(0.003)));
+        assert_eq!(
+            (f.nonfinite_command_ticks, f.first_nonfinite_command_s),
+            (1, Some(0.004))
+        );
+        assert_eq!(f.first_collision_s, Some(0.004));
+        let why = crate::summary::failure_reason(a.collisions, &f).unwrap();
+        assert!(
+            why.starts_with("the true state was not a number on 1 ticks"),
+            "{why}"
+        );
+        for part in [
+            "1 collision (",
+            "non-finite coil commands on 1",
+            "Safe (coils off) on 3",
+        ] {
+            assert!(why.contains(part), "{why}");
+        }
+        assert_eq!(
+            crate::summary::failure_reason(0, &FailureCounts::default()),
+            None
+        );
     }
 
     /// Ticks and entries per law, captures after start-up, and the peak after

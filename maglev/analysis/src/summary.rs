@@ -3,7 +3,7 @@
 
 use serde::Serialize;
 
-use crate::isolation::{Analysis, DofIsolation, Law, PAPER_TABLE2_RATIO};
+use crate::isolation::{Analysis, DofIsolation, FailureCounts, Law, PAPER_TABLE2_RATIO};
 use crate::spectrum::third_octave::{self, N_BANDS};
 use model::DOF_NAMES;
 
@@ -72,6 +72,8 @@ pub struct Metrics {
     pub peak_platform_acc_after_levitate_at_s: Option<[f64; 6]>,
     /// Every change of law and the platform acceleration it caused.
     pub transitions: Transitions,
+    /// Ticks of each kind of failure and when each began (`Summary::failure`).
+    pub failures: FailureCounts,
 }
 
 /// The changes of law (mode, or the centring weight leaving or reaching 0)
@@ -342,8 +344,13 @@ pub struct Summary {
     pub noise: bool,
     pub analysis_window_s: [f64; 2],
     pub isolation: IsolationTable,
+    /// NaN (JSON null) once the true state was not a number.
     pub max_gap_fraction: f64,
     pub collisions: u64,
+    /// Why the run failed, one line (a non-finite state, a collision, a
+    /// non-finite coil command, Safe); null when it did not. `maglev run`
+    /// exits 3 with it.
+    pub failure: Option<String>,
     pub deadline_misses: u64,
     /// `lockstep` or `realtime` (processes only; the other transports are lockstep).
     pub clock: String,
@@ -395,6 +402,7 @@ impl Summary {
             isolation: IsolationTable::from_array(a.isolation()),
             max_gap_fraction: a.max_gap_fraction,
             collisions: a.collisions,
+            failure: failure_reason(a.collisions, &a.failures),
             deadline_misses: 0,
             clock: "lockstep".into(),
             overflows: 0,
@@ -427,6 +435,7 @@ impl Summary {
                     .after_levitate
                     .then_some(a.peak_platform_acc_after_levitate_at_s),
                 transitions: Transitions::from_analysis(a),
+                failures: a.failures,
             },
         }
     }
@@ -489,6 +498,9 @@ impl Summary {
             "wall {:.2} s, real-time factor {:.1}×\n",
             self.wall_s, self.real_time_factor
         );
+        if let Some(why) = &self.failure {
+            s += &format!("RUN FAILED: {why}\n");
+        }
         s
     }
 
@@ -563,6 +575,45 @@ impl Summary {
         }
         s
     }
+}
+
+/// Why a run failed, in one line, every kind that happened (a non-finite
+/// true state first: nothing after it is physics); None when none did.
+/// An invalid estimate alone is not a failure: the estimator may ride
+/// through a lost channel, and if it cannot, the supervisor goes to Safe.
+pub fn failure_reason(collisions: u64, f: &FailureCounts) -> Option<String> {
+    let at = |t: Option<f64>| t.map_or(String::new(), |t| format!(" from t = {t:.4} s"));
+    let mut why = Vec::new();
+    if f.nonfinite_state_ticks > 0 {
+        why.push(format!(
+            "the true state was not a number on {} ticks{}",
+            f.nonfinite_state_ticks,
+            at(f.first_nonfinite_state_s)
+        ));
+    }
+    if collisions > 0 {
+        why.push(format!(
+            "{collisions} collision{}{}",
+            if collisions == 1 { "" } else { "s" },
+            f.first_collision_s
+                .map_or(String::new(), |t| format!(" (the first at t = {t:.4} s)"))
+        ));
+    }
+    if f.nonfinite_command_ticks > 0 {
+        why.push(format!(
+            "non-finite coil commands on {} ticks{}",
+            f.nonfinite_command_ticks,
+            at(f.first_nonfinite_command_s)
+        ));
+    }
+    if f.safe_ticks > 0 {
+        why.push(format!(
+            "Safe (coils off) on {} ticks{}",
+            f.safe_ticks,
+            at(f.first_safe_s)
+        ));
+    }
+    (!why.is_empty()).then(|| why.join("; "))
 }
 
 /// A band centre for the terminal: 3 significant digits, no trailing zeros.

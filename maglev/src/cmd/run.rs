@@ -11,7 +11,7 @@ use replay::recorder::{Compression, RecorderOptions};
 
 use crate::cli::{
     check_writable, load, say, usage, write_json, write_plots, ClockArg, Common, Outcome,
-    TransportArg, Usage, WaitArg,
+    RunFailed, TransportArg, Usage, WaitArg,
 };
 
 #[derive(clap::Args)]
@@ -195,5 +195,8 @@ pub fn run(a: RunArgs) -> Outcome {
         };
         write_plots(dir, &result, off.as_ref())?;
     }
-    Ok(Ok(()))
+    match &result.summary.failure {
+        Some(why) => Ok(Err(RunFailed(why.clone()).into())),
+        None => Ok(Ok(())),
+    }
 }

@@ -234,12 +234,28 @@ fn check_physics(
     Ok((params, geometry))
 }
 
-/// The scenario's times, window, initial pose and signals, checked.
-fn check_scenario(s: &ScenarioFile) -> Result<(), Failed> {
-    if !(s.duration_s.is_finite() && s.duration_s > 0.0 && s.duration_s <= 1.0e6) {
+/// Longest run (s): one day. Longer is a campaign of runs, not one run (a
+/// day at 5 kHz is 4.3e8 ticks, hours of wall time).
+const MAX_DURATION_S: f64 = 86_400.0;
+/// Largest initial offset from the centre (mm, mrad): ten clearances, past
+/// any pose the platform can have in its 5 mm gaps.
+const MAX_INITIAL_OFFSET_MM_MRAD: f64 = 50.0;
+/// Physical bounds of a scenario's signals, per kind of DOF: largest |x|
+/// (m, rad, N) and |ẍ| (m/s², rad/s²; none for a force). A shaking table
+/// moves its base by centimetres at a few g; these are a hundred times
+/// that, so that only a mistyped value is refused.
+const BASE_TRANSLATION_BOUNDS: (f64, f64) = (1.0, 1000.0);
+const BASE_ROTATION_BOUNDS: (f64, f64) = (0.5, 10_000.0);
+const DISTURBANCE_BOUNDS_N: f64 = 10_000.0;
+
+/// The scenario's times, window, initial pose and signals, checked against
+/// physical bounds at the control rate `rate_hz` (a signal must lie below
+/// its Nyquist frequency).
+fn check_scenario(s: &ScenarioFile, rate_hz: f64) -> Result<(), Failed> {
+    if !(s.duration_s.is_finite() && s.duration_s > 0.0 && s.duration_s <= MAX_DURATION_S) {
         return Err(failed(
             "duration_s",
-            "must be a finite number of seconds in (0, 1e6]",
+            format!("must be a finite number of seconds in (0, {MAX_DURATION_S}] (one day)"),
         ));
     }
     if !(s.ramp_s.is_finite() && s.ramp_s >= 0.0) {
@@ -252,24 +268,74 @@ fn check_scenario(s: &ScenarioFile) -> Result<(), Failed> {
             "must be [start, end] with 0 ≤ start < end ≤ duration_s",
         ));
     }
-    if s.initial_rel_pose_mm_mrad.iter().any(|v| !v.is_finite()) {
-        return Err(failed("initial_rel_pose_mm_mrad", "must be finite"));
+    if s.initial_rel_pose_mm_mrad
+        .iter()
+        .any(|v| !(v.is_finite() && v.abs() <= MAX_INITIAL_OFFSET_MM_MRAD))
+    {
+        return Err(failed(
+            "initial_rel_pose_mm_mrad",
+            format!(
+                "every value must be finite and within ±{MAX_INITIAL_OFFSET_MM_MRAD} mm or mrad (ten clearances)"
+            ),
+        ));
     }
+    let t = Some(BASE_TRANSLATION_BOUNDS);
+    let r = Some(BASE_ROTATION_BOUNDS);
     let dofs = [
-        ("base.x", &s.base.x),
-        ("base.y", &s.base.y),
-        ("base.z", &s.base.z),
-        ("base.rx", &s.base.rx),
-        ("base.ry", &s.base.ry),
-        ("base.rz", &s.base.rz),
-        ("disturbance.x", &s.disturbance.x),
-        ("disturbance.y", &s.disturbance.y),
-        ("disturbance.z", &s.disturbance.z),
+        ("base.x", &s.base.x, t),
+        ("base.y", &s.base.y, t),
+        ("base.z", &s.base.z, t),
+        ("base.rx", &s.base.rx, r),
+        ("base.ry", &s.base.ry, r),
+        ("base.rz", &s.base.rz, r),
+        ("disturbance.x", &s.disturbance.x, None),
+        ("disturbance.y", &s.disturbance.y, None),
+        ("disturbance.z", &s.disturbance.z, None),
     ];
-    for (key, comps) in dofs {
+    for (key, comps, bounds) in dofs {
         for (i, c) in comps.iter().enumerate() {
-            c.validate()
-                .map_err(|e| failed(format!("{key}[{i}].{}", e.field), e.reason))?;
+            let at = |field: &str| format!("{key}[{i}].{field}");
+            c.validate().map_err(|e| failed(at(e.field), e.reason))?;
+            let p = c.peaks();
+            if p.freq_hz >= 0.5 * rate_hz {
+                return Err(failed(
+                    at("freq_hz"),
+                    format!(
+                        "{} Hz is at or above the Nyquist frequency of the {rate_hz} Hz loop",
+                        p.freq_hz
+                    ),
+                ));
+            }
+            let (max_value, max_accel, unit) = match bounds {
+                Some((v, a)) if key.starts_with("base.r") => (v, Some(a), "rad"),
+                Some((v, a)) => (v, Some(a), "m"),
+                None => (DISTURBANCE_BOUNDS_N, None, "N"),
+            };
+            // The key the file gave the size in.
+            let size = match c {
+                plant::Component::Sine {
+                    accel_pp: Some(_), ..
+                } => "accel_pp",
+                _ => "amplitude",
+            };
+            if p.value > max_value {
+                return Err(failed(
+                    at(size),
+                    format!(
+                        "{:e} {unit} is beyond the bound of {max_value} {unit}",
+                        p.value
+                    ),
+                ));
+            }
+            if let Some(a) = max_accel.filter(|a| p.accel > *a) {
+                return Err(failed(
+                    at(size),
+                    format!(
+                        "its peak acceleration {:e} {unit}/s² is beyond the bound of {a} {unit}/s²",
+                        p.accel
+                    ),
+                ));
+            }
         }
     }
     Ok(())
@@ -321,7 +387,7 @@ impl Loaded {
         let (params, geometry) = check_config(&config_file).map_err(located)?;
         let (truth_params, _) = check_physics(&truth_file, "truth.").map_err(located)?;
         check_coil_drive(&config_file, &truth_params).map_err(located)?;
-        check_scenario(&scenario_file).map_err(located)?;
+        check_scenario(&scenario_file, config_file.control.rate_hz).map_err(located)?;
         Ok(Loaded {
             name: scenario_name(scenario),
             config: config_file,
