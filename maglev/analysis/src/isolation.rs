@@ -14,6 +14,7 @@
 use msgs::{Mode, Supervision};
 use serde::Serialize;
 
+use crate::failure::{count_at, FailureCounts};
 use crate::spectrum::third_octave::ThirdOctaveBank;
 use maglev_launch::sim::TickRecord;
 
@@ -182,33 +183,6 @@ pub struct Analysis {
     /// A DOF whose true platform acceleration was non-finite in the window:
     /// its peak-to-peak is NaN from then on (`f64::max` would skip it).
     plat_nonfinite: [bool; 6],
-}
-
-/// Ticks that make a run a failure (`Summary::failure`), and when each kind
-/// first happened (s).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
-pub struct FailureCounts {
-    /// Ticks whose true state (pose, velocity, acceleration, gap use) holds a
-    /// non-finite number.
-    pub nonfinite_state_ticks: u64,
-    pub first_nonfinite_state_s: Option<f64>,
-    /// Ticks whose coil command holds a non-finite current.
-    pub nonfinite_command_ticks: u64,
-    pub first_nonfinite_command_s: Option<f64>,
-    /// Ticks the estimator called its inputs invalid.
-    pub invalid_estimate_ticks: u64,
-    pub first_invalid_estimate_s: Option<f64>,
-    /// Ticks in Safe (coils off).
-    pub safe_ticks: u64,
-    pub first_safe_s: Option<f64>,
-    /// When the first contact began.
-    pub first_collision_s: Option<f64>,
-}
-
-/// Count a tick of one kind of failure at `t` (s).
-fn count_at(ticks: &mut u64, first: &mut Option<f64>, t: f64) {
-    *ticks += 1;
-    first.get_or_insert(t);
 }
 
 /// One DOF of the isolation table.
@@ -542,7 +516,7 @@ mod tests {
             (1, Some(0.004))
         );
         assert_eq!(f.first_collision_s, Some(0.004));
-        let why = crate::summary::failure_reason(a.collisions, &f).unwrap();
+        let why = crate::failure::failure_reason(a.collisions, &f).unwrap();
         assert!(
             why.starts_with("the true state was not a number on 1 ticks"),
             "{why}"
@@ -555,7 +529,7 @@ mod tests {
             assert!(why.contains(part), "{why}");
         }
         assert_eq!(
-            crate::summary::failure_reason(0, &FailureCounts::default()),
+            crate::failure::failure_reason(0, &FailureCounts::default()),
             None
         );
     }

@@ -1,7 +1,8 @@
 //! # maglev-analysis — what a run measured
 //!
 //! Streams a run's tick records into its measures ([`isolation`]: the paper's
-//! Table 2 ratios, gap use, ⅓-octave bands, laws and transitions), makes the
+//! Table 2 ratios, gap use, ⅓-octave bands, laws and transitions; what made
+//! the run a failure, [`failure`]), makes the
 //! summary JSON of `../shared/DESIGN.md` from them ([`summary`]), and holds the
 //! analyses that make runs of their own: the passive linearisation
 //! ([`linearize`]), stepped-sine transmissibility ([`transmissibility`]) and
@@ -11,6 +12,7 @@
 //! What it must never do: feed anything back into a run (it only observes),
 //! or give a recorded run another summary than the live one gave.
 
+pub mod failure;
 pub mod isolation;
 pub mod linearize;
 pub mod montecarlo;

@@ -3,7 +3,8 @@
 
 use serde::Serialize;
 
-use crate::isolation::{Analysis, DofIsolation, FailureCounts, Law, PAPER_TABLE2_RATIO};
+use crate::failure::{failure_reason, FailureCounts};
+use crate::isolation::{Analysis, DofIsolation, Law, PAPER_TABLE2_RATIO};
 use crate::spectrum::third_octave::{self, N_BANDS};
 use model::DOF_NAMES;
 
@@ -575,45 +576,6 @@ impl Summary {
         }
         s
     }
-}
-
-/// Why a run failed, in one line, every kind that happened (a non-finite
-/// true state first: nothing after it is physics); None when none did.
-/// An invalid estimate alone is not a failure: the estimator may ride
-/// through a lost channel, and if it cannot, the supervisor goes to Safe.
-pub fn failure_reason(collisions: u64, f: &FailureCounts) -> Option<String> {
-    let at = |t: Option<f64>| t.map_or(String::new(), |t| format!(" from t = {t:.4} s"));
-    let mut why = Vec::new();
-    if f.nonfinite_state_ticks > 0 {
-        why.push(format!(
-            "the true state was not a number on {} ticks{}",
-            f.nonfinite_state_ticks,
-            at(f.first_nonfinite_state_s)
-        ));
-    }
-    if collisions > 0 {
-        why.push(format!(
-            "{collisions} collision{}{}",
-            if collisions == 1 { "" } else { "s" },
-            f.first_collision_s
-                .map_or(String::new(), |t| format!(" (the first at t = {t:.4} s)"))
-        ));
-    }
-    if f.nonfinite_command_ticks > 0 {
-        why.push(format!(
-            "non-finite coil commands on {} ticks{}",
-            f.nonfinite_command_ticks,
-            at(f.first_nonfinite_command_s)
-        ));
-    }
-    if f.safe_ticks > 0 {
-        why.push(format!(
-            "Safe (coils off) on {} ticks{}",
-            f.safe_ticks,
-            at(f.first_safe_s)
-        ));
-    }
-    (!why.is_empty()).then(|| why.join("; "))
 }
 
 /// A band centre for the terminal: 3 significant digits, no trailing zeros.

@@ -1,0 +1,73 @@
+//! What makes a run a failure however its isolation reads — a true state
+//! or a coil command that is not a number, a collision, Safe — counted per
+//! tick by the analysis, and the one-line reason the summary carries and
+//! `maglev run` exits 3 with. Must never decide from the isolation table:
+//! a failed run's table can look perfect (a NaN platform read as still).
+
+use serde::Serialize;
+
+/// Ticks that make a run a failure (`Summary::failure`), and when each kind
+/// first happened (s).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct FailureCounts {
+    /// Ticks whose true state (pose, velocity, acceleration, gap use) holds a
+    /// non-finite number.
+    pub nonfinite_state_ticks: u64,
+    pub first_nonfinite_state_s: Option<f64>,
+    /// Ticks whose coil command holds a non-finite current.
+    pub nonfinite_command_ticks: u64,
+    pub first_nonfinite_command_s: Option<f64>,
+    /// Ticks the estimator called its inputs invalid.
+    pub invalid_estimate_ticks: u64,
+    pub first_invalid_estimate_s: Option<f64>,
+    /// Ticks in Safe (coils off).
+    pub safe_ticks: u64,
+    pub first_safe_s: Option<f64>,
+    /// When the first contact began.
+    pub first_collision_s: Option<f64>,
+}
+
+/// Count a tick of one kind of failure at `t` (s).
+pub(crate) fn count_at(ticks: &mut u64, first: &mut Option<f64>, t: f64) {
+    *ticks += 1;
+    first.get_or_insert(t);
+}
+
+/// Why a run failed, in one line, every kind that happened (a non-finite
+/// true state first: nothing after it is physics); None when none did.
+/// An invalid estimate alone is not a failure: the estimator may ride
+/// through a lost channel, and if it cannot, the supervisor goes to Safe.
+pub fn failure_reason(collisions: u64, f: &FailureCounts) -> Option<String> {
+    let at = |t: Option<f64>| t.map_or(String::new(), |t| format!(" from t = {t:.4} s"));
+    let mut why = Vec::new();
+    if f.nonfinite_state_ticks > 0 {
+        why.push(format!(
+            "the true state was not a number on {} ticks{}",
+            f.nonfinite_state_ticks,
+            at(f.first_nonfinite_state_s)
+        ));
+    }
+    if collisions > 0 {
+        why.push(format!(
+            "{collisions} collision{}{}",
+            if collisions == 1 { "" } else { "s" },
+            f.first_collision_s
+                .map_or(String::new(), |t| format!(" (the first at t = {t:.4} s)"))
+        ));
+    }
+    if f.nonfinite_command_ticks > 0 {
+        why.push(format!(
+            "non-finite coil commands on {} ticks{}",
+            f.nonfinite_command_ticks,
+            at(f.first_nonfinite_command_s)
+        ));
+    }
+    if f.safe_ticks > 0 {
+        why.push(format!(
+            "Safe (coils off) on {} ticks{}",
+            f.safe_ticks,
+            at(f.first_safe_s)
+        ));
+    }
+    (!why.is_empty()).then(|| why.join("; "))
+}
