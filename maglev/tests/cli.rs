@@ -350,3 +350,74 @@ fn physically_impossible_values_are_refused() {
         assert!(err.contains(key), "{set}: {err}");
     }
 }
+
+/// `maglev` with a deadline: a command that hangs (reading a device that
+/// never ends) is killed and reported, not waited for.
+fn maglev_within(args: &[&str], secs: u64) -> Option<std::process::Output> {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_maglev"))
+        .args(args)
+        .arg("--no-record")
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("maglev starts");
+    let end = std::time::Instant::now() + std::time::Duration::from_secs(secs);
+    while std::time::Instant::now() < end {
+        if child.try_wait().expect("wait").is_some() {
+            return Some(child.wait_with_output().expect("output"));
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+    None
+}
+
+/// A configuration or scenario is a regular TOML file of at most 1 MiB
+/// (issue 12: `--scenario /dev/zero`, a FIFO or `/dev/urandom` hung while
+/// memory grew ≈ 1.9 GB/s): anything else is one line and exit 2, at once.
+#[test]
+fn only_regular_files_of_bounded_size_are_read() {
+    let d = tmp("files");
+    let fifo = d.join("fifo.toml");
+    assert!(Command::new("mkfifo")
+        .arg(&fifo)
+        .status()
+        .unwrap()
+        .success());
+    let big = d.join("big.toml");
+    std::fs::write(&big, "#".repeat(2 << 20)).unwrap();
+    let (fifo, big, dir) = (
+        fifo.to_str().unwrap().to_string(),
+        big.to_str().unwrap().to_string(),
+        d.to_str().unwrap().to_string(),
+    );
+    for (flag, path, why) in [
+        ("--scenario", "/dev/zero", "not a regular file"),
+        ("--config", "/dev/urandom", "not a regular file"),
+        ("--scenario", fifo.as_str(), "not a regular file"),
+        ("--config", dir.as_str(), "not a regular file"),
+        ("--scenario", big.as_str(), "larger than the 1048576"),
+    ] {
+        let out = maglev_within(&["run", "--quiet", flag, path], 30)
+            .unwrap_or_else(|| panic!("{flag} {path} did not end in 30 s"));
+        assert_eq!(out.status.code(), Some(2), "{flag} {path}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(err.lines().count(), 1, "one line: {err}");
+        assert!(
+            err.contains(path) && err.contains(why),
+            "{flag} {path}: {err}"
+        );
+    }
+}
+
+/// A relation between keys is blamed on the key the user set (issue 12:
+/// `--set supervisor.soft_limit=0.9` was blamed on `centring_full_limit`
+/// at a line of the built-in configuration).
+#[test]
+fn a_broken_relation_names_the_key_that_was_set() {
+    let out = maglev(&["run", "--quiet", "--set", "supervisor.soft_limit=0.9"]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("--set: key `supervisor.soft_limit`"), "{err}");
+}

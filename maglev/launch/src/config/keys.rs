@@ -171,6 +171,27 @@ pub(super) fn locate(
             message,
         };
     }
+    // A relation between keys of one table ("need soft_limit <
+    // centring_full_limit ≤ hard_limit") is named by one of them; if the
+    // user set another that the message names, that --set is the cause.
+    if let Some((table, _)) = key.rsplit_once('.') {
+        let named_in_message = |sk: &&String| {
+            sk.rsplit_once('.').is_some_and(|(t, leaf)| {
+                t == table
+                    && message
+                        .split(|c: char| !(c.is_alphanumeric() || c == '_'))
+                        .any(|w| w == leaf)
+            })
+        };
+        if let Some(sk) = set_keys.iter().find(named_in_message) {
+            return ConfigError {
+                file: "--set".into(),
+                line: None,
+                key: sk.clone(),
+                message,
+            };
+        }
+    }
     for s in sources {
         if let Some(line) = (!key.is_empty())
             .then(|| line_of_key(&s.text, key))

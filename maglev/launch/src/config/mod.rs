@@ -106,19 +106,56 @@ impl Source {
         })
     }
 
+    /// A configuration or scenario file: a regular file (not a device, a
+    /// FIFO or a directory, which would block or never end) of at most
+    /// [`MAX_FILE_BYTES`], in UTF-8.
     pub fn file(path: &str) -> Result<Source, ConfigError> {
-        match std::fs::read_to_string(path) {
-            Ok(text) => Ok(Source {
-                name: path.to_string(),
-                text,
-            }),
-            Err(e) => Err(ConfigError {
-                file: path.to_string(),
-                line: None,
-                key: String::new(),
-                message: e.to_string(),
-            }),
+        let refuse = |message: String| ConfigError {
+            file: path.to_string(),
+            line: None,
+            key: String::new(),
+            message,
+        };
+        use std::io::Read;
+        // Opened once and checked on the handle, so what is read is what was
+        // checked. A FIFO opens without blocking only with O_NONBLOCK.
+        #[cfg(unix)]
+        let opened = {
+            use std::os::unix::fs::OpenOptionsExt;
+            std::fs::OpenOptions::new()
+                .read(true)
+                .custom_flags(libc::O_NONBLOCK)
+                .open(path)
+        };
+        #[cfg(not(unix))]
+        let opened = std::fs::File::open(path);
+        let file = opened.map_err(|e| refuse(e.to_string()))?;
+        let meta = file.metadata().map_err(|e| refuse(e.to_string()))?;
+        if !meta.is_file() {
+            return Err(refuse(
+                "not a regular file (a configuration or scenario is a TOML file)".into(),
+            ));
         }
+        if meta.len() > MAX_FILE_BYTES {
+            return Err(refuse(format!(
+                "{} bytes: larger than the {MAX_FILE_BYTES} a configuration or scenario may be",
+                meta.len()
+            )));
+        }
+        let mut bytes = Vec::with_capacity(meta.len() as usize);
+        file.take(MAX_FILE_BYTES + 1)
+            .read_to_end(&mut bytes)
+            .map_err(|e| refuse(e.to_string()))?;
+        if bytes.len() as u64 > MAX_FILE_BYTES {
+            return Err(refuse(format!(
+                "grew past {MAX_FILE_BYTES} bytes while read"
+            )));
+        }
+        let text = String::from_utf8(bytes).map_err(|e| refuse(format!("not UTF-8: {e}")))?;
+        Ok(Source {
+            name: path.to_string(),
+            text,
+        })
     }
 
     pub fn paper() -> Source {
@@ -128,6 +165,10 @@ impl Source {
         }
     }
 }
+
+/// Largest configuration or scenario file read (bytes): `config/paper.toml`
+/// is 15 kB; a megabyte is no hand-written TOML.
+pub const MAX_FILE_BYTES: u64 = 1 << 20;
 
 /// A bad configuration or scenario, as one line: `FILE:LINE: KEY: MESSAGE`.
 #[derive(Debug, Clone, PartialEq)]
