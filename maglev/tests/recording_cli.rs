@@ -121,6 +121,17 @@ fn threads_recordings_replay_identically_too() {
 /// A hand-made MCAP with the run metadata and the given channels, each with
 /// the schema version given.
 fn handmade(path: &Path, topics: &[Topic], version: &str, clock: &str) {
+    handmade_with(path, topics, version, clock, |_| {});
+}
+
+/// [`handmade`] with the run metadata changed by `edit`.
+fn handmade_with(
+    path: &Path,
+    topics: &[Topic],
+    version: &str,
+    clock: &str,
+    edit: impl FnOnce(&mut RunInfo),
+) {
     let mut w = mcap::Writer::new(std::io::BufWriter::new(
         std::fs::File::create(path).unwrap(),
     ))
@@ -144,6 +155,8 @@ fn handmade(path: &Path, topics: &[Topic], version: &str, clock: &str) {
         clock: clock.into(),
         ..Default::default()
     };
+    let mut run = run;
+    edit(&mut run);
     w.write_metadata(&mcap::records::Metadata {
         name: info::RUN_METADATA.into(),
         metadata: info::to_map(&run),
@@ -314,4 +327,34 @@ fn bad_playback_options_are_one_line_errors() {
         "{}",
         text(&out.stderr)
     );
+}
+
+/// The run metadata is checked before anything is sized from it (issue 12:
+/// `rate_hz` = 1e17 panicked on a capacity overflow, 0 gave a table of
+/// zeros with exit 0): one line, exit 2, naming the field.
+#[test]
+fn impossible_run_metadata_is_refused() {
+    let d = tmp("meta");
+    let current = msgs::SCHEMA_VERSION.to_string();
+    let cases: [(&str, fn(&mut RunInfo), &str); 4] = [
+        ("fast", |r| r.rate_hz = 1e17, "rate_hz"),
+        ("zero", |r| r.rate_hz = 0.0, "rate_hz"),
+        ("long", |r| r.ticks = u64::MAX, "ticks"),
+        (
+            "window",
+            |r| r.analysis_window_s = [0.0, 1e9],
+            "analysis_window_s",
+        ),
+    ];
+    for (name, edit, field) in cases {
+        let f = d.0.join(format!("{name}.mcap"));
+        handmade_with(&f, &Topic::ALL, &current, "lockstep", edit);
+        let f = f.to_str().unwrap().to_string();
+        for args in [
+            vec!["replay", f.as_str(), "--all"],
+            vec!["report", f.as_str()],
+        ] {
+            assert_usage_error(&maglev_in(&d.0, &args), field);
+        }
+    }
 }

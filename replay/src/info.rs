@@ -59,6 +59,45 @@ pub struct RunInfo {
     pub input_order: BTreeMap<String, Vec<String>>,
 }
 
+impl RunInfo {
+    /// What the reader must know before it sizes anything from this
+    /// record: a rate a run could have had, and a duration and tick count
+    /// that agree with it and stay within a day (issue 12: `rate_hz` 1e17
+    /// panicked on a capacity overflow, 0 gave a table of zeros).
+    pub fn validate(&self) -> Result<(), MetadataError> {
+        let err = |message: String| MetadataError {
+            record: RUN_METADATA.to_string(),
+            message,
+        };
+        if !(self.rate_hz.is_finite() && (100.0..=100_000.0).contains(&self.rate_hz)) {
+            return Err(err(format!(
+                "rate_hz {} is no control rate (100 to 100000 Hz)",
+                self.rate_hz
+            )));
+        }
+        if !(self.duration_s.is_finite() && self.duration_s > 0.0 && self.duration_s <= 86_400.0) {
+            return Err(err(format!(
+                "duration_s {} is not in (0, 86400] s",
+                self.duration_s
+            )));
+        }
+        let expected = (self.duration_s * self.rate_hz).round();
+        if (self.ticks as f64 - expected).abs() > 1.0 {
+            return Err(err(format!(
+                "ticks {} disagrees with duration_s × rate_hz = {expected}",
+                self.ticks
+            )));
+        }
+        let [w0, w1] = self.analysis_window_s;
+        if !(w0.is_finite() && w1.is_finite() && 0.0 <= w0 && w0 < w1 && w1 <= self.duration_s) {
+            return Err(err(format!(
+                "analysis_window_s [{w0}, {w1}] is not inside [0, duration_s]"
+            )));
+        }
+        Ok(())
+    }
+}
+
 /// Keys added to a record after its format was first written: a recording
 /// made before may lack them, and reads their defaults.
 const ADDED_KEYS: [&str; 1] = ["input_order"];

@@ -301,6 +301,7 @@ impl Builder {
                 };
                 if md.name == info::RUN_METADATA {
                     let run: RunInfo = info::from_map(&md.name, &md.metadata).map_err(merr)?;
+                    run.validate().map_err(merr)?;
                     self.run = Some(run);
                 } else if md.name == info::END_METADATA {
                     let end: RunEnd = info::from_map(&md.name, &md.metadata).map_err(merr)?;
