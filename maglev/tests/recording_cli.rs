@@ -336,7 +336,8 @@ fn bad_playback_options_are_one_line_errors() {
 fn impossible_run_metadata_is_refused() {
     let d = tmp("meta");
     let current = msgs::SCHEMA_VERSION.to_string();
-    let cases: [(&str, fn(&mut RunInfo), &str); 4] = [
+    type Edit = fn(&mut RunInfo);
+    let cases: [(&str, Edit, &str); 4] = [
         ("fast", |r| r.rate_hz = 1e17, "rate_hz"),
         ("zero", |r| r.rate_hz = 0.0, "rate_hz"),
         ("long", |r| r.ticks = u64::MAX, "ticks"),

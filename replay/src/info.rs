@@ -75,9 +75,9 @@ impl RunInfo {
                 self.rate_hz
             )));
         }
-        if !(self.duration_s.is_finite() && self.duration_s > 0.0 && self.duration_s <= 86_400.0) {
+        if !(self.duration_s.is_finite() && (0.0..=86_400.0).contains(&self.duration_s)) {
             return Err(err(format!(
-                "duration_s {} is not in (0, 86400] s",
+                "duration_s {} is not in [0, 86400] s",
                 self.duration_s
             )));
         }
@@ -89,7 +89,7 @@ impl RunInfo {
             )));
         }
         let [w0, w1] = self.analysis_window_s;
-        if !(w0.is_finite() && w1.is_finite() && 0.0 <= w0 && w0 < w1 && w1 <= self.duration_s) {
+        if !(w0.is_finite() && w1.is_finite() && 0.0 <= w0 && w0 <= w1 && w1 <= self.duration_s) {
             return Err(err(format!(
                 "analysis_window_s [{w0}, {w1}] is not inside [0, duration_s]"
             )));
