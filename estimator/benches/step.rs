@@ -34,6 +34,7 @@ fn recorded_sensors() -> Vec<Sensors> {
         initial_current_a: [0.0; model::N_COILS],
         seed: 1,
         noise_on: true,
+        faults: Vec::new(),
     })
     .expect("the plant builds");
     let clock = LockstepClock::new(RATE_HZ, 2.0);

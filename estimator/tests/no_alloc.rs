@@ -54,6 +54,7 @@ fn recorded_sensors(n: u64) -> Vec<Sensors> {
         initial_current_a: [0.0; model::N_COILS],
         seed: 3,
         noise_on: true,
+        faults: Vec::new(),
     })
     .expect("the plant builds");
     let clock = LockstepClock::new(RATE_HZ, 1.0);

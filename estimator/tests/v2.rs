@@ -537,6 +537,7 @@ fn rotating_base_leaves_no_offset_in_the_fused_acceleration() {
         initial_current_a: [0.0; model::N_COILS],
         seed: 1,
         noise_on: false,
+        faults: Vec::new(),
     })
     .expect("the plant builds");
     let mut est = estimator(EstimatorKind::V2, &noise(0.1));

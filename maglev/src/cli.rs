@@ -53,6 +53,11 @@ pub struct Common {
     /// Override a configuration or scenario key, e.g. --set control.abs.k1=200.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub sets: Vec<String>,
+    /// Inject a fault into the plant, e.g. --fault psd_m[3]:nan@10..12,
+    /// --fault coil[2]:open@5, --fault platform_accel_mps2[1]:bias_step@10=0.01
+    /// (the same as --set fault=…; docs/faults.md).
+    #[arg(long = "fault", value_name = "TARGET:KIND@START[..END][=VALUE]")]
+    pub faults: Vec<String>,
     /// Seed of the sensor noise.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -69,6 +74,7 @@ impl Default for Common {
         Common {
             config: None,
             sets: vec![],
+            faults: vec![],
             seed: 1,
             control: OnOff::On,
             quiet: false,
@@ -77,6 +83,15 @@ impl Default for Common {
 }
 
 impl Common {
+    /// The `--set`s, then each `--fault` as the `--set fault=…` it is.
+    pub fn all_sets(&self) -> Vec<String> {
+        let faults = self
+            .faults
+            .iter()
+            .map(|f| format!("{}={f}", maglev_launch::config::FAULT_SET_KEY));
+        self.sets.iter().cloned().chain(faults).collect()
+    }
+
     /// The run options these flags choose.
     pub fn run_options(&self) -> maglev_launch::sim::RunOptions {
         maglev_launch::sim::RunOptions {

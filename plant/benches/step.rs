@@ -26,6 +26,7 @@ fn plant() -> Plant {
         initial_current_a: [0.0; model::N_COILS],
         seed: 1,
         noise_on: true,
+        faults: Vec::new(),
     })
     .expect("the plant builds")
 }

@@ -33,6 +33,7 @@ mod circuit;
 pub mod coil_drive;
 mod delay;
 mod excitation;
+pub mod faults;
 mod passive;
 pub mod sensor_chain;
 pub mod sensors;
@@ -55,6 +56,7 @@ use circuit::CircuitDrive;
 use delay::CommandDelay;
 pub use delay::MAX_COMPUTE_LATENCY_TICKS;
 pub use excitation::{Excitation, PlantFile};
+pub use faults::{FaultFile, FaultKind, FaultTarget, Faults};
 pub use passive::passive_acceleration;
 pub use sensors::{SensorErrors, SensorNoiseFile};
 pub use setup::{PlantSetup, PlantSpec};
@@ -136,6 +138,8 @@ pub struct Plant {
     delay: CommandDelay,
     /// `drive = "circuit"`: the coil drives that replace the lag.
     circuit: Option<Box<CircuitDrive>>,
+    /// The scenario's injected faults (`faults`).
+    faults: Faults,
 }
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -152,6 +156,8 @@ pub enum PlantError {
     Chain(#[from] sensor_chain::ChainError),
     #[error("{0}")]
     Drive(#[from] coil_drive::DriveError),
+    #[error("{0}")]
+    Fault(String),
 }
 
 impl Plant {
@@ -173,6 +179,14 @@ impl Plant {
         let tau = setup.params.amplifier_time_constant_s;
         let h = dt_s / setup.substeps as f64;
         let circuit = CircuitDrive::for_setup(&setup, dt_s)?;
+        let faults =
+            Faults::new(&setup.faults, setup.rate_hz, setup.seed).map_err(PlantError::Fault)?;
+        if circuit.is_some() && faults.has_coil_faults() {
+            return Err(PlantError::Fault(
+                "faults: coil faults are modelled with plant.coil_drive.drive = \"lag\" only"
+                    .into(),
+            ));
+        }
         let mut plant = Plant {
             gravity,
             weight_n: gravity * setup.params.mass_kg,
@@ -202,6 +216,7 @@ impl Plant {
             still_base_accel: None,
             delay: CommandDelay::new(setup.compute_latency_ticks, setup.initial_current_a),
             circuit,
+            faults,
         };
         if plant.excitation.is_still() {
             let env = plant.surroundings(0.0);
@@ -372,9 +387,15 @@ impl Plant {
 
     /// Integrate over one tick from `t0` to `t_end` with commanded currents
     /// `cmd_a`; returns the surroundings at `t_end` for the sampling.
-    fn integrate_tick(&mut self, t0: f64, t_end: f64, cmd_a: &[f64; N_COILS]) -> Surroundings {
+    fn integrate_tick(
+        &mut self,
+        k: u64,
+        t0: f64,
+        t_end: f64,
+        cmd_a: &[f64; N_COILS],
+    ) -> Surroundings {
         let lim = self.params.current_limit_a;
-        let ic: [f64; N_COILS] = std::array::from_fn(|a| {
+        let mut ic: [f64; N_COILS] = std::array::from_fn(|a| {
             let c = cmd_a[a];
             // A non-finite command (a sensor fault upstream) leaves the coil off.
             if c.is_finite() {
@@ -383,7 +404,10 @@ impl Plant {
                 0.0
             }
         });
-        let i0 = self.current_a;
+        let mut i0 = self.current_a;
+        if !self.faults.is_empty() {
+            self.faults.apply_coils(k, &mut i0, &mut ic, lim);
+        }
         let h = self.dt_s / self.substeps as f64;
         let mut s = self.state;
         if self.circuit.is_some() {
@@ -539,6 +563,9 @@ impl Plant {
         for ch in 0..8 {
             sensors.psd_m[ch] = e.psd.read(psd_ideal[ch], e.psd_bias[ch], rng, e.noise_on);
         }
+        if !self.faults.is_empty() {
+            self.faults.apply_sensors(k, &mut sensors);
+        }
 
         let p = &self.params;
         let mut max_gap = 0.0f64;
@@ -584,7 +611,7 @@ impl Node for Plant {
     fn step(&mut self, tick: Tick, coils: &Coils) -> PlantOutput {
         let next = tick.next();
         let acting = self.delay.pass(coils.current_cmd_a);
-        let env = self.integrate_tick(tick.t_s(), next.t_s(), &acting);
+        let env = self.integrate_tick(tick.index, tick.t_s(), next.t_s(), &acting);
         self.sample(next.index, &env)
     }
 }
@@ -612,6 +639,7 @@ mod tests {
             initial_current_a: [0.0; N_COILS],
             seed: 3,
             noise_on: true,
+            faults: Vec::new(),
         })
         .expect("the plant builds")
     }
@@ -712,6 +740,7 @@ mod tests {
             initial_current_a: [0.0; N_COILS],
             seed: 1,
             noise_on: false,
+            faults: Vec::new(),
         };
         assert!(matches!(
             Plant::new(setup.clone()),
@@ -822,6 +851,7 @@ mod tests {
             initial_current_a: [0.0; N_COILS],
             seed: 1,
             noise_on: false,
+            faults: Vec::new(),
         };
         let e = Plant::new(setup.clone()).unwrap_err().to_string();
         assert!(e.starts_with("plant.coil_drive.supply_voltage_v:"), "{e}");
@@ -849,6 +879,7 @@ mod tests {
             initial_current_a: current_a,
             seed: 1,
             noise_on: false,
+            faults: Vec::new(),
         })
         .expect("the plant builds")
     }
@@ -940,6 +971,7 @@ mod tests {
                 initial_current_a: [0.1; N_COILS],
                 seed: 5,
                 noise_on: true,
+                faults: Vec::new(),
             })
             .expect("the plant builds");
             let mut d = msgs::Digest::default();

@@ -6,7 +6,7 @@ use model::{Params, N_COILS};
 use serde::{Deserialize, Serialize};
 
 use crate::coil_drive::CoilDriveFile;
-use crate::{Excitation, Plant, SensorNoiseFile};
+use crate::{Excitation, FaultFile, Plant, SensorNoiseFile};
 
 /// Everything the plant is built from.
 #[derive(Debug, Clone)]
@@ -31,6 +31,8 @@ pub struct PlantSetup {
     pub seed: u64,
     /// Sensor noise and bias on (quantisation and saturation always apply).
     pub noise_on: bool,
+    /// Faults injected at chosen times (`crate::faults`).
+    pub faults: Vec<FaultFile>,
 }
 
 /// What a plant process is built from: the configuration's tables as written
@@ -58,6 +60,10 @@ pub struct PlantSpec {
     pub initial_current_a: [f64; N_COILS],
     pub seed: u64,
     pub noise_on: bool,
+    /// `[[faults]]`; left out when there are none, so the specs (and their
+    /// digests) of runs without faults are those made before faults existed.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub faults: Vec<FaultFile>,
 }
 
 impl PlantSpec {
@@ -76,6 +82,7 @@ impl PlantSpec {
             initial_current_a: self.initial_current_a,
             seed: self.seed,
             noise_on: self.noise_on,
+            faults: self.faults.clone(),
         })
     }
 

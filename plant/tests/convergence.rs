@@ -64,6 +64,7 @@ fn run(substeps: u32) -> ([f64; 6], [f64; 6]) {
         initial_current_a: [0.0; 8],
         seed: 1,
         noise_on: false,
+        faults: Vec::new(),
     })
     .unwrap();
     let mut out = plant.initial_output();

@@ -21,7 +21,7 @@ use model::sensors::SensorGeometry;
 use model::Params;
 use msgs::Coils;
 use plant::coil_drive::{CoilDriveFile, DriveKind};
-use plant::{Component, Excitation, Plant, PlantSetup, SensorNoiseFile, Signal};
+use plant::{Component, Excitation, FaultFile, Plant, PlantSetup, SensorNoiseFile, Signal};
 use runtime::alloc_check::{counting, CountingAllocator};
 use runtime::{LockstepClock, Node};
 
@@ -37,7 +37,7 @@ fn paper_noise() -> SensorNoiseFile {
     SensorNoiseFile::paper()
 }
 
-fn plant(coil_drive: CoilDriveFile) -> Plant {
+fn plant(coil_drive: CoilDriveFile, faults: Vec<FaultFile>) -> Plant {
     let excitation = Excitation {
         // Table 2 (config/scenarios/table2.toml), faded in over 0.1 s so the
         // measured steps run both inside and past the ramp.
@@ -75,6 +75,7 @@ fn plant(coil_drive: CoilDriveFile) -> Plant {
         initial_current_a: [0.0; model::N_COILS],
         seed: 7,
         noise_on: true,
+        faults,
     })
     .expect("the plant builds")
 }
@@ -102,19 +103,41 @@ fn coils(k: u64) -> Coils {
 
 #[test]
 fn plant_step_does_not_allocate() {
-    steps_without_allocating(CoilDriveFile::default());
+    steps_without_allocating(CoilDriveFile::default(), Vec::new());
 }
 
 #[test]
 fn plant_step_with_the_circuit_drive_does_not_allocate() {
-    steps_without_allocating(CoilDriveFile {
-        drive: DriveKind::Circuit,
-        ..CoilDriveFile::default()
-    });
+    steps_without_allocating(
+        CoilDriveFile {
+            drive: DriveKind::Circuit,
+            ..CoilDriveFile::default()
+        },
+        Vec::new(),
+    );
 }
 
-fn steps_without_allocating(coil_drive: CoilDriveFile) {
-    let mut plant = plant(coil_drive);
+/// Faults of every kind acting over the measured steps, starting and ending
+/// inside them (the stuck ones capture their value then).
+#[test]
+fn plant_step_with_injected_faults_does_not_allocate() {
+    let faults = [
+        "psd_m[1]:stuck@0.01",
+        "psd_m[2]:noise_burst@0.01=1e-5",
+        "psd_m[4]:bias_step@0.02=1e-4",
+        "platform_accel_mps2[0]:dropout@0.03..0.5",
+        "base_accel_mps2[0]:nan@0.1..0.2",
+        "coil[3]:open@0.05..0.3",
+        "coil[4]:stuck@0.1",
+        "coil[5]:half_gain@0",
+        "coil[6]:saturated@0.4..0.402=0.05",
+    ]
+    .map(|f| FaultFile::parse_compact(f).expect("a fault"));
+    steps_without_allocating(CoilDriveFile::default(), faults.to_vec());
+}
+
+fn steps_without_allocating(coil_drive: CoilDriveFile, faults: Vec<FaultFile>) {
+    let mut plant = plant(coil_drive, faults);
     let clock = LockstepClock::new(RATE_HZ, 1.0);
     let first = plant.initial_output();
     assert!(first.sensors.psd_m.iter().all(|v| v.is_finite()));

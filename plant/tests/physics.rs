@@ -35,6 +35,7 @@ fn setup(params: Params, rate_hz: f64, substeps: u32, rel0: [f64; 6]) -> PlantSe
         initial_current_a: [0.0; 8],
         seed: 1,
         noise_on: false,
+        faults: Vec::new(),
     }
 }
 

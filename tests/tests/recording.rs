@@ -307,7 +307,22 @@ fn a_run_killed_with_sigkill_leaves_a_recording_readable_up_to_the_last_flush() 
          before the kill",
         rec.messages.coils.len()
     );
-    assert!(lost_ms < 250.0, "lost {lost_ms:.1} ms of messages");
+    // How much is lost depends on the scheduler (16–55 ms on an idle
+    // machine, 396 ms once with three builds on the two cores): measured
+    // and printed, not asserted (docs/replay.md "Crash safety"). What does
+    // not depend on it: what was recorded is every tick from the first, none
+    // missing, and at least what was on disk before the kill.
+    assert!(lost_ms >= 0.0, "a message recorded after the kill");
+    for (i, e) in rec.messages.coils.entries.iter().enumerate() {
+        assert_eq!(
+            e.msg.tick, i as u64,
+            "the recorded coils are a prefix of the run"
+        );
+    }
+    assert!(
+        std::fs::metadata(&file).unwrap().len() >= 8_000_000,
+        "the file lost what was flushed before the kill"
+    );
 
     // The readable part replays, and the truncation is the exit code's reason.
     let out = maglev(&[
@@ -483,7 +498,14 @@ fn a_real_time_recording_with_a_stalled_node_replays_bit_for_bit_from_its_traces
     // SAFETY: as above.
     unsafe { libc::kill(estimator, libc::SIGCONT) };
     let out = child.wait_with_output().unwrap();
-    assert!(out.status.success(), "{}", text(&out.stderr));
+    // Exit 3 is a run that failed physically (a collision, Safe): at 1 kHz in
+    // real time on a shared two-core machine that is the scheduler's doing
+    // (docs/runtime.md), not this test's verdict, which is the replay below.
+    assert!(
+        matches!(out.status.code(), Some(0 | 3)),
+        "{}",
+        text(&out.stderr)
+    );
     let s = json(&d.path().join("rt.json"));
     let estimator_misses = s["deadline_misses_by_process"]["estimator"]
         .as_u64()

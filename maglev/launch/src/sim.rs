@@ -257,6 +257,7 @@ impl NodeSpecs {
                 initial_current_a,
                 seed: opts.seed,
                 noise_on: s.noise,
+                faults: s.faults.clone(),
             },
             estimator: EstimatorSpec {
                 estimator: c.estimator.clone(),

@@ -51,7 +51,7 @@ pub fn run(a: MonteCarloArgs) -> Outcome {
     if !(1..=MAX_RUNS).contains(&a.runs) {
         return Err(Usage(format!("--runs {}: need 1–{MAX_RUNS}", a.runs)));
     }
-    let cfg = load(&a.common.config, &a.scenario, &a.common.sets).map_err(usage)?;
+    let cfg = load(&a.common.config, &a.scenario, &a.common.all_sets()).map_err(usage)?;
     let nyquist_quarter = 0.25 * cfg.config.control.rate_hz;
     if let Some(f) = a
         .trans_hz

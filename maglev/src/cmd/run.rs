@@ -112,7 +112,7 @@ fn transport(a: &RunArgs) -> Result<Transport, Usage> {
 
 pub fn run(a: RunArgs) -> Outcome {
     let transport = transport(&a)?;
-    let cfg = load(&a.common.config, &a.scenario, &a.common.sets).map_err(usage)?;
+    let cfg = load(&a.common.config, &a.scenario, &a.common.all_sets()).map_err(usage)?;
     check_writable(&a.summary)?;
     let opts = a.common.run_options();
     if let Some(note) = &cfg.window_note {

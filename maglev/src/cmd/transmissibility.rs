@@ -116,7 +116,7 @@ fn table(t: &TransJson, axis: usize, seeds: &[u64]) -> String {
 
 pub fn run(a: TransmissibilityArgs) -> Outcome {
     let seeds = seed_list(&a)?;
-    let cfg = load(&a.common.config, "table2", &a.common.sets).map_err(usage)?;
+    let cfg = load(&a.common.config, "table2", &a.common.all_sets()).map_err(usage)?;
     if a.to > 0.25 * cfg.config.control.rate_hz {
         return Err(Usage(format!(
             "--to {}: above a quarter of the control rate",

@@ -66,6 +66,11 @@ fn apply_sets(
         let Some((key, value)) = s.split_once('=') else {
             return Err(set_error(s, "expected KEY=VALUE"));
         };
+        if key.trim() == FAULT_SET_KEY {
+            add_fault(scen, value).map_err(|m| set_error(FAULT_SET_KEY, m))?;
+            set_keys.push("faults".to_string());
+            continue;
+        }
         let (key, value) = (key.trim(), parse_value(value.trim()));
         set_keys.push(key.to_string());
         let top = key.split('.').next().unwrap_or("");
@@ -85,6 +90,27 @@ fn apply_sets(
         set_path(target, key, value).map_err(|m| set_error(key, m))?;
     }
     Ok(set_keys)
+}
+
+/// The `--set` key a `--fault` is: one fault in its compact form, added to
+/// the scenario's `[[faults]]`.
+pub const FAULT_SET_KEY: &str = "fault";
+
+/// Add the fault `compact` (`plant::FaultFile::parse_compact`) to the
+/// scenario's `faults`.
+fn add_fault(scen: &mut toml::Table, compact: &str) -> Result<(), String> {
+    let fault = plant::FaultFile::parse_compact(compact.trim())?;
+    let value = toml::Value::try_from(&fault).map_err(|e| e.to_string())?;
+    match scen
+        .entry("faults")
+        .or_insert_with(|| toml::Value::Array(Vec::new()))
+    {
+        toml::Value::Array(list) => {
+            list.push(value);
+            Ok(())
+        }
+        _ => Err("the scenario's faults is not an array of tables".into()),
+    }
 }
 
 /// The window follows a changed duration unless it was given too: what was
@@ -278,6 +304,10 @@ fn check_scenario(s: &ScenarioFile, rate_hz: f64) -> Result<(), Failed> {
                 "every value must be finite and within ±{MAX_INITIAL_OFFSET_MM_MRAD} mm or mrad (ten clearances)"
             ),
         ));
+    }
+    for (i, f) in s.faults.iter().enumerate() {
+        f.check(s.duration_s)
+            .map_err(|e| failed(format!("faults[{i}]"), e))?;
     }
     let t = Some(BASE_TRANSLATION_BOUNDS);
     let r = Some(BASE_ROTATION_BOUNDS);

@@ -25,6 +25,7 @@ mod truth;
 
 pub use dispersions::DispersionsFile;
 pub use keys::line_of_key;
+pub use load::FAULT_SET_KEY;
 pub use truth::TRUTH_TABLES;
 
 use plant::Component;
@@ -267,13 +268,17 @@ pub struct ScenarioFile {
     pub base: DofSignals,
     #[serde(default)]
     pub disturbance: ForceSignals,
+    /// `[[faults]]`: faults injected into the plant at chosen times (also
+    /// `--fault TARGET:KIND@START[..END][=VALUE]`, which is `--set fault=…`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub faults: Vec<plant::FaultFile>,
 }
 
 fn yes() -> bool {
     true
 }
 
-const SCENARIO_KEYS: [&str; 8] = [
+const SCENARIO_KEYS: [&str; 9] = [
     "description",
     "duration_s",
     "ramp_s",
@@ -282,6 +287,7 @@ const SCENARIO_KEYS: [&str; 8] = [
     "noise",
     "base",
     "disturbance",
+    "faults",
 ];
 
 /// Everything loaded and checked.

@@ -1,0 +1,182 @@
+//! Injected faults on the command line and in scenario files: refused with
+//! one line when impossible, recorded, and replayed bit for bit.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn maglev_in(dir: &Path, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_maglev"))
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("maglev runs")
+}
+
+struct Scratch(PathBuf);
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+fn tmp(name: &str) -> Scratch {
+    let d = std::env::temp_dir().join(format!("maglev-faults-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    Scratch(d)
+}
+
+fn text(b: &[u8]) -> String {
+    String::from_utf8_lossy(b).into_owned()
+}
+
+fn json(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).expect("the JSON written"))
+        .expect("valid JSON")
+}
+
+const SHORT: [&str; 6] = [
+    "--scenario",
+    "table2",
+    "--set",
+    "duration_s=2",
+    "--set",
+    "analysis_window_s=[1.0, 2.0]",
+];
+
+#[test]
+fn impossible_faults_are_one_line_errors() {
+    let d = tmp("bad");
+    for (fault, needle) in [
+        ("psd_m[9]:nan@1", "psd_m[0-7]"),
+        ("coil[0]:nan@1", "cannot be nan"),
+        ("psd_m[0]:nan@5", "outside the run"),
+        ("psd_m[0]:bias_step@1", "needs one"),
+        ("psd_m[0]:nan", "expected TARGET:KIND@START"),
+        ("psd_m[0]:stuck@1=inf", "finite"),
+    ] {
+        let out = maglev_in(
+            &d.0,
+            &[
+                &["run", "--no-record", "--quiet", "--fault", fault][..],
+                &SHORT,
+            ]
+            .concat(),
+        );
+        let stderr = text(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{fault}: {stderr}");
+        assert_eq!(
+            stderr.trim_end().lines().count(),
+            1,
+            "{fault}: one line: {stderr}"
+        );
+        assert!(
+            stderr.contains(needle),
+            "{fault}: expected {needle:?} in {stderr}"
+        );
+    }
+}
+
+#[test]
+fn a_faulted_run_records_its_faults_and_replays_bit_for_bit() {
+    let d = tmp("replay");
+    let faults = [
+        "--fault",
+        "psd_m[3]:noise_burst@0.5..1.5=2e-6",
+        "--fault",
+        "coil[1]:half_gain@1",
+        "--fault",
+        "base_accel_mps2[2]:bias_step@1.2=1e-4",
+    ];
+    let out = maglev_in(
+        &d.0,
+        &[
+            &[
+                "run",
+                "--quiet",
+                "--record",
+                "f.mcap",
+                "--summary",
+                "f.json",
+            ][..],
+            &SHORT,
+            &faults,
+        ]
+        .concat(),
+    );
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let rec = replay::read(&d.0.join("f.mcap")).expect("the recording reads");
+    let specs = rec
+        .attachment_text("node-specs.json")
+        .expect("the specs attached");
+    for needle in ["noise_burst", "half_gain", "bias_step", "coil[1]"] {
+        assert!(specs.contains(needle), "{needle} in the plant's spec");
+    }
+    let out = maglev_in(&d.0, &["replay", "f.mcap", "--all", "--quiet"]);
+    let stdout = text(&out.stdout);
+    assert!(out.status.success(), "{stdout}\n{}", text(&out.stderr));
+    assert_eq!(stdout.matches("identical").count(), 6, "{stdout}");
+
+    // The same run without the faults is another run: they reached the plant.
+    let out = maglev_in(
+        &d.0,
+        &[
+            &["run", "--quiet", "--no-record", "--summary", "plain.json"][..],
+            &SHORT,
+        ]
+        .concat(),
+    );
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    assert_ne!(
+        json(&d.0.join("f.json"))["metrics"],
+        json(&d.0.join("plain.json"))["metrics"]
+    );
+}
+
+#[test]
+fn a_scenario_table_of_faults_is_the_command_line_s_run() {
+    let d = tmp("table");
+    let builtin = include_str!("../../config/scenarios/table2.toml");
+    let scenario = format!(
+        "{builtin}\n[[faults]]\ntarget = \"coil[4]\"\nkind = \"stuck\"\nstart_s = 1.0\n\n\
+         [[faults]]\ntarget = \"platform_accel_mps2[3]\"\nkind = \"dropout\"\nstart_s = 1.5\nend_s = 1.6\n"
+    );
+    std::fs::write(d.0.join("t2f.toml"), scenario).unwrap();
+    let common = [
+        "--set",
+        "duration_s=2",
+        "--set",
+        "analysis_window_s=[1.0, 2.0]",
+        "--quiet",
+        "--no-record",
+    ];
+    let from_file = maglev_in(
+        &d.0,
+        &[
+            &["run", "--scenario", "t2f.toml", "--summary", "file.json"][..],
+            &common,
+        ]
+        .concat(),
+    );
+    assert!(from_file.status.success(), "{}", text(&from_file.stderr));
+    let from_cli = maglev_in(
+        &d.0,
+        &[
+            &["run", "--scenario", "table2", "--summary", "cli.json"][..],
+            &common,
+            &[
+                "--fault",
+                "coil[4]:stuck@1",
+                "--fault",
+                "platform_accel_mps2[3]:dropout@1.5..1.6",
+            ],
+        ]
+        .concat(),
+    );
+    assert!(from_cli.status.success(), "{}", text(&from_cli.stderr));
+    assert_eq!(
+        json(&d.0.join("file.json"))["metrics"],
+        json(&d.0.join("cli.json"))["metrics"]
+    );
+}
