@@ -54,6 +54,9 @@ enum Command {
     /// Fly a scenario on many plants drawn from [dispersions]: the
     /// distribution of every measure, and the worst run's command line.
     Montecarlo(cmd::montecarlo::MonteCarloArgs),
+    /// Fly a scenario once per single fault (every sensor channel, every
+    /// coil): detection, action, collisions, gap use, isolation after.
+    Faults(cmd::faults::FaultsArgs),
 }
 
 fn run(cli: Cli) -> Outcome {
@@ -67,6 +70,7 @@ fn run(cli: Cli) -> Outcome {
         Some(Command::Bench { what }) => cmd::bench::run(what),
         Some(Command::Transmissibility(a)) => cmd::transmissibility::run(a),
         Some(Command::Montecarlo(a)) => cmd::montecarlo::run(a),
+        Some(Command::Faults(a)) => cmd::faults::run(a),
     }
 }
 

@@ -180,3 +180,81 @@ fn a_scenario_table_of_faults_is_the_command_line_s_run() {
         json(&d.0.join("cli.json"))["metrics"]
     );
 }
+
+/// The campaign on a few faults: every row names its fault and the command
+/// that reproduces it, that command gives the row's numbers, and the exit
+/// code says whether any fault ended in a collision or a non-finite command.
+#[test]
+fn the_fault_campaign_reports_each_fault_with_the_run_that_reproduces_it() {
+    let d = tmp("campaign");
+    let out = maglev_in(
+        &d.0,
+        &[
+            "faults",
+            "--scenario",
+            "table2",
+            "--only",
+            "psd_m[5]",
+            "--at-s",
+            "2",
+            "--duration-s",
+            "4",
+            "--settle-s",
+            "1",
+            "--quiet",
+            "--json",
+            "c.json",
+        ],
+    );
+    let c = json(&d.0.join("c.json"));
+    let runs = c["runs"].as_array().expect("runs");
+    let faults: Vec<&str> = runs.iter().map(|r| r["fault"].as_str().unwrap()).collect();
+    assert_eq!(
+        faults,
+        [
+            "psd_m[5]:nan@2",
+            "psd_m[5]:stuck@2",
+            "psd_m[5]:dropout@2",
+            "psd_m[5]:bias_step@2=0.0001"
+        ]
+    );
+    let failed = runs.iter().any(|r| {
+        r["collisions"].as_u64().unwrap() > 0 || r["nonfinite_commands"].as_u64().unwrap() > 0
+    });
+    assert_eq!(
+        out.status.code(),
+        Some(if failed { 3 } else { 0 }),
+        "{}",
+        text(&out.stderr)
+    );
+    for key in [
+        "detected",
+        "detect_latency_s",
+        "action",
+        "max_gap_fraction",
+        "ratio_after",
+    ] {
+        assert!(runs[0].get(key).is_some(), "{key} in every row");
+    }
+    // The stuck channel's run, again with `maglev run`.
+    let row = &runs[1];
+    let command = row["command"].as_str().unwrap();
+    let rest = command.strip_prefix("maglev ").expect("a maglev command");
+    let again = Command::new("sh")
+        .arg("-c")
+        .arg(format!(
+            "exec \"$0\" {rest} --quiet --no-record --summary again.json"
+        ))
+        .arg(env!("CARGO_BIN_EXE_maglev"))
+        .current_dir(&d.0)
+        .output()
+        .unwrap();
+    assert!(
+        matches!(again.status.code(), Some(0 | 3)),
+        "{}",
+        text(&again.stderr)
+    );
+    let s = json(&d.0.join("again.json"));
+    assert_eq!(s["collisions"], row["collisions"]);
+    assert_eq!(s["max_gap_fraction"], row["max_gap_fraction"]);
+}

@@ -13,6 +13,7 @@
 //! or give a recorded run another summary than the live one gave.
 
 pub mod failure;
+pub mod fault_campaign;
 pub mod isolation;
 pub mod linearize;
 pub mod montecarlo;

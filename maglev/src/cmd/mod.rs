@@ -1,6 +1,7 @@
 //! One file per subcommand: its arguments and the work behind it.
 
 pub mod bench;
+pub mod faults;
 pub mod linearize;
 pub mod montecarlo;
 pub mod replay;
