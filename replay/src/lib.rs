@@ -10,20 +10,26 @@
 //! Re-execution ([`rerun`]) feeds a fresh node the inputs it was recorded
 //! receiving and compares its outputs bit for bit. Playback ([`publish`])
 //! puts a recording back onto iceoryx2 for a process under development.
+//! The reader takes any file: its limits bound the memory a file can make
+//! it use and every CRC is checked ([`reader`]); [`mutate`] makes the
+//! damaged files `maglev fuzz` feeds it.
 //!
 //! What this crate must never do: change a node's inputs between recording
 //! and replay (no float formatting, no resampling), drop or reorder a
-//! recorded message without counting it, or build a node differently from
+//! recorded message without counting it, let a file's contents size an
+//! allocation unchecked or panic on one, or build a node differently from
 //! the live run (nodes come built from their specs by the caller).
 
 pub mod background;
 pub mod codec;
 pub mod info;
 pub mod mcap_write;
+pub mod mutate;
 pub mod publish;
 pub mod reader;
 pub mod recorder;
 pub mod rerun;
+pub mod series;
 
-pub use reader::{read, read_with_progress, ReadError, Recording};
+pub use reader::{read, read_bytes, read_with_progress, ReadError, Recording};
 pub use recorder::{Recorder, RecorderOptions, RecordingStats};

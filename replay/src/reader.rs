@@ -3,14 +3,23 @@
 //! attachments. A file that ends early (a killed recorder) or is damaged
 //! part-way is read up to the last whole record, and says so in
 //! [`Recording::truncated`]; everything else wrong is a [`ReadError`].
+//!
+//! The file is data from anywhere, so nothing in it sizes memory unchecked:
+//! no record may claim more than [`RECORD_LIMIT`] bytes (a chunk neither
+//! compressed nor decompressed), what is held once read is at most
+//! [`held_budget`] of the file's size, and so the whole read stays under
+//! [`memory_bound`]. Every CRC the file carries is checked: a chunk's before
+//! any of its messages is used (a damaged chunk is dropped whole and reading
+//! stops there, as at a cut: its CRC cannot say which message is wrong), the
+//! data section's and the summary's when reached.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::io::Read;
 use std::path::{Path, PathBuf};
 
 use mcap::records::{Channel, Record};
-use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader};
-use msgs::per_topic::{EveryTopic, Holds, TopicMessage, Visit, VisitMut};
+use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
+use msgs::per_topic::{TopicMessage, VisitMut};
 
 use crate::codec::{self, Recordable};
 use crate::info::{self, RunEnd, RunInfo};
@@ -47,141 +56,64 @@ pub enum ReadError {
         path: PathBuf,
         source: info::MetadataError,
     },
+    #[error(
+        "{path}: its messages take more than {budget} bytes of memory once read ({file_bytes}-byte \
+         file): a decompression bomb, or a recording compressed better than {HELD_PER_FILE_BYTE}× \
+         (the reader's bound)"
+    )]
+    TooBig {
+        path: PathBuf,
+        budget: u64,
+        file_bytes: u64,
+    },
 }
 
-/// One recorded message and its MCAP header fields.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Entry<T> {
-    pub msg: T,
-    /// Logical time (ns since tick 0).
-    pub log_time_ns: u64,
-    /// The source's stamp (CLOCK_MONOTONIC ns for the processes transport).
-    pub publish_time_ns: u64,
-    pub seq: u32,
+/// The largest record a recording may hold, chunks included (compressed and
+/// decompressed): the recorder's chunks end at 1 MiB (at most
+/// [`crate::recorder::MAX_CHUNK_SIZE`]), its attachments are configuration
+/// files of at most 1 MiB. A length field beyond it is damage, not an
+/// allocation.
+pub const RECORD_LIMIT: usize = 32 << 20;
+
+/// Bytes read from the file at a time.
+const READ_BLOCK: usize = 4 << 20;
+
+/// What may be held once read (decoded messages, their order, attachments,
+/// schemas), per byte of file: an uncompressed recording holds about its own
+/// size, Zstandard compresses the loop's doubles ×1.3; past this, a file is
+/// refused as a decompression bomb.
+pub const HELD_PER_FILE_BYTE: u64 = 16;
+/// ... and in any case up to this much, so that small files of very
+/// compressible messages (a quiet run) still read.
+pub const HELD_FLOOR: u64 = 64 << 20;
+
+/// The most a recording of `file_bytes` bytes may hold once read.
+pub fn held_budget(file_bytes: u64) -> u64 {
+    file_bytes
+        .saturating_mul(HELD_PER_FILE_BYTE)
+        .saturating_add(HELD_FLOOR)
 }
 
-/// The messages of one channel, in recorded order.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Series<T> {
-    pub entries: Vec<Entry<T>>,
+/// What the program's own code and data take before reading (measured: 15
+/// MiB for `maglev report` before it opens the file; rounded up).
+pub const BASE_RSS: u64 = 64 << 20;
+
+/// Peak resident memory (bytes) of a process reading a file of `file_bytes`
+/// bytes, at most: its base, three times what may be held (a growing series
+/// holds its old and its doubled buffer while it moves), the chunk being
+/// read twice (the file's bytes and their decompression) and a read block.
+/// Measured against by `maglev fuzz` and the tests.
+pub fn memory_bound(file_bytes: u64) -> u64 {
+    BASE_RSS + 3 * held_budget(file_bytes) + 2 * (RECORD_LIMIT + READ_BLOCK) as u64
 }
 
-impl<T> Default for Series<T> {
-    fn default() -> Self {
-        Series {
-            entries: Vec::new(),
-        }
-    }
+/// `text` on one line: an error message embeds what libraries say, and a
+/// decoder's text may have line breaks.
+pub fn one_line(text: &str) -> String {
+    text.split_whitespace().collect::<Vec<_>>().join(" ")
 }
 
-impl<T: Copy> Series<T> {
-    pub fn len(&self) -> usize {
-        self.entries.len()
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.entries.is_empty()
-    }
-
-    pub fn messages(&self) -> impl Iterator<Item = &T> + '_ {
-        self.entries.iter().map(|e| &e.msg)
-    }
-}
-
-impl<T: Copy + msgs::Stamped> Series<T> {
-    /// The message of tick `k`, if recorded. Ticks are recorded in order, so
-    /// in lockstep entry k is tick k; otherwise a binary search.
-    pub fn at_tick(&self, k: u64) -> Option<&T> {
-        let direct = usize::try_from(k).ok().and_then(|i| self.entries.get(i));
-        if let Some(e) = direct.filter(|e| e.msg.tick() == k) {
-            return Some(&e.msg);
-        }
-        self.entries
-            .binary_search_by_key(&k, |e| e.msg.tick())
-            .ok()
-            .map(|i| &self.entries[i].msg)
-    }
-
-    /// The last tick recorded.
-    pub fn last_tick(&self) -> Option<u64> {
-        self.entries.last().map(|e| e.msg.tick())
-    }
-}
-
-/// A recorded series per topic.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct SeriesOf;
-
-impl Holds for SeriesOf {
-    type Of<T: TopicMessage> = Series<T>;
-}
-
-/// Every channel of a recording: `messages.coils`, `messages.heartbeat`…
-/// read through `Deref` as the fields of [`EveryTopic`].
-#[derive(Debug, Clone, PartialEq, Default)]
-pub struct Messages(pub EveryTopic<SeriesOf>);
-
-impl std::ops::Deref for Messages {
-    type Target = EveryTopic<SeriesOf>;
-    fn deref(&self) -> &EveryTopic<SeriesOf> {
-        &self.0
-    }
-}
-
-impl std::ops::DerefMut for Messages {
-    fn deref_mut(&mut self) -> &mut EveryTopic<SeriesOf> {
-        &mut self.0
-    }
-}
-
-/// A message type whose series a recording holds, found by its port.
-pub use msgs::per_topic::TopicMessage as Recorded;
-
-/// A series' length, or its entry's header fields (the message left out).
-struct Look {
-    index: usize,
-    len: usize,
-    header: Option<Entry<()>>,
-}
-
-impl<T: TopicMessage> Visit<SeriesOf, T> for Look {
-    fn visit(&mut self, _: Port<T>, s: &Series<T>) {
-        self.len = s.len();
-        self.header = s.entries.get(self.index).map(|e| Entry {
-            msg: (),
-            log_time_ns: e.log_time_ns,
-            publish_time_ns: e.publish_time_ns,
-            seq: e.seq,
-        });
-    }
-}
-
-impl Messages {
-    /// Messages recorded on `topic`.
-    pub fn count(&self, topic: Topic) -> usize {
-        self.look(topic, 0).len
-    }
-
-    /// The MCAP header fields of `topic`'s message `i`, if there is one.
-    pub fn header(&self, topic: Topic, i: usize) -> Option<Entry<()>> {
-        self.look(topic, i).header
-    }
-
-    fn look(&self, topic: Topic, index: usize) -> Look {
-        let mut look = Look {
-            index,
-            len: 0,
-            header: None,
-        };
-        self.0.visit_topic(topic, &mut look);
-        look
-    }
-
-    /// The series of `port`'s messages.
-    pub fn series<T: Recorded>(&self, port: Port<T>) -> &Series<T> {
-        self.0.get(port)
-    }
-}
+pub use crate::series::{Entry, Messages, Recorded, Series, SeriesOf};
 
 /// A recording, read.
 #[derive(Debug, Clone)]
@@ -198,7 +130,8 @@ pub struct Recording {
     pub channels: BTreeSet<Topic>,
     /// Messages on channels this build does not know (skipped).
     pub foreign_messages: u64,
-    /// Why the file stops early, if it does: where, and how much was read.
+    /// Why the file stops early, if it does (cut, or damaged: a CRC that
+    /// does not match, a record too long): where, and how much was read.
     pub truncated: Option<String>,
     /// Bytes of the file.
     pub file_bytes: u64,
@@ -230,6 +163,10 @@ struct Builder {
     order: Vec<(Topic, u32)>,
     foreign: u64,
     seen_header: bool,
+    /// Bytes held so far, against `budget` ([`held_budget`]).
+    held: u64,
+    budget: u64,
+    file_bytes: u64,
 }
 
 /// One message decoded onto its topic's series: where it went, or why not.
@@ -237,10 +174,13 @@ struct Push<'a> {
     header: &'a mcap::records::MessageHeader,
     data: &'a [u8],
     at: Option<Result<u32, codec::DecodeError>>,
+    /// Bytes one entry of the series takes.
+    size: usize,
 }
 
 impl<T: TopicMessage + Recordable> VisitMut<SeriesOf, T> for Push<'_> {
     fn visit_mut(&mut self, _: Port<T>, series: &mut Series<T>) {
+        self.size = std::mem::size_of::<Entry<T>>();
         self.at = Some(codec::decode::<T>(self.data).map(|msg| {
             series.entries.push(Entry {
                 msg,
@@ -266,6 +206,7 @@ impl Builder {
         match rec {
             Record::Header(_) => self.seen_header = true,
             Record::Schema { header, data } => {
+                self.hold(data.len() + header.name.len() + header.encoding.len())?;
                 self.schemas
                     .insert(header.id, (header.name, header.encoding, data.into_owned()));
             }
@@ -279,13 +220,15 @@ impl Builder {
                     header: &header,
                     data: &data,
                     at: None,
+                    size: 0,
                 };
                 self.messages.0.visit_topic_mut(topic, &mut push);
+                self.hold(push.size + std::mem::size_of::<(Topic, u32)>())?;
                 match push.at.expect("the topic's series is visited") {
                     Ok(i) => self.order.push((topic, i)),
                     Err(e) => {
                         return Err(Stop::Damaged(format!(
-                            "message {} on {} does not decode ({e})",
+                            "damaged at message {}: on {} it does not decode ({e})",
                             self.order.len() + 1,
                             topic.channel()
                         )))
@@ -309,9 +252,23 @@ impl Builder {
                 }
             }
             Record::Attachment { header, data, .. } => {
+                self.hold(data.len() + header.name.len())?;
                 self.attachments.insert(header.name, data.into_owned());
             }
             _ => {}
+        }
+        Ok(())
+    }
+
+    /// Count `bytes` more held: an error past the budget.
+    fn hold(&mut self, bytes: usize) -> Result<(), Stop> {
+        self.held = self.held.saturating_add(bytes as u64);
+        if self.held > self.budget {
+            return Err(Stop::Fatal(ReadError::TooBig {
+                path: self.path.clone(),
+                budget: self.budget,
+                file_bytes: self.file_bytes,
+            }));
         }
         Ok(())
     }
@@ -385,13 +342,22 @@ pub fn read_with_progress(
         source,
     })?;
     let file_bytes = file.metadata().map(|m| m.len()).unwrap_or(0);
-    let mut b = Builder::new(path);
+    let mut b = Builder::new(path, file_bytes);
     let truncated = b.read_records(&mut file, file_bytes, progress)?;
     b.finish(truncated, file_bytes)
 }
 
+/// Read a recording held in memory, named `path` in messages: what
+/// [`read`] makes of a file of these bytes (the fuzzer's way in).
+pub fn read_bytes(path: &Path, bytes: &[u8]) -> Result<Recording, ReadError> {
+    let file_bytes = bytes.len() as u64;
+    let mut b = Builder::new(path, file_bytes);
+    let truncated = b.read_records(&mut { bytes }, file_bytes, &mut |_, _| {})?;
+    b.finish(truncated, file_bytes)
+}
+
 impl Builder {
-    fn new(path: &Path) -> Builder {
+    fn new(path: &Path, file_bytes: u64) -> Builder {
         Builder {
             path: path.to_path_buf(),
             schemas: BTreeMap::new(),
@@ -404,6 +370,9 @@ impl Builder {
             order: Vec::new(),
             foreign: 0,
             seen_header: false,
+            held: 0,
+            budget: held_budget(file_bytes),
+            file_bytes,
         }
     }
 
@@ -411,17 +380,25 @@ impl Builder {
     /// when the file is read to its end, else why it stops early.
     fn read_records(
         &mut self,
-        file: &mut std::fs::File,
+        file: &mut dyn Read,
         file_bytes: u64,
         progress: &mut dyn FnMut(u64, u64),
     ) -> Result<Option<String>, ReadError> {
-        let mut reader = LinearReader::new();
+        let mut reader = LinearReader::new_with_options(
+            LinearReaderOptions::default()
+                .with_record_length_limit(RECORD_LIMIT)
+                // Also bounds a chunk's compressed and decompressed sizes.
+                .with_prevalidate_chunk_crcs(true)
+                .with_validate_data_section_crc(true)
+                .with_validate_summary_section_crc(true)
+                .with_check_finishes_after_end_magic(true),
+        );
         let mut bytes_read = 0u64;
         loop {
             match reader.next_event() {
                 None => return Ok(None),
                 Some(Ok(LinearReadEvent::ReadRequest(n))) => {
-                    let buf = reader.insert(n.min(1 << 24));
+                    let buf = reader.insert(n.min(READ_BLOCK));
                     let got = match file.read(buf) {
                         Ok(got) => got,
                         Err(source) => {
@@ -439,7 +416,10 @@ impl Builder {
                     let rec = match mcap::parse_record(opcode, data) {
                         Ok(r) => r,
                         Err(e) if self.seen_header => {
-                            return Ok(Some(format!("a damaged record ({e})")));
+                            return Ok(Some(format!(
+                                "damaged after {bytes_read} bytes: a record does not parse ({})",
+                                one_line(&e.to_string())
+                            )));
                         }
                         Err(e) => return Err(self.not_mcap(&e.to_string())),
                     };
@@ -464,13 +444,36 @@ impl Builder {
                 other => other.to_string(),
             }));
         }
-        Ok(match e {
-            mcap::McapError::UnexpectedEof => format!(
-                "the file ends after {bytes_read} bytes, inside a record: it was not \
-                 closed (recorder killed?)"
+        use mcap::McapError as E;
+        let why = match e {
+            E::UnexpectedEof => {
+                return Ok(format!(
+                    "the file ends after {bytes_read} bytes, inside a record: it was not \
+                     closed (recorder killed?)"
+                ))
+            }
+            E::BadChunkCrc { saved, calculated } => format!(
+                "a chunk fails its CRC (stored {saved:08x}, computed {calculated:08x}): none of \
+                 its messages is used"
             ),
-            other => format!("damaged after {bytes_read} bytes ({other})"),
-        })
+            E::BadDataCrc { saved, calculated } => format!(
+                "the data section fails its CRC (stored {saved:08x}, computed {calculated:08x}): \
+                 a record outside the chunks is damaged"
+            ),
+            E::BadSummaryCrc { saved, calculated } => format!(
+                "the summary section fails its CRC (stored {saved:08x}, computed \
+                 {calculated:08x}): its index is damaged"
+            ),
+            E::RecordTooLarge { opcode, len } => format!(
+                "a record (opcode {opcode:#04x}) claims {len} bytes, over the \
+                 {RECORD_LIMIT}-byte limit"
+            ),
+            E::ChunkTooLarge(len) => {
+                format!("a chunk claims {len} bytes, over the {RECORD_LIMIT}-byte limit")
+            }
+            other => one_line(&other.to_string()),
+        };
+        Ok(format!("damaged after reading {bytes_read} bytes: {why}"))
     }
 
     fn not_mcap(&self, why: &str) -> ReadError {
@@ -504,8 +507,14 @@ impl Builder {
             });
         }
         if let Some(t) = &mut truncated {
+            // A cut file is the common case (a killed recorder); anything
+            // else that stops the reading is damage.
+            let (what, why) = match t.strip_prefix("damaged ") {
+                Some(rest) => ("is damaged", rest.to_string()),
+                None => ("is truncated:", t.clone()),
+            };
             *t = format!(
-                "{} is truncated: {t}; read {} messages up to tick {}",
+                "{} {what} {why}; read {} messages up to tick {}",
                 path.display(),
                 self.order.len(),
                 self.messages

@@ -22,6 +22,11 @@ pub use crate::mcap_write::Compression;
 use crate::mcap_write::McapWriter;
 use msgs::Topic;
 
+/// The largest chunk the recorder makes, whatever `chunk_size` asks: a chunk
+/// ends once past its size, so it is at most this and one message, under
+/// the reader's [`crate::reader::RECORD_LIMIT`] (a file we write, we read).
+pub const MAX_CHUNK_SIZE: u64 = 16 << 20;
+
 /// Most publishers one topic has (heartbeats: one per process).
 pub const MAX_SOURCES: usize = msgs::PROCESSES.len();
 
@@ -30,7 +35,8 @@ pub struct RecorderOptions {
     /// Wall time between forced chunk ends and flushes.
     pub flush_period: Duration,
     pub compression: Compression,
-    /// Largest uncompressed chunk (bytes) before a new one starts.
+    /// Largest uncompressed chunk (bytes) before a new one starts (at most
+    /// [`MAX_CHUNK_SIZE`]).
     pub chunk_size: u64,
 }
 
@@ -134,7 +140,7 @@ impl Recorder {
             info::PROFILE,
             &format!("maglev {}", env!("CARGO_PKG_VERSION")),
             opts.compression,
-            usize::try_from(opts.chunk_size).unwrap_or(usize::MAX),
+            usize::try_from(opts.chunk_size.min(MAX_CHUNK_SIZE)).unwrap_or(usize::MAX),
         )
         .map_err(werr)?;
         let mut channel = [0u16; Topic::ALL.len()];
