@@ -54,6 +54,9 @@ enum Command {
     /// Fly a scenario on many plants drawn from [dispersions]: the
     /// distribution of every measure, and the worst run's command line.
     Montecarlo(cmd::montecarlo::MonteCarloArgs),
+    /// Feed damaged recordings or configurations to their readers: counts
+    /// panics, messages of several lines and peak memory (exit 1 if any).
+    Fuzz(cmd::fuzz::FuzzArgs),
 }
 
 fn run(cli: Cli) -> Outcome {
@@ -67,6 +70,7 @@ fn run(cli: Cli) -> Outcome {
         Some(Command::Bench { what }) => cmd::bench::run(what),
         Some(Command::Transmissibility(a)) => cmd::transmissibility::run(a),
         Some(Command::Montecarlo(a)) => cmd::montecarlo::run(a),
+        Some(Command::Fuzz(a)) => cmd::fuzz::run(a),
     }
 }
 

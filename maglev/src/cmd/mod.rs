@@ -1,6 +1,7 @@
 //! One file per subcommand: its arguments and the work behind it.
 
 pub mod bench;
+pub mod fuzz;
 pub mod linearize;
 pub mod montecarlo;
 pub mod replay;
