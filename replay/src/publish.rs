@@ -21,6 +21,7 @@
 //! subscribers ([`PublishOptions::wait_for_subscribers`]) wakes them and
 //! gives them the time to look before the first send.
 
+mod live;
 mod ports;
 mod subscribers;
 
@@ -65,6 +66,9 @@ pub struct PublishOptions {
     /// Once they are there, playback starts two housekeeping periods later
     /// (40 ms), the time readers subscribed before it take to attach.
     pub wait_for_subscribers: Option<Duration>,
+    /// Publish even onto a live run (one whose topics already have a
+    /// publisher): refused otherwise ([`PublishError::LiveRun`]).
+    pub force: bool,
 }
 
 impl PublishOptions {
@@ -75,6 +79,7 @@ impl PublishOptions {
             speed: Some(1.0),
             skip: Vec::new(),
             wait_for_subscribers: None,
+            force: false,
         }
     }
 }
@@ -134,6 +139,16 @@ pub enum PublishError {
         topics: Vec<Topic>,
         waited: Duration,
     },
+    #[error(
+        "run {run} is live: {} already published by its nodes ({nodes} alive); the playback \
+         would feed them a second source (use --force to publish anyway)",
+        names(.topics)
+    )]
+    LiveRun {
+        run: RunId,
+        topics: Vec<Topic>,
+        nodes: usize,
+    },
     #[error("run {run}: {source}")]
     Ipc {
         run: RunId,
@@ -178,10 +193,39 @@ pub fn publish(
     // Whatever a crashed earlier playback or reader of this run left would
     // count against the services' port limits.
     opts.run.remove_stale_resources().map_err(ipc_err)?;
+    refuse_live_run(&plan, opts)?;
     let result = play(rec, opts, &plan, progress);
     // Every port and node of the playback is dropped by now.
     clean_up(&opts.run);
     result
+}
+
+/// Unless `opts.force`, an error if `rec`'s playback onto `opts.run` would
+/// publish a topic that already has a publisher there: a live run's
+/// (module [`live`]). Done by [`publish`]; a caller may ask first, before it
+/// says what it is about to do.
+pub fn check_not_live(rec: &Recording, opts: &PublishOptions) -> Result<(), PublishError> {
+    refuse_live_run(&plan(rec, &opts.skip)?, opts)
+}
+
+fn refuse_live_run(plan: &[Step], opts: &PublishOptions) -> Result<(), PublishError> {
+    if opts.force {
+        return Ok(());
+    }
+    let topics: Vec<Topic> = Topic::ALL
+        .into_iter()
+        .filter(|t| plan.iter().any(|s| s.topic == *t))
+        .collect();
+    let (busy, nodes) = live::live_publishers(&opts.run, &topics)?;
+    if busy.is_empty() {
+        return Ok(());
+    }
+    clean_up(&opts.run);
+    Err(PublishError::LiveRun {
+        run: opts.run.clone(),
+        topics: busy,
+        nodes,
+    })
 }
 
 /// One message to send: where it is in its series, and its log time.

@@ -408,6 +408,7 @@ fn a_reader_gets_every_message_in_order_and_bit_for_bit() {
         speed: None,
         skip: Vec::new(),
         wait_for_subscribers: Some(PATIENCE),
+        force: false,
     };
     let (stats, calls, got) = play_to_reader(&rec, &opts, false);
 
@@ -447,6 +448,7 @@ fn a_skipped_topic_gets_nothing() {
         speed: None,
         skip: vec![Topic::Coils, Topic::Health],
         wait_for_subscribers: Some(PATIENCE),
+        force: false,
     };
     let (stats, calls, got) = play_to_reader(&rec, &opts, false);
 
@@ -481,6 +483,7 @@ fn a_stalled_reader_costs_counted_messages_not_the_paced_playback() {
         speed: Some(4.0),
         skip: Vec::new(),
         wait_for_subscribers: Some(PATIENCE),
+        force: false,
     };
     let (stats, calls, got) = play_to_reader(&rec, &opts, true);
 
@@ -513,6 +516,7 @@ fn waiting_for_readers_that_never_come_is_an_error() {
         speed: None,
         skip: vec![Topic::Truth],
         wait_for_subscribers: Some(Duration::from_millis(200)),
+        force: false,
     };
     let mut calls = 0;
     let e = publish(&rec, &opts, &mut |_, _| calls += 1).unwrap_err();
@@ -545,6 +549,7 @@ fn odd_recordings_play_or_fail_cleanly() {
         speed,
         skip: Vec::new(),
         wait_for_subscribers: Some(Duration::from_millis(1)),
+        force: false,
     };
     let quiet = &mut |_: u64, _: u64| {};
 
@@ -608,6 +613,7 @@ fn ctrl_c_child() {
         speed: Some(0.001),
         skip: Vec::new(),
         wait_for_subscribers: None,
+        force: false,
     };
     let stats = publish(&rec, &opts, &mut |sent, _| {
         if sent == 0 {
@@ -680,5 +686,63 @@ fn ctrl_c_stops_cleanly() {
     let total: u64 = words[5].parse().unwrap();
     assert!(sent < total, "{report}");
     eprintln!("interrupted playback: {report}");
+    assert_no_leftovers(&run);
+}
+
+/// A run whose loop already publishes (here: a node with a `/coils`
+/// publisher, as a live run's allocator has) is refused, naming the topic;
+/// `force` publishes anyway. A reader-only process on the run (the use of
+/// `--run-id`) is not a live run: the tests above play to one.
+#[test]
+fn a_live_run_is_refused_unless_forced() {
+    let rec = recording("live.mcap", 50, true);
+    let run = RunId::fresh();
+    let live = Ipc::new(
+        &run,
+        "allocator",
+        Wait::Spin,
+        Arc::new(AtomicBool::new(false)),
+    )
+    .unwrap();
+    let coils = live.publisher(msgs::port::COILS).unwrap();
+    let opts = PublishOptions {
+        run: run.clone(),
+        speed: None,
+        skip: Vec::new(),
+        wait_for_subscribers: None,
+        force: false,
+    };
+    let e = replay::publish::check_not_live(&rec, &opts).unwrap_err();
+    let e2 = publish(&rec, &opts, &mut |_, _| {}).unwrap_err();
+    for e in [&e, &e2] {
+        assert!(
+            matches!(e, PublishError::LiveRun { topics, .. } if topics == &vec![Topic::Coils]),
+            "{e}"
+        );
+        let text = e.to_string();
+        assert!(
+            text.contains("is live") && text.contains("--force"),
+            "{text}"
+        );
+        assert_eq!(text.lines().count(), 1, "{text}");
+    }
+    // The same run without the coils topic played is not refused.
+    let skip_coils = PublishOptions {
+        skip: vec![Topic::Coils],
+        ..opts.clone()
+    };
+    replay::publish::check_not_live(&rec, &skip_coils).unwrap();
+    let forced = PublishOptions {
+        force: true,
+        ..opts.clone()
+    };
+    let stats = publish(&rec, &forced, &mut |_, _| {}).unwrap();
+    assert_eq!(stats.messages_sent(), rec.message_count() as u64);
+    drop(coils);
+    drop(live);
+    // Once the live node is gone the run is no longer live.
+    replay::publish::check_not_live(&rec, &opts).unwrap();
+    let _ = run.remove_stale_resources();
+    let _ = run.remove_domain();
     assert_no_leftovers(&run);
 }

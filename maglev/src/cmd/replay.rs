@@ -38,6 +38,10 @@ pub struct ReplayArgs {
     /// With --publish: the run id to publish under (default: a fresh one).
     #[arg(long, value_name = "ID", requires = "publish")]
     pub run_id: Option<String>,
+    /// With --publish: publish even onto a live run (one whose topics already
+    /// have a publisher), which is refused otherwise.
+    #[arg(long, requires = "publish")]
+    pub force: bool,
     /// With --publish: wait up to this long (s) for a subscriber on every
     /// published topic before sending.
     #[arg(long, value_name = "SECONDS", requires = "publish")]
@@ -173,11 +177,19 @@ fn publish_options(a: &ReplayArgs) -> Result<replay::publish::PublishOptions, Us
         speed: (a.speed > 0.0).then_some(a.speed),
         skip,
         wait_for_subscribers,
+        force: a.force,
     })
 }
 
 fn publish_recording(rec: &replay::Recording, a: &ReplayArgs) -> Outcome {
     let opts = publish_options(a)?;
+    // Refused before anything is said or sent: the run asked for was the
+    // wrong one (bad input), not a failed playback.
+    match replay::publish::check_not_live(rec, &opts) {
+        Err(e @ replay::publish::PublishError::LiveRun { .. }) => return Err(Usage(e.to_string())),
+        Err(e) => return Ok(Err(e.into())),
+        Ok(()) => {}
+    }
     let run = &opts.run;
     eprintln!(
         "publishing {} messages of {} on run id {run} (services maglev/{run}/<topic>, \
@@ -198,6 +210,7 @@ fn publish_recording(rec: &replay::Recording, a: &ReplayArgs) -> Outcome {
     };
     let stats = match replay::publish::publish(rec, &opts, &mut |sent, _| bar.set_position(sent)) {
         Ok(s) => s,
+        Err(e @ replay::publish::PublishError::LiveRun { .. }) => return Err(Usage(e.to_string())),
         Err(e) => return Ok(Err(e.into())),
     };
     bar.finish_and_clear();

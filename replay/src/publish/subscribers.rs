@@ -20,8 +20,44 @@ pub(super) enum Waited {
     Stopped,
 }
 
-/// How many subscribers a topic's service has right now.
-type Count = Box<dyn Fn() -> usize>;
+/// The ports a topic's service has right now.
+pub(super) struct Ports {
+    pub subscribers: usize,
+    pub publishers: usize,
+}
+pub(super) type Count = Box<dyn Fn() -> Ports>;
+
+/// A probe node of its own in `run`, to count ports with.
+pub(super) fn probe(run: &RunId) -> Result<Node<ipc::Service>, IpcError> {
+    let config = run.config()?;
+    let name = NodeName::new("replay-publish-probe").map_err(ice("probe node name"))?;
+    NodeBuilder::new()
+        .name(&name)
+        .config(&config)
+        // iceoryx2's own handler would replace ours, and Ctrl-C would go unseen.
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .map_err(ice("creating the subscriber probe node"))
+}
+
+/// The port counter of `topic`'s service, which must exist.
+pub(super) fn count_of(
+    node: &Node<ipc::Service>,
+    run: &RunId,
+    topic: Topic,
+) -> Result<Count, IpcError> {
+    match topic {
+        Topic::Sensors => counter::<Sensors>(node, run, topic),
+        Topic::Truth => counter::<Truth>(node, run, topic),
+        Topic::Estimate => counter::<Estimate>(node, run, topic),
+        Topic::WrenchAbs | Topic::WrenchRel => counter::<Wrench>(node, run, topic),
+        Topic::Supervision => counter::<Supervision>(node, run, topic),
+        Topic::Coils => counter::<Coils>(node, run, topic),
+        Topic::Heartbeat => counter::<Heartbeat>(node, run, topic),
+        Topic::Health => counter::<Health>(node, run, topic),
+        Topic::Trace => counter::<msgs::Trace>(node, run, topic),
+    }
+}
 
 /// Wait until each of `topics` has a subscriber, then give the subscribers
 /// the time to attach.
@@ -49,39 +85,16 @@ pub(super) fn wait_for_subscribers(
         run: run.clone(),
         source,
     };
-    let config = run.config().map_err(ipc_err)?;
-    let name = NodeName::new("replay-publish-probe")
-        .map_err(ice("probe node name"))
-        .map_err(ipc_err)?;
-    let node = NodeBuilder::new()
-        .name(&name)
-        .config(&config)
-        // iceoryx2's own handler would replace ours, and Ctrl-C would go unseen.
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<ipc::Service>()
-        .map_err(ice("creating the subscriber probe node"))
-        .map_err(ipc_err)?;
+    let node = probe(run).map_err(ipc_err)?;
     let mut counts: Vec<(Topic, Count)> = Vec::with_capacity(topics.len());
     for &t in topics {
-        let count = match t {
-            Topic::Sensors => counter::<Sensors>(&node, run, t),
-            Topic::Truth => counter::<Truth>(&node, run, t),
-            Topic::Estimate => counter::<Estimate>(&node, run, t),
-            Topic::WrenchAbs | Topic::WrenchRel => counter::<Wrench>(&node, run, t),
-            Topic::Supervision => counter::<Supervision>(&node, run, t),
-            Topic::Coils => counter::<Coils>(&node, run, t),
-            Topic::Heartbeat => counter::<Heartbeat>(&node, run, t),
-            Topic::Health => counter::<Health>(&node, run, t),
-            Topic::Trace => counter::<msgs::Trace>(&node, run, t),
-        }
-        .map_err(ipc_err)?;
-        counts.push((t, count));
+        counts.push((t, count_of(&node, run, t).map_err(ipc_err)?));
     }
     let start = Instant::now();
     loop {
         let missing: Vec<Topic> = counts
             .iter()
-            .filter(|(_, n)| n() == 0)
+            .filter(|(_, n)| n().subscribers == 0)
             .map(|(t, _)| *t)
             .collect();
         if missing.is_empty() {
@@ -130,8 +143,9 @@ fn counter<T: Message + Copy + std::fmt::Debug + 'static>(
         .user_header::<Stamp>()
         .open()
         .map_err(ice(format!("opening {name} to count its subscribers")))?;
-    Ok(Box::new(move || {
-        service.dynamic_config().number_of_subscribers()
+    Ok(Box::new(move || Ports {
+        subscribers: service.dynamic_config().number_of_subscribers(),
+        publishers: service.dynamic_config().number_of_publishers(),
     }))
 }
 
