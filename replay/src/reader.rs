@@ -113,6 +113,20 @@ pub fn one_line(text: &str) -> String {
     text.split_whitespace().collect::<Vec<_>>().join(" ")
 }
 
+/// A string from the file, fit to quote in a one-line message: control
+/// characters (a line break in a schema name) escaped.
+pub fn printable(text: &str) -> String {
+    text.chars()
+        .map(|c| {
+            if c.is_control() {
+                c.escape_default().to_string()
+            } else {
+                c.to_string()
+            }
+        })
+        .collect()
+}
+
 pub use crate::series::{Entry, Messages, Recorded, Series, SeriesOf};
 
 /// A recording, read.
@@ -236,7 +250,8 @@ impl Builder {
                 }
             }
             Record::Metadata(md) => {
-                let merr = |source| {
+                let merr = |mut source: info::MetadataError| {
+                    source.message = printable(&source.message);
                     Stop::Fatal(ReadError::Metadata {
                         path: path.clone(),
                         source,
@@ -292,7 +307,9 @@ impl Builder {
             return Err(Stop::Fatal(ReadError::SchemaVersion {
                 path,
                 channel: c.topic.clone(),
-                found: version.cloned().unwrap_or_else(|| "(none)".into()),
+                found: version
+                    .map(|v| printable(v))
+                    .unwrap_or_else(|| "(none)".into()),
                 expected: msgs::SCHEMA_VERSION,
             }));
         }
@@ -306,6 +323,7 @@ impl Builder {
         let Some((name, encoding, text)) = self.schemas.get(&c.schema_id) else {
             return Err(fail(format!("schema {} is not in the file", c.schema_id)));
         };
+        let (name, encoding) = (&printable(name), &printable(encoding));
         let (want_name, want_text) = schema_of(topic);
         if *name != want_name || encoding != codec::SCHEMA_ENCODING {
             return Err(fail(format!(

@@ -220,3 +220,23 @@ fn honest_recordings_read_within_the_bound() {
     }
     assert!(memory_bound(0) < 1 << 30);
 }
+
+/// `maglev fuzz recording --seed 1` case 88253: a schema name with a line
+/// break, changed behind a matching chunk CRC, made a message of two lines.
+#[test]
+fn fuzz_case_88253_a_line_break_in_a_schema_name_stays_on_one_line() {
+    let corpus: Vec<Vec<u8>> = [Compression::None, Compression::Lz4, Compression::Zstd]
+        .into_iter()
+        .map(|c| sample_of(&format!("corpus-{}.mcap", c.name()), c, 60))
+        .collect();
+    let mut rng = replay::mutate::Rng::new(1u64.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 88253);
+    let base = &corpus[rng.below(3)];
+    let donor = &corpus[rng.below(3)];
+    let (_, bytes) = replay::mutate::mutate(base, donor, &mut rng);
+    let text = match read(&bytes) {
+        Ok(rec) => rec.truncated.unwrap_or_default(),
+        Err(e) => e.to_string(),
+    };
+    assert!(text.contains("schema"), "{text}");
+    assert_eq!(text.lines().count(), 1, "{text}");
+}
