@@ -57,6 +57,9 @@ enum Command {
     /// Fly a scenario once per single fault (every sensor channel, every
     /// coil): detection, action, collisions, gap use, isolation after.
     Faults(cmd::faults::FaultsArgs),
+    /// Feed damaged recordings or configurations to their readers: counts
+    /// panics, messages of several lines and peak memory (exit 1 if any).
+    Fuzz(cmd::fuzz::FuzzArgs),
 }
 
 fn run(cli: Cli) -> Outcome {
@@ -71,6 +74,7 @@ fn run(cli: Cli) -> Outcome {
         Some(Command::Transmissibility(a)) => cmd::transmissibility::run(a),
         Some(Command::Montecarlo(a)) => cmd::montecarlo::run(a),
         Some(Command::Faults(a)) => cmd::faults::run(a),
+        Some(Command::Fuzz(a)) => cmd::fuzz::run(a),
     }
 }
 

@@ -2,6 +2,7 @@
 
 pub mod bench;
 pub mod faults;
+pub mod fuzz;
 pub mod linearize;
 pub mod montecarlo;
 pub mod replay;
