@@ -15,6 +15,10 @@ pub enum IpcError {
     Stopped,
     #[error("run id `{0}`: must be 1–16 characters of a–z and 0–9")]
     BadRunId(String),
+    /// A directory or file of the run that is not private to this user
+    /// (someone else's, a symbolic link, open to others): refused, not used.
+    #[error("{path} {why}: refusing to use it")]
+    NotPrivate { path: String, why: String },
 }
 
 /// An iceoryx2 error as an [`IpcError::Iceoryx`] about `what`.

@@ -64,7 +64,7 @@ impl Ipc {
         stop: Arc<AtomicBool>,
     ) -> Result<Ipc, IpcError> {
         iceoryx2::prelude::set_log_level(LogLevel::Error);
-        let config = run.config()?;
+        let config = run.node_config()?;
         let node = NodeBuilder::new()
             .name(&NodeName::new(name).map_err(ice("node name"))?)
             .config(&config)

@@ -25,7 +25,9 @@ impl Process {
                 .collect(),
         };
         let text = serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?;
-        std::fs::write(path, text).map_err(|e| format!("{}: {e}", path.display()))
+        // In the run's private directory: 0600, never through a link.
+        crate::ipc::write_private_file(path, text.as_bytes())
+            .map_err(|e| format!("{}: {e}", path.display()))
     }
 }
 
