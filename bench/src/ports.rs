@@ -54,7 +54,7 @@ impl Ports {
         send: &'static str,
         recv: &'static str,
     ) -> Result<Ports, String> {
-        let config = run.config().map_err(|e| e.to_string())?;
+        let config = run.node_config().map_err(|e| e.to_string())?;
         let node = NodeBuilder::new()
             .name(&NodeName::new(name).map_err(ice("node name"))?)
             .config(&config)

@@ -220,6 +220,15 @@ pub fn test_run_id(tag: u32) -> RunId {
     .expect("a valid run id")
 }
 
+/// The runs whose directories a launcher run with `TMPDIR=tmp` made (in the
+/// user's private directory under `tmp`), each knowing that `tmp`.
+pub fn runs_under(tmp: &std::path::Path) -> Vec<RunId> {
+    runtime::ipc::run_dirs_in(tmp)
+        .into_iter()
+        .filter_map(|(id, _)| RunId::new(&id).ok().map(|r| r.under(tmp)))
+        .collect()
+}
+
 /// The `maglev` executable beside the node binaries.
 pub fn maglev_exe() -> std::path::PathBuf {
     let plant =

@@ -7,7 +7,7 @@ use std::os::unix::process::CommandExt;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use maglev_tests::{maglev_exe, processes_mentioning};
+use maglev_tests::{maglev_exe, processes_mentioning, runs_under};
 use runtime::ipc::{leftover_files, RunId};
 
 /// The run directory the launcher made under `tmp`, once all six are up.
@@ -18,15 +18,10 @@ fn wait_for_run(tmp: &std::path::Path) -> RunId {
             start.elapsed() < Duration::from_secs(30),
             "the run did not start"
         );
-        if let Ok(entries) = std::fs::read_dir(tmp) {
-            for e in entries.flatten() {
-                let name = e.file_name().to_string_lossy().into_owned();
-                if let Some(id) = name.strip_prefix("maglev-run-") {
-                    let tag = tmp.display().to_string();
-                    if processes_mentioning(&tag).len() >= 6 {
-                        return RunId::new(id).unwrap();
-                    }
-                }
+        if let Some(run) = runs_under(tmp).pop() {
+            let tag = tmp.display().to_string();
+            if processes_mentioning(&tag).len() >= 6 {
+                return run;
             }
         }
         std::thread::sleep(Duration::from_millis(20));

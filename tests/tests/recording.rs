@@ -232,11 +232,7 @@ fn the_official_python_reader_decodes_a_recording_of_processes_to_the_same_bits(
 
 /// The run's id, from the run directory the launcher made under `tmp`.
 fn run_id_under(tmp: &Path) -> Option<runtime::ipc::RunId> {
-    std::fs::read_dir(tmp).ok()?.flatten().find_map(|e| {
-        let name = e.file_name().to_string_lossy().into_owned();
-        name.strip_prefix("maglev-run-")
-            .and_then(|id| runtime::ipc::RunId::new(id).ok())
-    })
+    maglev_tests::runs_under(tmp).pop()
 }
 
 #[test]

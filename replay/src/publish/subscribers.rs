@@ -49,7 +49,7 @@ pub(super) fn wait_for_subscribers(
         run: run.clone(),
         source,
     };
-    let config = run.config().map_err(ipc_err)?;
+    let config = run.node_config().map_err(ipc_err)?;
     let name = NodeName::new("replay-publish-probe")
         .map_err(ice("probe node name"))
         .map_err(ipc_err)?;

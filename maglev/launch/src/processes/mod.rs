@@ -2,7 +2,8 @@
 //! `maglev-<node>` binaries) on iceoryx2, launched, watched and torn down from
 //! here, with this process as the observer that reads every topic.
 //!
-//! A run: write each node's spec as JSON in a fresh run directory; open the
+//! A run: write each node's spec as JSON in a fresh run directory (0700, in
+//! the user's private directory; files 0600, never through a link); open the
 //! observer's subscribers; start the six processes under a fresh [`RunId`];
 //! wait until each says `ready` (or name the one that did not); say `go`;
 //! read every topic of every tick, checking between waits that no child has
@@ -154,14 +155,19 @@ pub fn run_processes_recorded(
     if !ipc::leftover_files(&run).is_empty() {
         bail!("run id {run} is in use: iceoryx2 files with its prefix exist");
     }
-    let dir = std::env::temp_dir().join(format!("maglev-run-{run}"));
-    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    // The run's directory: fresh (never an existing one), 0700, in the
+    // user's private directory, with this process recorded as its launcher
+    // so that a later launcher can tell if this one died (`sweep_stale_runs`).
+    let dir = run.create_run_dir()?;
     // Declared before the observer's ports, so dropped after them.
     let mut crew = Crew::new(run.clone()).with_dir(dir.clone());
     let spec_files = start::write_specs(&dir, &specs)?;
     let mut obs = observer::Observer::open(&run, recorder.is_some())?;
     start::spawn_all(&mut crew, &exes, &spec_files, &specs, popts, &dir, &run)?;
     start::handshake(&mut crew, popts.startup_timeout)?;
+    // Every process has made its ports: none of the run's objects in
+    // /dev/shm may be someone else's or open to others (runtime::ipc::shm).
+    run.make_private()?;
     start::go(&mut crew, popts.clock)?;
     let go = Instant::now();
     let ticks = specs.clock.ticks;

@@ -20,18 +20,22 @@ fn write_spec<T: serde::Serialize>(dir: &Path, name: &str, spec: &T) -> anyhow::
     let path = dir.join(format!("{name}.json"));
     let text = serde_json::to_string_pretty(spec)
         .with_context(|| format!("writing the spec of {name}"))?;
-    std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))?;
+    // 0600, never over an existing file nor through a symbolic link.
+    ipc::write_private_file(&path, text.as_bytes())
+        .with_context(|| format!("writing {}", path.display()))?;
     Ok(path)
 }
 
 /// Each process's spec file, in the order of `msgs::PROCESSES`.
 pub(super) fn write_specs(dir: &Path, specs: &NodeSpecs) -> anyhow::Result<[PathBuf; 6]> {
+    // Both loops share one controller spec (one file: a file is never rewritten).
+    let controller = write_spec(dir, "controller", &specs.controller)?;
     Ok([
         write_spec(dir, "plant", &specs.plant)?,
         write_spec(dir, "estimator", &specs.estimator)?,
         write_spec(dir, "supervisor", &specs.supervisor)?,
-        write_spec(dir, "controller", &specs.controller)?,
-        write_spec(dir, "controller", &specs.controller)?,
+        controller.clone(),
+        controller,
         write_spec(dir, "allocator", &specs.allocator)?,
     ])
 }
