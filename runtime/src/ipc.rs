@@ -43,7 +43,7 @@ pub use error::IpcError;
 pub use latency::{LatencyHandle, LatencyLog, LatencyLogs, LatencyReport, LatencySummary};
 pub use private::{
     ensure_private_dir, private_dir_in, run_dirs_in, verify_private_dir, write_private_file,
-    ICEORYX_DIR, LAUNCHER_FILE, RUN_DIR_PREFIX,
+    ICEORYX_DIR, LAUNCHER_FILE, RUN_DIR_PREFIX, SYSTEM_TMP,
 };
 pub use publisher::{LossyOut, Out};
 pub use run_id::{

@@ -12,8 +12,10 @@
 //! wired by the `maglev` launcher. No transport requires any change to a node.
 //!
 //! What this crate must never do: contain control or physics logic, let a
-//! message of tick k be consumed as tick j, drop a message silently, or leave
-//! a process or a file of a run behind.
+//! message of tick k be consumed as tick j, drop a message silently, leave
+//! a process or a file of a run behind, or let another local user read or
+//! write a run's files (`ipc`: the user's private directory, 0600 objects in
+//! `/dev/shm`).
 
 pub mod crew;
 pub mod ipc;

@@ -147,6 +147,7 @@ fn another_user_can_neither_read_nor_disturb_a_running_run() {
     let private = private_dir_in(tmp);
     let run_dir = run.run_dir();
     let root = run.iceoryx_root();
+    let root_parent = root.parent().unwrap().to_path_buf();
     let specs: Vec<PathBuf> = std::fs::read_dir(&run_dir)
         .unwrap()
         .flatten()
@@ -161,7 +162,7 @@ fn another_user_can_neither_read_nor_disturb_a_running_run() {
     assert!(specs.len() >= 6, "{specs:?}");
 
     // What the run made, as its owner sees it.
-    for dir in [&private, &run_dir, &root] {
+    for dir in [&private, &run_dir, &root_parent, &root] {
         assert_eq!(mode(dir), 0o700, "{}", dir.display());
     }
     for f in &specs {
@@ -181,7 +182,7 @@ fn another_user_can_neither_read_nor_disturb_a_running_run() {
         assert!(!readable(f), "uid {OTHER} read {}", f.display());
         assert!(!writable(f), "uid {OTHER} opened {} to write", f.display());
     }
-    for dir in [&private, &run_dir, &root] {
+    for dir in [&private, &run_dir, &root_parent, &root] {
         assert!(
             !as_other("ls \"$1\"", &[dir]).status.success(),
             "uid {OTHER} listed {}",

@@ -327,9 +327,10 @@ fn a_run_killed_with_sigkill_leaves_a_recording_readable_up_to_the_last_flush() 
         assert!(start.elapsed() < Duration::from_secs(10), "children left");
         std::thread::sleep(Duration::from_millis(20));
     }
+    // What the next launcher's sweep does: the launcher is gone, so its run
+    // directory, its node's files and the node counter go.
     if let Some(run) = run_id_under(&tmp) {
-        let _ = run.remove_stale_resources();
-        let _ = run.remove_domain();
+        runtime::ipc::sweep_stale_runs_in(&tmp, Duration::ZERO);
         let left = runtime::ipc::leftover_files(&run);
         assert!(left.is_empty(), "{left:?}");
     }
@@ -427,7 +428,7 @@ fn a_real_time_recording_with_a_stalled_node_replays_bit_for_bit_from_its_traces
     let file = d.path().join("rt.mcap");
     let tmp = d.path().join("tmp");
     std::fs::create_dir_all(&tmp).unwrap();
-    let child = Command::new(maglev_exe())
+    let mut child = Command::new(maglev_exe())
         .args([
             "run",
             "--transport",
@@ -462,6 +463,10 @@ fn a_real_time_recording_with_a_stalled_node_replays_bit_for_bit_from_its_traces
             start.elapsed() < Duration::from_secs(30),
             "the run did not start"
         );
+        if child.try_wait().unwrap().is_some() {
+            let out = child.wait_with_output().unwrap();
+            panic!("the run ended before it was seen: {}", text(&out.stderr));
+        }
         let found = run_id_under(&tmp).and_then(|run| {
             maglev_tests::processes_of_run(&run)
                 .into_iter()

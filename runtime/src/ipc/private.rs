@@ -1,10 +1,11 @@
 //! The per-user private directory every run keeps its files in:
-//! `<tmp>/maglev-<uid>` (`<tmp>` is the temp directory, `$TMPDIR` or `/tmp`),
-//! mode 0700, owned by the user. Inside it: iceoryx2's root (`iceoryx2/`:
-//! nodes, services, event sockets) and one directory per run launched
+//! `<tmp>/maglev-<uid>`, mode 0700, owned by the user. In the one under the
+//! temp directory (`$TMPDIR`, else `/tmp`): one directory per run launched
 //! (`run-<id>/`: the specs, the latency reports, and `launcher`, the
 //! launcher's pid and start time, by which a later launcher tells a crashed
-//! run from a running one).
+//! run from a running one). In the one under `/tmp` (the same one unless
+//! `$TMPDIR` is set): iceoryx2's root (`iceoryx2/`: nodes, services, event
+//! sockets), at a path short enough for a socket's.
 //!
 //! Why: iceoryx2's default root, `/tmp/iceoryx2`, is shared by every user —
 //! whoever creates it first owns it, and everything in it was readable by
@@ -23,6 +24,9 @@ use super::error::IpcError;
 
 /// iceoryx2's root under the private directory.
 pub const ICEORYX_DIR: &str = "iceoryx2";
+/// The temp directory of iceoryx2's root: always this one, short enough for
+/// the event sockets' paths (at most 108 bytes) whatever `$TMPDIR` is.
+pub const SYSTEM_TMP: &str = "/tmp";
 /// The name of a run's directory under the private directory: this, then the run id.
 pub const RUN_DIR_PREFIX: &str = "run-";
 /// The file in a run's directory that names the launcher: `<pid> <start time>`.

@@ -101,9 +101,12 @@ impl RunId {
         private::create_run_dir(&self.temp_dir(), &self.id)
     }
 
-    /// iceoryx2's root for this run (the user's, not only this run's).
+    /// iceoryx2's root for this run (the user's, not only this run's): in
+    /// the private directory under `/tmp`, whatever `$TMPDIR` says, because
+    /// iceoryx2 puts its event sockets there and a socket's path must fit in
+    /// 108 bytes (under a test's `$TMPDIR` it did not: `ResourceCreationFailed`).
     pub fn iceoryx_root(&self) -> PathBuf {
-        private::private_dir_in(&self.temp_dir()).join(ICEORYX_DIR)
+        private::private_dir_in(Path::new(private::SYSTEM_TMP)).join(ICEORYX_DIR)
     }
 
     pub fn as_str(&self) -> &str {
@@ -122,7 +125,7 @@ impl RunId {
         let mut config = Config::default();
         config.global.prefix =
             FileName::new(self.file_prefix().as_bytes()).map_err(ice("file prefix"))?;
-        let root = private::ensure_iceoryx_root(&self.temp_dir())?;
+        let root = private::ensure_iceoryx_root(Path::new(private::SYSTEM_TMP))?;
         let mut bytes = root.into_os_string().into_encoded_bytes();
         bytes.push(b'/');
         config
@@ -312,7 +315,7 @@ fn runs_on_disk(tmp: &Path) -> Vec<(RunId, SystemTime)> {
         .filter(|p| shm::owned_by_us(p))
         .collect();
     files.extend(files_with_prefix(
-        &private::private_dir_in(tmp).join(ICEORYX_DIR),
+        &private::private_dir_in(Path::new(private::SYSTEM_TMP)).join(ICEORYX_DIR),
         "mglv",
     ));
     for path in files {
