@@ -29,7 +29,8 @@ pub(super) type Count = Box<dyn Fn() -> Ports>;
 
 /// A probe node of its own in `run`, to count ports with.
 pub(super) fn probe(run: &RunId) -> Result<Node<ipc::Service>, IpcError> {
-    let config = run.config()?;
+    // The node counter made private before iceoryx2 makes it open to all.
+    let config = run.node_config()?;
     let name = NodeName::new("replay-publish-probe").map_err(ice("probe node name"))?;
     NodeBuilder::new()
         .name(&name)
