@@ -108,6 +108,36 @@ impl CircuitDrive {
     }
 }
 
+impl crate::Plant {
+    /// Advance the coil drives over the tick starting at `t0` (s) with the
+    /// acting command `cmd_a` (A; the drive's DAC clamps and quantises it),
+    /// each coil's back-EMF from its velocity at the tick's start, held over
+    /// the tick (`coil_drive`: it changes by well under 1 mm/s in a tick).
+    pub(crate) fn advance_circuit(&mut self, t0: f64, cmd_a: &[f64; N_COILS]) {
+        let env = match self.env_end {
+            Some((t, env)) if t == t0 => env,
+            _ => self.surroundings(t0),
+        };
+        let p = &self.params;
+        let w = coil_velocities_of(p, &self.state, &env.base, env.c_base);
+        // The back-EMF constant is the force constant, so it follows the
+        // coil's place in its gap as the force does (held over the tick, as
+        // the velocity is): the power balance f·w = k_e·w·i holds.
+        let gap_factor = model::actuators::has_force_constant_profile(p).then(|| {
+            let c_b = env.c_base;
+            let c_rel = c_b.transpose() * attitude_matrix(self.state.theta_rad);
+            let r_rel = c_b.transpose() * (self.state.pos_m - env.base.pos_m);
+            std::array::from_fn(|a| {
+                let s = model::actuators::gap_position_m(p, a, r_rel, c_rel);
+                model::actuators::force_constant_factor(p, a, s)
+            })
+        });
+        if let Some(circuit) = self.circuit.as_mut() {
+            circuit.advance(cmd_a, &w, gap_factor.as_ref());
+        }
+    }
+}
+
 /// [`coil_velocities_mps`] of the platform in state `s` (absolute, as the
 /// plant integrates it) over a base moving as `base` with attitude `c_b`.
 pub(crate) fn coil_velocities_of(
