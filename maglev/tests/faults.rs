@@ -1,34 +1,14 @@
 //! Injected faults on the command line and in scenario files: refused with
 //! one line when impossible, recorded, and replayed bit for bit.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod common;
+use common::{maglev_in, scratch, text, Scratch};
 
-fn maglev_in(dir: &Path, args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_maglev"))
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("maglev runs")
-}
-
-struct Scratch(PathBuf);
-
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
+use std::path::Path;
+use std::process::Command;
 
 fn tmp(name: &str) -> Scratch {
-    let d = std::env::temp_dir().join(format!("maglev-faults-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    Scratch(d)
-}
-
-fn text(b: &[u8]) -> String {
-    String::from_utf8_lossy(b).into_owned()
+    scratch("faults", name)
 }
 
 fn json(path: &Path) -> serde_json::Value {

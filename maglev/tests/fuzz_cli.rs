@@ -4,38 +4,17 @@
 //! end with exit 2 and one line on stderr, never with a crash or exit 0;
 //! `--publish` onto a live run is refused the same way.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod common;
+use common::{maglev_in, scratch, text, Scratch};
+
+use std::process::Output;
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 
 use replay::mutate::{mutate, records, Rng};
 
-fn maglev_in(dir: &Path, args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_maglev"))
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("maglev runs")
-}
-
-struct Scratch(PathBuf);
-
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
-
 fn tmp(name: &str) -> Scratch {
-    let d = std::env::temp_dir().join(format!("maglev-fuzzcli-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    Scratch(d)
-}
-
-fn text(b: &[u8]) -> String {
-    String::from_utf8_lossy(b).into_owned()
+    scratch("fuzzcli", name)
 }
 
 /// Exit 2 and one line on stderr.

@@ -1,38 +1,18 @@
 //! `maglev run` records by default; `maglev replay` and `maglev report` on
 //! files that are not what they should be: one line on stderr, exit code 2.
 
+mod common;
+use common::{maglev_in, scratch, text, Scratch};
+
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::path::Path;
+use std::process::Output;
 
 use msgs::Topic;
 use replay::info::{self, RunInfo};
 
-fn maglev_in(dir: &Path, args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_maglev"))
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("maglev runs")
-}
-
-struct Scratch(PathBuf);
-
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
-
 fn tmp(name: &str) -> Scratch {
-    let d = std::env::temp_dir().join(format!("maglev-reccli-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    Scratch(d)
-}
-
-fn text(b: &[u8]) -> String {
-    String::from_utf8_lossy(b).into_owned()
+    scratch("reccli", name)
 }
 
 /// Exit 2 and one line on stderr containing `needle`.

@@ -20,6 +20,14 @@ pub struct FailureCounts {
     /// Ticks the estimator called its inputs invalid.
     pub invalid_estimate_ticks: u64,
     pub first_invalid_estimate_s: Option<f64>,
+    /// Ticks on which the estimator left an input channel out (non-finite or
+    /// at its range: `Estimate::rejected_channels`), when it first did, and
+    /// every channel it ever left out (the masks' bits together: 0–5 base
+    /// accelerometers, 6–11 platform, 12–19 PSD). Not a failure: with eight
+    /// PSD channels for six DOF the pose is solved without one or two.
+    pub rejected_channel_ticks: u64,
+    pub first_rejected_channel_s: Option<f64>,
+    pub rejected_channels_ever: u32,
     /// Ticks in Safe (coils off).
     pub safe_ticks: u64,
     pub first_safe_s: Option<f64>,

@@ -7,8 +7,9 @@
 //! dropout, bias step} and every coil × {open, stuck, half gain, saturated}.
 //! Faults of messages and processes are not injected yet (docs/faults.md).
 //!
-//! Detection today is what the supervisor does: its invalid-input count and
-//! Safe. A fault the loop rides through without either is "not detected",
+//! Detection today is what the estimator and the supervisor do: a channel
+//! left out by the estimator's range check, an invalid estimate, Safe. A
+//! fault the loop rides through without any of them is "not detected",
 //! whatever its effect; that is the measurement the detection, isolation and
 //! recovery nodes are to improve.
 
@@ -74,7 +75,7 @@ pub struct FaultRun {
     pub detected: bool,
     /// From the fault's start to its detection (s).
     pub detect_latency_s: Option<f64>,
-    /// What was done about it: `none`, `safe (coils off)`.
+    /// What was done about it: `none`, `channel left out`, `safe (coils off)`.
     pub action: String,
     pub collisions: u64,
     pub max_gap_fraction: f64,
@@ -208,12 +209,17 @@ fn row(fault: &str, command: &str, at_s: f64, summary: Result<crate::Summary, St
         }
     };
     let f = &s.metrics.failures;
-    // The supervisor's reactions, from the fault's start on.
-    let detected_at = [f.first_invalid_estimate_s, f.first_safe_s]
-        .into_iter()
-        .flatten()
-        .filter(|t| *t >= at_s)
-        .reduce(f64::min);
+    // The estimator's and the supervisor's reactions, from the fault's
+    // start on: a channel left out, an invalid estimate, Safe.
+    let detected_at = [
+        f.first_rejected_channel_s,
+        f.first_invalid_estimate_s,
+        f.first_safe_s,
+    ]
+    .into_iter()
+    .flatten()
+    .filter(|t| *t >= at_s)
+    .reduce(f64::min);
     let ratios = s.isolation.as_array().map(|d| d.ratio);
     let ratio_after = ratios.iter().flatten().copied().reduce(f64::min);
     FaultRun {
@@ -222,6 +228,8 @@ fn row(fault: &str, command: &str, at_s: f64, summary: Result<crate::Summary, St
         detect_latency_s: detected_at.map(|t| t - at_s),
         action: if f.safe_ticks > 0 {
             "safe (coils off)".into()
+        } else if f.rejected_channel_ticks > 0 {
+            "channel left out".into()
         } else {
             "none".into()
         },

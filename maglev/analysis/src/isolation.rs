@@ -398,6 +398,14 @@ impl Analysis {
                 t,
             );
         }
+        if r.estimate.rejected_channels != 0 {
+            count_at(
+                &mut f.rejected_channel_ticks,
+                &mut f.first_rejected_channel_s,
+                t,
+            );
+            f.rejected_channels_ever |= r.estimate.rejected_channels;
+        }
         if r.supervision.mode == Mode::Safe {
             count_at(&mut f.safe_ticks, &mut f.first_safe_s, t);
         }
@@ -490,6 +498,9 @@ mod tests {
             if k >= 3 {
                 r.supervision.mode = Mode::Safe;
             }
+            if k == 1 || k == 3 {
+                r.estimate.rejected_channels = 1 << (12 + k);
+            }
             if k == 4 {
                 r.coils.current_cmd_a[7] = f64::INFINITY;
                 r.truth.max_gap_fraction = 1.2;
@@ -511,6 +522,11 @@ mod tests {
             (1, Some(0.002))
         );
         assert_eq!((f.safe_ticks, f.first_safe_s), (3, Some(0.003)));
+        assert_eq!(
+            (f.rejected_channel_ticks, f.first_rejected_channel_s),
+            (2, Some(0.001))
+        );
+        assert_eq!(f.rejected_channels_ever, (1 << 13) | (1 << 15));
         assert_eq!(
             (f.nonfinite_command_ticks, f.first_nonfinite_command_s),
             (1, Some(0.004))
