@@ -507,6 +507,7 @@ fn a_real_time_recording_with_a_stalled_node_replays_bit_for_bit_from_its_traces
         "{}",
         text(&out.stderr)
     );
+    let failed_physically = out.status.code() == Some(3);
     let s = json(&d.path().join("rt.json"));
     let estimator_misses = s["deadline_misses_by_process"]["estimator"]
         .as_u64()
@@ -532,8 +533,14 @@ fn a_real_time_recording_with_a_stalled_node_replays_bit_for_bit_from_its_traces
             .and_then(|t| t.split(' ').next())
             .and_then(|t| t.parse().ok())
             .unwrap();
-        // The estimator published one step per tick it was awake for.
-        assert!(n > 3000, "{line}");
+        // The estimator published one step per tick it was awake for; so
+        // did every node of a run that stayed out of Safe (in Safe the
+        // loops stop: 2946 controller-abs steps in a run that collided).
+        if node == replay::rerun::NodeKind::Estimator || !failed_physically {
+            assert!(n > 3000, "{line}");
+        } else {
+            assert!(n > 0, "{line}");
+        }
         println!("{line}");
     }
     // A changed gain still shows, at a traced step.
