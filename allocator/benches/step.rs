@@ -61,8 +61,10 @@ fn step(c: &mut Criterion) {
     let inputs = inputs();
     let mut alloc = Allocator::new(
         Params::paper(),
+        // The coil check on, as `config/paper.toml` has it.
         &AllocatorFile {
-            failed_coils: vec![],
+            coil_current_tolerance_a: 0.002,
+            ..Default::default()
         },
     )
     .expect("builds");

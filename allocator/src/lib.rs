@@ -6,7 +6,13 @@
 //!
 //! * minimum norm, `f₀ = Bᵀ(BBᵀ)⁻¹W` (a 6×6 Cholesky solve per tick; SVD
 //!   pseudo-inverse when failed coils leave BBᵀ singular);
-//! * a failed coil is a zeroed column: the others take its share;
+//! * a failed coil is a zeroed column: the others take its share. A coil is
+//!   failed when the configuration says so, or when its measured current
+//!   stops following its commands (`coil_monitor.rs`, issue 12): from that
+//!   tick on it is flown around and its amplifier inhibited
+//!   (`Coils::failed_coils`, which switches the coil out in the plant); until
+//!   the inhibit acts, the force of what it still carries (a stuck or railed
+//!   amplifier) is taken out of the wrench the others make;
 //! * the ground DC bias — the coil forces that carry the weight, `B⁺·[0 0 mg 0 0 0]`
 //!   — is added on top (only when gravity is on);
 //! * saturation scales the dynamic part alone by the largest factor in (0, 1]
@@ -24,12 +30,38 @@ use msgs::{port, Coils, Estimate, Mode, Port, Supervision, Wrench};
 use runtime::{Node, Tick};
 use serde::{Deserialize, Serialize};
 
+pub mod coil_monitor;
+use coil_monitor::CoilMonitor;
+
 /// `[allocator]` of `config/paper.toml`.
 #[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct AllocatorFile {
     /// Coils (1–8) known to have failed; they are never commanded.
     pub failed_coils: Vec<u32>,
+    /// The current a healthy coil's measurement may differ from its
+    /// commands' lag by, beyond [`coil_monitor::RELATIVE_TOLERANCE`] of it
+    /// (A); 0 (or absent, as in recordings made before) checks nothing.
+    #[serde(default)]
+    pub coil_current_tolerance_a: f64,
+    /// Ticks in a row of mismatch that find a coil faulty (≥ 1).
+    #[serde(default = "default_coil_check_ticks")]
+    pub coil_check_ticks: u32,
+}
+
+fn default_coil_check_ticks() -> u32 {
+    5
+}
+
+/// No coil failed, none checked.
+impl Default for AllocatorFile {
+    fn default() -> Self {
+        AllocatorFile {
+            failed_coils: vec![],
+            coil_current_tolerance_a: 0.0,
+            coil_check_ticks: default_coil_check_ticks(),
+        }
+    }
 }
 
 /// What an allocator process is built from.
@@ -37,12 +69,18 @@ pub struct AllocatorFile {
 pub struct AllocatorSpec {
     pub params: model::ParamsFile,
     pub allocator: AllocatorFile,
+    /// Ticks between a command's tick and the tick after which it acts
+    /// (`[plant] compute_latency_ticks`): what the coil check allows for.
+    #[serde(default)]
+    pub command_latency_ticks: u32,
 }
 
 impl AllocatorSpec {
     pub fn build(&self) -> Result<Allocator, String> {
         let params = self.params.to_si().map_err(|e| e.to_string())?;
-        Allocator::new(params, &self.allocator).map_err(|e| e.to_string())
+        let mut a = Allocator::new(params, &self.allocator).map_err(|e| e.to_string())?;
+        a.command_latency_ticks = self.command_latency_ticks;
+        Ok(a)
     }
 }
 
@@ -52,6 +90,10 @@ pub enum AllocatorError {
     NoSuchCoil(u32),
     #[error("allocator.failed_coils: without coils {0:?} the rest cannot produce all six wrench components")]
     Uncontrollable(Vec<u32>),
+    #[error("allocator.coil_current_tolerance_a: {0} must be finite and in [0, 1] A")]
+    Tolerance(f64),
+    #[error("allocator.coil_check_ticks: {0} must be in [1, 10000]")]
+    CheckTicks(u32),
 }
 
 /// Everything the allocator reads on one tick.
@@ -88,16 +130,37 @@ pub struct Allocator {
     mask: [f64; N_COILS],
     all_working: bool,
     weight_wrench: Vec6,
+    /// Bits of the coils configured as failed.
+    configured_failed: u32,
+    tolerance_a: f64,
+    check_ticks: u32,
+    command_latency_ticks: u32,
+    /// Built on the first step, when the tick's length is known.
+    monitor: Option<CoilMonitor>,
+    /// Bits of the coils the monitor found faulty.
+    found_failed: u32,
+    /// What was written last tick (A).
+    last_cmd_a: [f64; N_COILS],
 }
 
 impl Allocator {
     pub fn new(params: Params, cfg: &AllocatorFile) -> Result<Self, AllocatorError> {
+        if !(cfg.coil_current_tolerance_a.is_finite()
+            && (0.0..=1.0).contains(&cfg.coil_current_tolerance_a))
+        {
+            return Err(AllocatorError::Tolerance(cfg.coil_current_tolerance_a));
+        }
+        if !(1..=10_000).contains(&cfg.coil_check_ticks) {
+            return Err(AllocatorError::CheckTicks(cfg.coil_check_ticks));
+        }
         let mut mask = [1.0; N_COILS];
+        let mut configured_failed = 0u32;
         for &c in &cfg.failed_coils {
             if !(1..=N_COILS as u32).contains(&c) {
                 return Err(AllocatorError::NoSuchCoil(c));
             }
             mask[(c - 1) as usize] = 0.0;
+            configured_failed |= 1 << (c - 1);
         }
         let mut b = effectiveness(&params, glam::DMat3::IDENTITY, DVec3::ZERO);
         for (a, m) in mask.iter().enumerate() {
@@ -107,12 +170,64 @@ impl Allocator {
             return Err(AllocatorError::Uncontrollable(cfg.failed_coils.clone()));
         }
         let weight = params.mass_kg * params.gravity_m_per_s2;
-        Ok(Allocator {
+        let mut a = Allocator {
             all_working: mask.iter().all(|m| *m == 1.0),
             mask,
             weight_wrench: Vec6::new(0.0, 0.0, weight, 0.0, 0.0, 0.0),
             params,
-        })
+            configured_failed,
+            tolerance_a: cfg.coil_current_tolerance_a,
+            check_ticks: cfg.coil_check_ticks,
+            command_latency_ticks: 0,
+            monitor: None,
+            found_failed: 0,
+            last_cmd_a: [0.0; N_COILS],
+        };
+        a.last_cmd_a = a.bias_currents_a();
+        Ok(a)
+    }
+
+    /// Coils found faulty from their currents so far, bit a for coil a + 1.
+    pub fn found_failed_coils(&self) -> u32 {
+        self.found_failed
+    }
+
+    /// How near a healthy coil came to being found faulty: its largest
+    /// residual over its limit (0 with the check off).
+    pub fn coil_check_peak_ratio(&self) -> f64 {
+        self.monitor.as_ref().map_or(0.0, CoilMonitor::peak_ratio)
+    }
+
+    /// Feed the coil check this tick's measured currents and last tick's
+    /// command; fly around a coil newly found faulty.
+    fn check_coils(&mut self, tick: Tick, measured_a: &[f64; N_COILS]) {
+        if self.tolerance_a <= 0.0 {
+            return;
+        }
+        let start = self.last_cmd_a;
+        let (dt, tau, lat, tol, n) = (
+            tick.dt_s,
+            self.params.amplifier_time_constant_s,
+            self.command_latency_ticks,
+            self.tolerance_a,
+            self.check_ticks,
+        );
+        let monitor = self.monitor.get_or_insert_with(|| {
+            let mut m = CoilMonitor::new(dt, tau, lat, tol, n);
+            m.start_from(&start);
+            m
+        });
+        // The configured ones carry nothing to compare.
+        let found = monitor.update(measured_a, &self.last_cmd_a) & !self.configured_failed;
+        if found != self.found_failed {
+            self.found_failed = found;
+            for a in 0..N_COILS {
+                if found & (1 << a) != 0 {
+                    self.mask[a] = 0.0;
+                }
+            }
+            self.all_working = false;
+        }
     }
 
     /// The ground bias currents at zero attitude (A): what carries the weight.
@@ -162,7 +277,10 @@ impl Allocator {
                 otherwise
             }
         };
-        let capture = if matches!(sup.mode, Mode::Levitate | Mode::Capture) {
+        let capture = if matches!(
+            sup.mode,
+            Mode::Levitate | Mode::Capture | Mode::SafeCentre | Mode::SafeHold
+        ) {
             1.0
         } else {
             unit(sup.capture_weight, 0.0)
@@ -227,12 +345,15 @@ impl Node for Allocator {
     const NAME: &'static str = "allocator";
 
     fn step(&mut self, tick: Tick, input: &AllocatorInput) -> Coils {
+        self.check_coils(tick, &input.estimate.coil_current_a);
         let mut out = Coils {
             tick: tick.index,
             saturation_scale: 1.0,
+            failed_coils: u64::from(self.configured_failed | self.found_failed),
             ..Default::default()
         };
         if matches!(input.supervision.mode, Mode::Idle | Mode::Safe) {
+            self.last_cmd_a = out.current_cmd_a;
             return out;
         }
         let requested = Self::blend(input);
@@ -254,8 +375,22 @@ impl Node for Allocator {
         let kf = Vec8::from_row_slice(&self.params.coil_force_constant_n_per_a);
         let solver = self.min_norm(&b);
         let i_dyn = solver.solve(&w).component_div(&kf);
-        let i_bias = if self.weight_wrench[2] != 0.0 {
-            solver.solve(&self.weight_wrench).component_div(&kf)
+        // What the coils found faulty still carry (a stuck or railed
+        // amplifier) pushes with the weight: the others carry both.
+        let mut held = self.weight_wrench;
+        if self.found_failed != 0 {
+            let full = effectiveness(&self.params, attitude_matrix(theta), theta);
+            for a in 0..N_COILS {
+                let i = input.estimate.coil_current_a[a];
+                if self.found_failed & (1 << a) != 0 && i.is_finite() {
+                    held -= full.column(a)
+                        * (kf[a]
+                            * i.clamp(-self.params.current_limit_a, self.params.current_limit_a));
+                }
+            }
+        }
+        let i_bias = if held != Vec6::zeros() {
+            solver.solve(&held).component_div(&kf)
         } else {
             Vec8::zeros()
         };
@@ -284,7 +419,16 @@ impl Node for Allocator {
         out.requested = requested;
         out.achieved = std::array::from_fn(|i| achieved[i]);
         out.saturation_scale = scale;
+        self.last_cmd_a = out.current_cmd_a;
         out
+    }
+
+    /// No command goes out: the coils keep the last one, and the held
+    /// estimate's currents are not news for the coil check.
+    fn step_missed(&mut self, _: Tick, _: &AllocatorInput) {
+        if let Some(m) = &mut self.monitor {
+            m.advance(&self.last_cmd_a);
+        }
     }
 }
 
@@ -342,6 +486,7 @@ mod tests {
             Params::paper(),
             &AllocatorFile {
                 failed_coils: vec![],
+                ..Default::default()
             },
         )
         .unwrap();
@@ -359,6 +504,7 @@ mod tests {
             Params::paper(),
             &AllocatorFile {
                 failed_coils: vec![],
+                ..Default::default()
             },
         )
         .unwrap();
@@ -378,6 +524,7 @@ mod tests {
             Params::paper(),
             &AllocatorFile {
                 failed_coils: vec![2],
+                ..Default::default()
             },
         )
         .unwrap();
@@ -391,7 +538,8 @@ mod tests {
             Allocator::new(
                 Params::paper(),
                 &AllocatorFile {
-                    failed_coils: vec![9]
+                    failed_coils: vec![9],
+                    ..Default::default()
                 }
             ),
             Err(AllocatorError::NoSuchCoil(9))
@@ -400,11 +548,88 @@ mod tests {
             Allocator::new(
                 Params::paper(),
                 &AllocatorFile {
-                    failed_coils: vec![2, 4]
+                    failed_coils: vec![2, 4],
+                    ..Default::default()
                 }
             ),
             Err(AllocatorError::Uncontrollable(_))
         ));
+    }
+
+    /// A coil whose measured current stops following its commands (its
+    /// amplifier stuck at 1 A) is found within the check's ticks, is never
+    /// commanded again, and the other seven make the requested wrench with
+    /// what it still pushes taken out; a healthy coil is never found.
+    #[test]
+    fn a_coil_found_stuck_online_is_flown_around() {
+        let p = Params::paper();
+        let cfg = AllocatorFile {
+            coil_current_tolerance_a: 0.002,
+            coil_check_ticks: 5,
+            ..Default::default()
+        };
+        let mut a = Allocator::new(p.clone(), &cfg).unwrap();
+        let w = [0.5, 0.2, 1.0, 0.05, -0.03, 0.02];
+        let decay = (-tick().dt_s / p.amplifier_time_constant_s).exp();
+        let (mut current, mut last) = ([0.0; N_COILS], [0.0; N_COILS]);
+        let mut found_at = None;
+        for k in 0..200u64 {
+            // The lag plant without latency; coil 3 sticks at 1 A from tick 100.
+            for c in 0..N_COILS {
+                current[c] = last[c] + (current[c] - last[c]) * decay;
+            }
+            if k >= 100 {
+                current[2] = 1.0;
+            }
+            let mut i = input(w);
+            i.estimate.coil_current_a = current;
+            let t = Tick {
+                index: k,
+                dt_s: tick().dt_s,
+            };
+            let out = a.step(t, &i);
+            if out.failed_coils != 0 && found_at.is_none() {
+                assert!(k >= 100, "a healthy coil was found at tick {k}");
+                found_at = Some(k);
+                assert_eq!(out.failed_coils, 1 << 2);
+            }
+            if let Some(f) = found_at {
+                if k > f {
+                    assert_eq!(out.current_cmd_a[2], 0.0);
+                    // What the seven make plus what coil 3 pushes at 1 A.
+                    let b = effectiveness(&p, glam::DMat3::IDENTITY, DVec3::ZERO);
+                    let f_all = Vec8::from_fn(|c, _| {
+                        let amps = if c == 2 { 1.0 } else { out.current_cmd_a[c] };
+                        amps * p.coil_force_constant_n_per_a[c]
+                    });
+                    let made = b * f_all;
+                    for d in 0..6 {
+                        assert!(
+                            (made[d] - w[d]).abs() < 1e-9,
+                            "dof {d}: {} vs {}",
+                            made[d],
+                            w[d]
+                        );
+                    }
+                }
+            }
+            last = out.current_cmd_a;
+        }
+        let k = found_at.expect("the stuck coil is found");
+        assert!((100..110).contains(&k), "found at {k}");
+        assert_eq!(a.found_failed_coils(), 1 << 2);
+    }
+
+    #[test]
+    fn bad_coil_check_settings_are_refused() {
+        for (tol, n) in [(f64::NAN, 5), (-1.0, 5), (2.0, 5), (0.002, 0)] {
+            let cfg = AllocatorFile {
+                coil_current_tolerance_a: tol,
+                coil_check_ticks: n,
+                ..Default::default()
+            };
+            assert!(Allocator::new(Params::paper(), &cfg).is_err(), "{tol} {n}");
+        }
     }
 
     /// With a calibrated spread of force constants the currents differ
@@ -421,6 +646,7 @@ mod tests {
         };
         let none = AllocatorFile {
             failed_coils: vec![],
+            ..Default::default()
         };
         let w = [0.3, -0.2, 0.5, 0.01, -0.02, 0.015];
         let spread = Allocator::new(p.clone(), &none)
@@ -459,6 +685,7 @@ mod tests {
             p.clone(),
             &AllocatorFile {
                 failed_coils: vec![],
+                ..Default::default()
             },
         )
         .unwrap();

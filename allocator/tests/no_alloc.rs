@@ -124,16 +124,43 @@ fn allocator_step_does_not_allocate() {
     let clock = LockstepClock::new(RATE_HZ, 1.0);
     let mut ground = Params::paper();
     ground.gravity_m_per_s2 = 9.80665;
+    // The last case checks the coils, with coil 5's amplifier stuck at
+    // 1 A: the check, and the allocation around what it finds, must not
+    // allocate either.
     let cases = [
-        ("in orbit", Params::paper(), vec![]),
-        ("on the ground", ground.clone(), vec![]),
-        ("coil 2 failed", ground, vec![2]),
+        ("in orbit", Params::paper(), vec![], false),
+        ("on the ground", ground.clone(), vec![], false),
+        ("coil 2 failed", ground.clone(), vec![2], false),
+        ("coil 5 found stuck", ground, vec![], true),
     ];
-    for (name, params, failed_coils) in cases {
-        let mut alloc =
-            Allocator::new(params, &AllocatorFile { failed_coils }).expect("the allocator builds");
+    for (name, params, failed_coils, check) in cases {
+        let decay = (-1.0 / (RATE_HZ * params.amplifier_time_constant_s)).exp();
+        let mut alloc = Allocator::new(
+            params,
+            &AllocatorFile {
+                failed_coils,
+                coil_current_tolerance_a: if check { 0.002 } else { 0.0 },
+                ..Default::default()
+            },
+        )
+        .expect("the allocator builds");
+        // The coils as a lag plant without latency, coil 5 stuck.
+        let mut measured = [0.0; 8];
+        let mut input = |k: u64, last: &[f64; 8]| {
+            for (m, c) in measured.iter_mut().zip(last) {
+                *m = c + (*m - c) * decay;
+            }
+            measured[4] = 1.0;
+            let mut i = input(k);
+            i.estimate.coil_current_a = measured;
+            i
+        };
+        let mut last = [0.0; 8];
         for k in 0..WARM_UP {
-            alloc.step(clock.tick(k), &input(k));
+            last = alloc.step(clock.tick(k), &input(k, &last)).current_cmd_a;
+        }
+        if check {
+            assert_ne!(alloc.found_failed_coils() & (1 << 4), 0, "{name}");
         }
         let mut total = 0u64;
         let mut first_bad = None;
@@ -141,7 +168,7 @@ fn allocator_step_does_not_allocate() {
         let mut saturated = 0u64;
         let mut commanded = false;
         for k in WARM_UP..WARM_UP + MEASURED {
-            let input = input(k);
+            let input = input(k, &last);
             let tick = clock.tick(k);
             let (out, n) = counting(|| alloc.step(tick, &input));
             if n > 0 && first_bad.is_none() {
@@ -155,6 +182,7 @@ fn allocator_step_does_not_allocate() {
                 .all(|i| i.is_finite() && i.abs() <= 3.0));
             saturated += u64::from(out.saturation_scale < 1.0);
             commanded |= out.current_cmd_a.iter().any(|i| i.abs() > 1e-3);
+            last = out.current_cmd_a;
         }
         assert_eq!(
             total, 0,

@@ -68,6 +68,18 @@ pub struct EstimatorFile {
     /// it): the noise model's share, as those runs were flown.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ground_xy_base_share: Option<f64>,
+    /// v2: the accelerometer cross-check (`crosscheck.rs`): the residual in
+    /// one accelerometer channel, against the PSDs, that counts as a fault
+    /// (m/s²); 0 = off. Absent (a recording made before it): off.
+    #[serde(default)]
+    pub accel_crosscheck_mps2: f64,
+    /// v2: how long the residual must last (s).
+    #[serde(default = "default_crosscheck_s")]
+    pub accel_crosscheck_s: f64,
+}
+
+fn default_crosscheck_s() -> f64 {
+    0.1
 }
 
 impl EstimatorFile {
@@ -82,6 +94,8 @@ impl EstimatorFile {
             bias_random_walk_ug_per_rts: default_bias_random_walk(),
             level_s: 8.0,
             ground_xy_base_share: Some(1.0),
+            accel_crosscheck_mps2: 3e-3,
+            accel_crosscheck_s: default_crosscheck_s(),
         }
     }
 
@@ -126,6 +140,23 @@ impl EstimatorFile {
             return Err(EstimatorError::estimator(
                 "level_s",
                 "must be 0 (off) or a finite time of at least ten ticks and at most 1e6 s",
+            ));
+        }
+        if !(self.accel_crosscheck_mps2.is_finite()
+            && (0.0..=10.0).contains(&self.accel_crosscheck_mps2))
+        {
+            return Err(EstimatorError::estimator(
+                "accel_crosscheck_mps2",
+                "must be 0 (off) or a residual up to 10 m/s²",
+            ));
+        }
+        if !(self.accel_crosscheck_s.is_finite()
+            && self.accel_crosscheck_s >= tick_s
+            && self.accel_crosscheck_s <= 10.0)
+        {
+            return Err(EstimatorError::estimator(
+                "accel_crosscheck_s",
+                "must be a time from one tick to 10 s",
             ));
         }
         if let Some(share) = self.ground_xy_base_share {
@@ -176,6 +207,11 @@ pub struct EstimatorSpec {
     pub gravity_m_per_s2: f64,
     /// PSD half range (m).
     pub psd_range_m: f64,
+    /// The sensors are noisy (the scenario's `noise`): the stuck and jump
+    /// checks can run (`Estimator::check_channels`). Absent (a recording
+    /// made before the checks): false, as those runs were flown.
+    #[serde(default)]
+    pub sensors_noisy: bool,
 }
 
 impl EstimatorSpec {
@@ -189,6 +225,7 @@ impl EstimatorSpec {
             self.psd_range_m,
             &self.sensor_noise,
         )
+        .map(|e| e.check_channels(self.sensors_noisy))
         .map_err(|e| e.to_string())
     }
 }

@@ -41,9 +41,11 @@
 //! a NaN from a sensor reach its outputs.
 
 mod config;
+mod crosscheck;
 mod integrators;
 mod kf;
 mod level;
+mod monitor;
 mod node;
 mod noise;
 mod solve;
@@ -55,6 +57,7 @@ use msgs::Sensors;
 
 pub use config::{EstimatorError, EstimatorFile, EstimatorKind, EstimatorSpec};
 pub use kf::{Biquad, KfSteady};
+pub use monitor::{MonitorLimits, JUMP_ACCEL_MPS2, JUMP_SIGMAS, MAX_STUCK_TICKS, MIN_STUCK_TICKS};
 pub use noise::{EstimatorNoise, INITIAL_VEL_SIGMA};
 pub use v2::{MISSED_ACCEL_SIGMA, TILT_CORNER_HZ};
 
@@ -87,6 +90,12 @@ pub struct Estimator {
     v2: V2,
     last_good: Sensors,
     started: bool,
+    /// The stuck and jump checks (`monitor`), from the noise model; off
+    /// until [`Estimator::check_channels`] turns them on.
+    monitor_limits: MonitorLimits,
+    monitor: monitor::ChannelMonitor,
+    /// v2's accelerometer cross-check against the PSDs (`crosscheck.rs`).
+    crosscheck: crosscheck::AccelCrossCheck,
 }
 
 impl Estimator {
@@ -162,7 +171,44 @@ impl Estimator {
             v2,
             last_good: Sensors::default(),
             started: false,
+            monitor_limits: MonitorLimits::from_noise(
+                noise.accel_noise_density_ug_per_rthz * 1e-6 * G0 * (rate_hz / 2.0).sqrt(),
+                noise.accel_lsb_ug * 1e-6 * G0,
+                noise.psd_noise_sigma_um * 1e-6,
+                noise.psd_lsb_um * 1e-6,
+                dt,
+            ),
+            monitor: monitor::ChannelMonitor::new(MonitorLimits::OFF),
+            crosscheck: crosscheck::AccelCrossCheck::new(
+                cfg.accel_crosscheck_mps2,
+                (cfg.accel_crosscheck_s * rate_hz).round() as u32,
+                dt,
+            ),
         })
+    }
+
+    /// Turn the stuck and jump checks (`monitor.rs`) on, with the limits of
+    /// the noise model, or off. They need noisy sensors: a noiseless channel
+    /// on a still platform repeats itself. Before the first step only.
+    pub fn check_channels(mut self, noisy: bool) -> Self {
+        let limits = if noisy {
+            self.monitor_limits
+        } else {
+            MonitorLimits::OFF
+        };
+        self.monitor = monitor::ChannelMonitor::new(limits);
+        self
+    }
+
+    /// The largest single-channel residual of the accelerometer cross-check
+    /// so far over its limit (1 = a fault): how close a run came to one.
+    pub fn crosscheck_peak_ratio(&self) -> f64 {
+        self.crosscheck.peak_ratio()
+    }
+
+    /// The limits the checks use when they are on.
+    pub fn monitor_limits(&self) -> MonitorLimits {
+        self.monitor_limits
     }
 
     /// Which estimator this is.
@@ -266,7 +312,11 @@ mod tests {
             assert_ne!(out.rejected_channels & (1 << 15), 0);
             assert_ne!(out.rejected_channels & (1 << 8), 0);
             assert_ne!(out.rejected_channels & (1 << 5), 0);
-            assert_eq!(out.valid, 0, "an accelerometer channel is missing");
+            assert_eq!(
+                out.valid,
+                msgs::validity::PSD_ONLY,
+                "an accelerometer channel is missing: the PSDs alone hold"
+            );
             // The six remaining PSD channels still give the pose.
             assert!((out.rel_pose[0] - 1e-3).abs() < 1e-9);
             assert!(out.base_acc.iter().all(|v| v.abs() < 1e-12));

@@ -2,7 +2,7 @@
 //! step that solves the channels and runs v1 or v2.
 
 use glam::DVec3;
-use msgs::{port, Estimate, Port, Sensors};
+use msgs::{port, validity, Estimate, Port, Sensors};
 use runtime::{Node, Tick};
 
 use crate::solve::Pose;
@@ -22,6 +22,8 @@ pub(crate) struct Solved {
     /// `Estimate::valid`, `Estimate::rejected_channels`.
     pub(crate) valid: u32,
     pub(crate) rejected: u32,
+    /// The largest accelerometer reading of the tick, both sets (m/s²).
+    pub(crate) accel_level_mps2: f64,
 }
 
 /// Sensors in, the estimate out.
@@ -51,13 +53,22 @@ impl Node for Estimator {
     /// held at 0 for `FUSION_SETTLE_S` after the last missed tick.
     fn step_missed(&mut self, tick: Tick, held: &Sensors) {
         if self.kind == EstimatorKind::V1 || !self.started {
-            let _ = self.step(tick, held);
+            // Held sensors repeat themselves: not a stuck channel.
+            let _ = self.step_on(tick, held, false);
             return;
         }
         self.step_missed_v2();
     }
 
     fn step(&mut self, tick: Tick, s: &Sensors) -> Estimate {
+        self.step_on(tick, s, true)
+    }
+}
+
+impl Estimator {
+    /// One step; `fresh`: the sensors are this tick's (else held ones, which
+    /// the stuck and jump checks must not see).
+    fn step_on(&mut self, tick: Tick, s: &Sensors, fresh: bool) -> Estimate {
         let mut rejected = 0u32;
         let mut clean = *s;
         // Reject non-finite and saturated channels; hold the last good value.
@@ -73,12 +84,33 @@ impl Node for Estimator {
                 clean.platform_accel_mps2[ch] = self.last_good.platform_accel_mps2[ch];
             }
         }
-        let mut weights = [1.0; 8];
-        let mut psd_bad = 0;
         for ch in 0..8 {
             let v = s.psd_m[ch];
             if !v.is_finite() || v.abs() >= self.psd_range_m {
                 rejected |= 1 << (12 + ch);
+            }
+        }
+        // Stuck and jumping channels (`monitor.rs`): out for the rest of the
+        // run, flown around like the ones out of range.
+        let excluded = if fresh {
+            self.monitor.update(s, rejected)
+        } else {
+            self.monitor.excluded()
+        };
+        for ch in 0..6 {
+            if excluded & (1 << ch) != 0 && rejected & (1 << ch) == 0 {
+                clean.base_accel_mps2[ch] = self.last_good.base_accel_mps2[ch];
+            }
+            if excluded & (1 << (6 + ch)) != 0 && rejected & (1 << (6 + ch)) == 0 {
+                clean.platform_accel_mps2[ch] = self.last_good.platform_accel_mps2[ch];
+            }
+        }
+        rejected |= excluded;
+        let mut weights = [1.0; 8];
+        let mut psd_bad = 0;
+        for ch in 0..8 {
+            if rejected & (1 << (12 + ch)) != 0 {
+                let v = s.psd_m[ch];
                 weights[ch] = 0.0;
                 psd_bad += 1;
                 clean.psd_m[ch] = if v.is_finite() { v } else { 0.0 };
@@ -102,7 +134,13 @@ impl Node for Estimator {
         let theta_rel = DVec3::new(rel_pose[3], rel_pose[4], rel_pose[5]);
         let platform_acc = self.solve_accel(&clean.platform_accel_mps2, theta_rel);
         let base_acc = self.solve_accel(&clean.base_accel_mps2, DVec3::ZERO);
-        let valid = u32::from(pose_ok && rejected & 0xfff == 0);
+        let accel_ok = rejected & 0xfff == 0;
+        let valid = match (pose_ok, accel_ok) {
+            (true, true) => validity::VALID,
+            (true, false) => validity::PSD_ONLY,
+            (false, true) => validity::ACCEL_ONLY,
+            (false, false) => validity::INVALID,
+        };
         let solved = Solved {
             tick,
             pose,
@@ -111,10 +149,18 @@ impl Node for Estimator {
             base_acc,
             valid,
             rejected,
+            accel_level_mps2: clean
+                .base_accel_mps2
+                .iter()
+                .chain(&clean.platform_accel_mps2)
+                .fold(0.0f64, |m, v| m.max(v.abs())),
         };
-        match self.kind {
+        let mut out = match self.kind {
             EstimatorKind::V1 => self.step_v1(&solved),
             EstimatorKind::V2 => self.step_v2(&solved),
-        }
+        };
+        // The allocator checks the coils on them (`allocator::coil_monitor`).
+        out.coil_current_a = s.coil_current_a;
+        out
     }
 }

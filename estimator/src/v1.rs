@@ -1,6 +1,6 @@
 //! Estimator v1: the complementary observer of the relative velocity.
 
-use msgs::Estimate;
+use msgs::{validity, Estimate};
 
 use crate::node::Solved;
 use crate::Estimator;
@@ -24,7 +24,12 @@ impl Estimator {
             } else {
                 0.0
             };
-            let a_rel = platform_acc[i] - base_acc[i];
+            // Without the accelerometers the observer runs on the pose alone.
+            let a_rel = if s.valid == validity::PSD_ONLY || s.valid == validity::INVALID {
+                0.0
+            } else {
+                platform_acc[i] - base_acc[i]
+            };
             self.rel_pos_hat[i] += dt * (self.rel_vel_hat[i] + self.l1 * innovation);
             self.rel_vel_hat[i] += dt * (a_rel + self.l2 * innovation);
             let (v, x) = self.abs[i].step(platform_acc[i]);
@@ -46,6 +51,8 @@ impl Estimator {
             base_tilt_rad: [0.0; 2],
             valid: s.valid,
             rejected_channels: s.rejected,
+            // Filled in by the step (`node.rs`).
+            coil_current_a: [0.0; 8],
         }
     }
 }

@@ -4,7 +4,7 @@
 //! missed tick.
 
 use glam::DVec3;
-use msgs::Estimate;
+use msgs::{validity, Estimate};
 
 use crate::integrators::Section;
 use crate::kf::{Biquad, BiquadState, DofKf, DofNoise};
@@ -124,8 +124,14 @@ impl Estimator {
         let (u, a_p) = self.filter_input(&pose, levelled_platform, levelled_base);
         let base_tilt_rad = self.base_tilt(base_acc);
         let was_started = self.started;
-        let correction = self.filter_step(pose, u);
+        let accel_ok = valid == validity::VALID || valid == validity::ACCEL_ONLY;
+        let correction = self.filter_step(pose, u, accel_ok);
         let v2 = &mut self.v2;
+        if !accel_ok {
+            // Back on the accelerometers, the filter re-converges first (as
+            // after missed ticks).
+            v2.settle_ticks = v2.ticks.saturating_add(1 + v2.settle_len);
+        }
         v2.u_prev = u;
         v2.ticks = v2.ticks.saturating_add(1);
         let fusing = v2.ticks > v2.settle_ticks;
@@ -138,11 +144,23 @@ impl Estimator {
             rejected_channels: rejected,
             ..Default::default()
         };
+        let mut lp = [0.0; 6];
         let fused: [f64; 6] = std::array::from_fn(|i| {
             let c = if fusing { correction[i] } else { 0.0 };
-            let lp = v2.fusion[i].step(&v2.lowpass, c);
-            a_p[i] - v2.noise[i].fusion_weight * (v2.kf[i].z[2] - lp)
+            lp[i] = v2.fusion[i].step(&v2.lowpass, c);
+            a_p[i] - v2.noise[i].fusion_weight * (v2.kf[i].z[2] - lp[i])
         });
+        // The acceleration the PSDs do not see stands in one channel: a bias
+        // step there, in the base's set or the platform's (`crosscheck.rs`).
+        if fusing && accel_ok {
+            let level = solved.accel_level_mps2;
+            if let Some(j) = self
+                .crosscheck
+                .update(&self.geometry.accel_matrix, &lp, level)
+            {
+                self.monitor.exclude((1 << j) | (1 << (6 + j)));
+            }
+        }
         // The platform's own motion for the levelling: what the filter's
         // velocity gained since the last tick counted. Not while the filter
         // settles (after the start, after missed ticks): its velocity then
@@ -265,8 +283,11 @@ impl Estimator {
 
     /// Start the filters (the first tick), or predict them with `u` and
     /// update them with `pose`: the acceleration correction per DOF, zero on
-    /// the first tick and without a pose.
-    fn filter_step(&mut self, pose: Pose, u: [f64; 6]) -> [f64; 6] {
+    /// the first tick and without a pose. Without the accelerometers
+    /// (`accel_ok` false) the filters predict with an unknown input (0,
+    /// variance [`MISSED_ACCEL_SIGMA`]²), so the velocity is the PSD pose's,
+    /// and the correction is zero.
+    fn filter_step(&mut self, pose: Pose, u: [f64; 6], accel_ok: bool) -> [f64; 6] {
         let dt = self.dt_s;
         let v2 = &mut self.v2;
         let mut correction = [0.0; 6];
@@ -285,8 +306,16 @@ impl Estimator {
             }
             self.started = true;
         } else {
+            let q_unknown = MISSED_ACCEL_SIGMA * MISSED_ACCEL_SIGMA;
             for i in 0..6 {
                 let kf = &mut v2.kf[i];
+                if !accel_ok {
+                    kf.predict_with(0.0, q_unknown.max(v2.noise[i].q_accel));
+                    if let Some((y, cov)) = &pose {
+                        kf.update(y[i], cov[i] * v2.noise[i].psd_channel_var);
+                    }
+                    continue;
+                }
                 kf.predict(u[i]);
                 if let Some((y, cov)) = &pose {
                     let r = cov[i] * v2.noise[i].psd_channel_var;

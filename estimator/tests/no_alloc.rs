@@ -110,6 +110,8 @@ fn estimator(kind: EstimatorKind, gravity_m_per_s2: f64) -> Estimator {
         &EstimatorNoise::paper(),
     )
     .expect("the estimator builds")
+    // The recorded sensors are noisy: the stuck and jump checks run too.
+    .check_channels(true)
 }
 
 #[test]
@@ -147,7 +149,7 @@ fn estimator_step_does_not_allocate() {
                 .chain(&out.rel_pose_std)
                 .chain(&out.accel_bias_diff)
                 .all(|v| v.is_finite()));
-            valid += u64::from(out.valid);
+            valid += u64::from(out.valid == msgs::validity::VALID);
             no_pose += u64::from(out.rejected_channels.count_ones() >= 3);
             rejected += u64::from(out.rejected_channels != 0);
         }

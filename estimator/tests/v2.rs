@@ -483,7 +483,11 @@ fn bad_channels_never_reach_outputs_and_inflate_the_std() {
         s.psd_m[3] = f64::NAN;
         s.psd_m[4] = -7e-3;
     });
-    assert_eq!(after.valid, 0);
+    assert_eq!(
+        after.valid,
+        msgs::validity::ACCEL_ONLY,
+        "the pose predicted"
+    );
     assert!((0..6).all(|i| after.rel_pose_std[i] > before.rel_pose_std[i]));
     assert!((0..6).all(|i| after.rel_vel_std[i] > before.rel_vel_std[i]));
     // Accelerometer channels: non-finite and saturated ones are held.
@@ -493,7 +497,7 @@ fn bad_channels_never_reach_outputs_and_inflate_the_std() {
         s.base_accel_mps2[1] = f64::NEG_INFINITY;
         s.base_accel_mps2[4] = -60.0 * G0; // beyond ±50 g
     });
-    assert_eq!(held.valid, 0);
+    assert_eq!(held.valid, msgs::validity::PSD_ONLY, "the PSDs alone");
     assert_eq!(
         held.rejected_channels & 0xfff,
         (1 << 6) | (1 << 9) | (1 << 1) | (1 << 4)
@@ -754,5 +758,86 @@ fn on_the_ground_x_and_y_take_the_base_branch_share() {
         };
         let err = Estimator::with_noise(&cfg, geometry(), RATE_HZ, G0, 6e-3, &noise).unwrap_err();
         assert!(err.to_string().contains("ground_xy_base_share"), "{err}");
+    }
+}
+
+/// (f) Issue 12's checks on a moving, noisy platform (`monitor.rs`,
+/// `crosscheck.rs`): a healthy minute leaves no channel out and comes no
+/// closer than half the cross-check's limit; a stuck platform channel, a
+/// PSD bias step and a 1 mg accelerometer bias step are each found, the
+/// first two alone, the last with its pair (which set it is in cannot be
+/// told in orbit), and the estimate says what is left to fly on.
+#[test]
+fn faulty_channels_are_found_and_healthy_ones_never() {
+    let model = noise(0.1);
+    let build = || estimator(EstimatorKind::V2, &model).check_channels(true);
+    let mut est = build();
+    let mut src = Synth::new(21, &model, true, false);
+    for k in 0..(60.0 * RATE_HZ) as u64 {
+        let (s, _) = src.next();
+        let out = step(&mut est, k, &s);
+        assert_eq!(out.rejected_channels, 0, "tick {k}");
+        assert_eq!(out.valid, msgs::validity::VALID, "tick {k}");
+    }
+    assert!(
+        est.crosscheck_peak_ratio() < 0.5,
+        "{}",
+        est.crosscheck_peak_ratio()
+    );
+
+    // Each fault from 5 s: (what, the channels it must leave out, the
+    // validity after, the longest it may take (s)).
+    type Fault = fn(&mut Sensors, f64);
+    let cases: [(&str, Fault, u32, u32, f64); 3] = [
+        (
+            "platform accelerometer 2 stuck",
+            |s, _| s.platform_accel_mps2[2] = 0.123,
+            1 << 8,
+            msgs::validity::PSD_ONLY,
+            0.002,
+        ),
+        (
+            "PSD 5 steps by 0.1 mm",
+            |s, _| s.psd_m[5] += 1e-4,
+            1 << 17,
+            msgs::validity::VALID,
+            0.0,
+        ),
+        (
+            "platform accelerometer 4 steps by 1 mg",
+            |s, _| s.platform_accel_mps2[4] += 0.01,
+            (1 << 4) | (1 << 10),
+            msgs::validity::PSD_ONLY,
+            0.5,
+        ),
+    ];
+    for (what, fault, mask, validity, within_s) in cases {
+        let mut est = build();
+        let mut src = Synth::new(22, &model, true, false);
+        let start = (5.0 * RATE_HZ) as u64;
+        let mut found_at = None;
+        let mut out = Estimate::default();
+        for k in 0..(8.0 * RATE_HZ) as u64 {
+            let (mut s, _) = src.next();
+            if k >= start {
+                fault(&mut s, k as f64 * DT);
+            }
+            out = step(&mut est, k, &s);
+            if k < start {
+                assert_eq!(out.rejected_channels, 0, "{what}: tick {k}");
+            } else if found_at.is_none() && out.rejected_channels != 0 {
+                found_at = Some((k - start) as f64 * DT);
+                assert_eq!(out.rejected_channels, mask, "{what}");
+            }
+        }
+        let t = found_at.unwrap_or_else(|| panic!("{what}: never found"));
+        assert!(t <= within_s, "{what}: found after {t} s");
+        assert_eq!(out.rejected_channels, mask, "{what}: latched");
+        assert_eq!(out.valid, validity, "{what}");
+        assert!(out
+            .rel_pose
+            .iter()
+            .chain(&out.rel_vel)
+            .all(|v| v.is_finite()));
     }
 }

@@ -139,7 +139,15 @@ fn a_scenario_table_of_faults_is_the_command_line_s_run() {
         ]
         .concat(),
     );
-    assert!(from_file.status.success(), "{}", text(&from_file.stderr));
+    // The dropout is found (a platform channel alike for 5 ticks): Safe
+    // centres on the PSDs for the rest of the run, a failed run.
+    assert_eq!(
+        from_file.status.code(),
+        Some(3),
+        "{}",
+        text(&from_file.stderr)
+    );
+    assert!(text(&from_file.stderr).contains("Safe (centring on the PSDs"));
     let from_cli = maglev_in(
         &d.0,
         &[
@@ -154,11 +162,50 @@ fn a_scenario_table_of_faults_is_the_command_line_s_run() {
         ]
         .concat(),
     );
-    assert!(from_cli.status.success(), "{}", text(&from_cli.stderr));
+    assert_eq!(
+        from_cli.status.code(),
+        Some(3),
+        "{}",
+        text(&from_cli.stderr)
+    );
     assert_eq!(
         json(&d.0.join("file.json"))["metrics"],
         json(&d.0.join("cli.json"))["metrics"]
     );
+}
+
+/// A railed amplifier (2 A on coil 3 whatever its command): before the
+/// coils were measured it pushed the platform into the stops and Safe cut
+/// the rest (8 of 8 campaign runs collided). Now its current gives it away
+/// within a few ticks, its amplifier is inhibited and the other seven fly
+/// on: no collision, no Safe, the coil named in the summary.
+#[test]
+fn a_railed_amplifier_is_found_from_its_current_and_flown_around() {
+    let d = tmp("railed");
+    let out = maglev_in(
+        &d.0,
+        &[
+            &[
+                "run",
+                "--no-record",
+                "--quiet",
+                "--summary",
+                "s.json",
+                "--fault",
+                "coil[2]:saturated@1",
+            ][..],
+            &SHORT,
+        ]
+        .concat(),
+    );
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    let s = json(&d.0.join("s.json"));
+    let f = &s["metrics"]["failures"];
+    assert_eq!(f["failed_coils_ever"], 1 << 2, "{f}");
+    let found = f["first_failed_coil_s"].as_f64().expect("found");
+    assert!((1.0..1.01).contains(&found), "found at {found} s");
+    assert_eq!(s["collisions"], 0);
+    assert!(s["max_gap_fraction"].as_f64().unwrap() < 0.5, "{s}");
 }
 
 /// The campaign on a few faults: every row names its fault and the command

@@ -266,7 +266,7 @@ macro_rules! fields {
 }
 
 fields! {
-    Sensors { tick, base_accel_mps2, platform_accel_mps2, psd_m }
+    Sensors { tick, base_accel_mps2, platform_accel_mps2, psd_m, coil_current_a }
     Truth {
         tick, base_pose, base_acc, platform_pose, platform_vel, platform_acc, rel_pose,
         coil_current_a, max_gap_fraction,
@@ -274,11 +274,11 @@ fields! {
     Estimate {
         tick, rel_pose, rel_vel, platform_acc, base_acc, abs_vel, abs_disp,
         platform_acc_measured, accel_bias_diff, rel_pose_std, rel_vel_std, base_tilt_rad,
-        valid, rejected_channels,
+        valid, rejected_channels, coil_current_a,
     }
     Wrench { tick, filtered, unfiltered, centring, sliding }
     Supervision { tick, mode, capture_weight, centring_weight, gap_fraction, max_gap_fraction, collision_ticks }
-    Coils { tick, current_cmd_a, requested, achieved, saturation_scale }
+    Coils { tick, current_cmd_a, requested, achieved, saturation_scale, failed_coils }
     Heartbeat { process, finished, seq, ticks_done, deadline_misses, overflows }
     Health { silent_mask, longest_silence_ms, seq, deadline_misses }
     Trace { process, defaulted, tick, inputs, count }
@@ -332,24 +332,58 @@ impl Default for Digest {
 impl Digest {
     pub fn add(&mut self, msg: &impl Fields) {
         let mut h = self.0;
-        msg.values(&mut |v| {
-            for b in v.bits().to_le_bytes() {
-                h ^= b as u64;
-                h = h.wrapping_mul(0x0000_0100_0000_01b3);
+        msg.values(&mut |v| Self::mix(&mut h, v));
+        self.0 = h;
+    }
+
+    /// Add the message's first `fields` fields only: its digest as a build
+    /// whose layout ended there took it (a fixture made before fields were
+    /// appended keeps proving the older ones unchanged).
+    pub fn add_prefix(&mut self, msg: &impl Fields, fields: usize) {
+        let mut h = self.0;
+        let mut field = 0usize;
+        msg.fields(&mut |_, index, v| {
+            if index == 0 {
+                field += 1;
+            }
+            if field <= fields {
+                Self::mix(&mut h, v);
             }
         });
         self.0 = h;
+    }
+
+    #[inline(always)]
+    fn mix(h: &mut u64, v: Value) {
+        for b in v.bits().to_le_bytes() {
+            *h ^= b as u64;
+            *h = h.wrapping_mul(0x0000_0100_0000_01b3);
+        }
     }
 }
 
 /// The first scalar where two messages differ: (field, index, a's, b's).
 pub fn first_difference<T: Fields>(a: &T, b: &T) -> Option<(&'static str, usize, Value, Value)> {
+    first_difference_in(a, b, usize::MAX)
+}
+
+/// [`first_difference`] in the first `fields` fields only (a recording of
+/// an older layout has no others to compare).
+pub fn first_difference_in<T: Fields>(
+    a: &T,
+    b: &T,
+    fields: usize,
+) -> Option<(&'static str, usize, Value, Value)> {
     let mut left = Vec::new();
     a.fields(&mut |n, i, v| left.push((n, i, v)));
     let mut k = 0;
+    let mut field = 0usize;
     let mut found = None;
-    b.fields(&mut |_, _, v| {
-        if found.is_none() {
+    b.fields(&mut |_, i, v| {
+        if i == 0 {
+            field += 1;
+        }
+        if found.is_none() && field <= fields {
             if let Some(&(n, i, va)) = left.get(k) {
                 if va.bits() != v.bits() {
                     found = Some((n, i, va, v));

@@ -66,6 +66,9 @@ pub struct Sensors {
     pub platform_accel_mps2: [f64; 6],
     /// Four two-dimensional PSDs: (psd1 u, psd1 v, …, psd4 u, psd4 v) (m of spot motion).
     pub psd_m: [f64; 8],
+    /// Each coil's measured current, coils 1–8 (A): what flows at the end of
+    /// the last tick. 0 in recordings made before coils were measured.
+    pub coil_current_a: [f64; 8],
 }
 
 /// Ground truth from the simulator, for analysis and recording only. No node
@@ -124,11 +127,19 @@ pub struct Estimate {
     pub rel_vel_std: [f64; 6],
     /// Ground mode: estimated base tilt about x and y (rad); 0 in orbit and for v1.
     pub base_tilt_rad: [f64; 2],
-    /// 1 when every input channel was finite and in range, else 0.
+    /// What the estimate can be trusted for ([`validity`]): 1 every part
+    /// ([`validity::VALID`]); 2 the relative motion only, the accelerometers
+    /// being out ([`validity::PSD_ONLY`]); 3 the relative pose predicted on
+    /// the accelerometers, the PSDs being out ([`validity::ACCEL_ONLY`]); 0
+    /// nothing ([`validity::INVALID`]). Recordings made before 2 and 3
+    /// existed hold only 1 and 0, with these meanings.
     pub valid: u32,
     /// Bit mask of rejected input channels (bits 0–5 base accel, 6–11 platform
     /// accel, 12–19 PSD).
     pub rejected_channels: u32,
+    /// The coils' measured currents the estimate was made with, passed on
+    /// for the allocator's coil checks (A).
+    pub coil_current_a: [f64; 8],
 }
 
 /// Output of a sliding-mode controller at tick k: the wrench request of eq. (39)
@@ -166,8 +177,30 @@ pub enum Mode {
     Isolate = 2,
     /// Hard gap limit crossed: capture law only, isolation second.
     Capture = 3,
-    /// Estimator invalid: coils off.
+    /// Safe with the coils off: nothing left to fly on (no estimate, or the
+    /// coils themselves cannot be trusted).
     Safe = 4,
+    /// Safe on the PSDs: the accelerometers are out, the capture law centres
+    /// the platform on the relative pose alone (no isolation).
+    SafeCentre = 5,
+    /// Safe on the accelerometers: the PSD pose is out, the capture law holds
+    /// the platform on the pose predicted from the last one, for
+    /// `supervisor.hold_s` at most.
+    SafeHold = 6,
+}
+
+/// The values of [`Estimate::valid`].
+pub mod validity {
+    /// Nothing in the estimate can be flown on.
+    pub const INVALID: u32 = 0;
+    /// Every part of the estimate holds.
+    pub const VALID: u32 = 1;
+    /// The relative pose and velocity hold, from the PSDs alone; the
+    /// absolute motion does not (accelerometer channels out).
+    pub const PSD_ONLY: u32 = 2;
+    /// The relative pose is a prediction on the accelerometers from the last
+    /// PSD pose (too few PSD channels left); it drifts.
+    pub const ACCEL_ONLY: u32 = 3;
 }
 
 /// Output of the supervisor at tick k.
@@ -205,6 +238,10 @@ pub struct Coils {
     pub achieved: [f64; 6],
     /// Factor (0–1] the dynamic part was scaled by to respect the current limit.
     pub saturation_scale: f64,
+    /// Bit a: coil a + 1 is flown around, configured as failed or found
+    /// faulty from its measured current; its amplifier's inhibit line is
+    /// set, so the coil carries nothing whatever the amplifier does.
+    pub failed_coils: u64,
 }
 
 /// Published by every process about every 100 ms of wall time, whether or not
@@ -273,13 +310,20 @@ stamped!(Sensors, Truth, Estimate, Wrench, Supervision, Coils, Trace);
 
 impl Mode {
     /// Every mode, in the order of their numbers.
-    pub const ALL: [Mode; 5] = [
+    pub const ALL: [Mode; 7] = [
         Mode::Idle,
         Mode::Levitate,
         Mode::Isolate,
         Mode::Capture,
         Mode::Safe,
+        Mode::SafeCentre,
+        Mode::SafeHold,
     ];
+
+    /// One of the three forms of Safe.
+    pub fn is_safe(self) -> bool {
+        matches!(self, Mode::Safe | Mode::SafeCentre | Mode::SafeHold)
+    }
 
     /// The mode of a number, `None` for a number no mode has.
     pub fn from_u32(n: u32) -> Option<Mode> {
@@ -289,8 +333,8 @@ impl Mode {
 
 mod fields;
 pub use fields::{
-    distinct_scalars, first_difference, Digest, Fields, FieldsMut, Run, Scalars, ScalarsMut, Slot,
-    Value,
+    distinct_scalars, first_difference, first_difference_in, Digest, Fields, FieldsMut, Run,
+    Scalars, ScalarsMut, Slot, Value,
 };
 
 #[cfg(test)]
@@ -361,7 +405,7 @@ mod tests {
         for m in Mode::ALL {
             assert_eq!(Mode::from_u32(m as u32), Some(m));
         }
-        assert_eq!(Mode::from_u32(5), None);
+        assert_eq!(Mode::from_u32(7), None);
     }
 
     /// `fields_mut` walks the same scalars, in the same order, as `fields`.

@@ -12,6 +12,8 @@ pub const MAX_COMPUTE_LATENCY_TICKS: u32 = 64;
 #[derive(Debug, Clone)]
 pub(crate) struct CommandDelay {
     pending: [[f64; N_COILS]; MAX_COMPUTE_LATENCY_TICKS as usize],
+    /// The inhibit lines written with each command (`Coils::failed_coils`).
+    pending_inhibit: [u64; MAX_COMPUTE_LATENCY_TICKS as usize],
     latency: usize,
     next: usize,
 }
@@ -22,19 +24,22 @@ impl CommandDelay {
     pub(crate) fn new(latency_ticks: u32, initial_a: [f64; N_COILS]) -> Self {
         CommandDelay {
             pending: [initial_a; MAX_COMPUTE_LATENCY_TICKS as usize],
+            pending_inhibit: [0; MAX_COMPUTE_LATENCY_TICKS as usize],
             latency: latency_ticks as usize,
             next: 0,
         }
     }
 
-    /// Take in the command computed this tick; give the one that acts now.
+    /// Take in the command computed this tick and its inhibit lines; give
+    /// the ones that act now.
     #[inline]
-    pub(crate) fn pass(&mut self, cmd_a: [f64; N_COILS]) -> [f64; N_COILS] {
+    pub(crate) fn pass(&mut self, cmd_a: [f64; N_COILS], inhibit: u64) -> ([f64; N_COILS], u64) {
         if self.latency == 0 {
-            return cmd_a;
+            return (cmd_a, inhibit);
         }
         let acting = std::mem::replace(&mut self.pending[self.next], cmd_a);
+        let inhibited = std::mem::replace(&mut self.pending_inhibit[self.next], inhibit);
         self.next = (self.next + 1) % self.latency;
-        acting
+        (acting, inhibited)
     }
 }

@@ -483,6 +483,7 @@ mod tests {
             base_accel_mps2: [v; 6],
             platform_accel_mps2: [v; 6],
             psd_m: [v; 8],
+            coil_current_a: [0.0; 8],
         }
     }
 

@@ -55,6 +55,9 @@ pub use circuit::coil_velocities_mps;
 use circuit::CircuitDrive;
 use delay::CommandDelay;
 pub use delay::MAX_COMPUTE_LATENCY_TICKS;
+
+/// Steps of the coils' current sense over ±I_max (16 bits).
+pub const CURRENT_SENSE_STEPS: f64 = 65536.0;
 pub use excitation::{Excitation, PlantFile};
 pub use faults::{FaultFile, FaultKind, FaultTarget, Faults};
 pub use passive::passive_acceleration;
@@ -386,13 +389,15 @@ impl Plant {
     }
 
     /// Integrate over one tick from `t0` to `t_end` with commanded currents
-    /// `cmd_a`; returns the surroundings at `t_end` for the sampling.
+    /// `cmd_a` and the coils of `inhibit` (bit a: coil a + 1) switched off;
+    /// returns the surroundings at `t_end` for the sampling.
     fn integrate_tick(
         &mut self,
         k: u64,
         t0: f64,
         t_end: f64,
         cmd_a: &[f64; N_COILS],
+        inhibit: u64,
     ) -> Surroundings {
         let lim = self.params.current_limit_a;
         let mut ic: [f64; N_COILS] = std::array::from_fn(|a| {
@@ -407,6 +412,19 @@ impl Plant {
         let mut i0 = self.current_a;
         if !self.faults.is_empty() {
             self.faults.apply_coils(k, &mut i0, &mut ic, lim);
+        }
+        // An inhibited amplifier's coil is switched out of its circuit: it
+        // carries nothing at once, whatever its amplifier does (a stuck or
+        // railed one included). The allocator inhibits the coils it flies
+        // around. With `drive = "circuit"` (which models no coil faults) the
+        // command of such a coil is 0 already.
+        if inhibit != 0 && self.circuit.is_none() {
+            for a in 0..N_COILS {
+                if inhibit & (1 << a) != 0 {
+                    i0[a] = 0.0;
+                    ic[a] = 0.0;
+                }
+            }
         }
         let h = self.dt_s / self.substeps as f64;
         let mut s = self.state;
@@ -535,6 +553,21 @@ impl Plant {
         for ch in 0..8 {
             sensors.psd_m[ch] = e.psd.read(psd_ideal[ch], e.psd_bias[ch], rng, e.noise_on);
         }
+        // Each amplifier's current sense: with the sensor errors on, a
+        // 16-bit reading over ±I_max (61 µA at 2 A); it draws no noise, so
+        // the other channels' noise streams stay as they were.
+        let sense_lsb_a = if e.noise_on {
+            2.0 * self.params.current_limit_a / CURRENT_SENSE_STEPS
+        } else {
+            0.0
+        };
+        sensors.coil_current_a = currents.map(|i| {
+            if sense_lsb_a > 0.0 {
+                (i / sense_lsb_a).round() * sense_lsb_a
+            } else {
+                i
+            }
+        });
         if !self.faults.is_empty() {
             self.faults.apply_sensors(k, &mut sensors);
         }
@@ -582,8 +615,8 @@ impl Node for Plant {
     /// command, the start-up bias); return the outputs of tick k+1.
     fn step(&mut self, tick: Tick, coils: &Coils) -> PlantOutput {
         let next = tick.next();
-        let acting = self.delay.pass(coils.current_cmd_a);
-        let env = self.integrate_tick(tick.index, tick.t_s(), next.t_s(), &acting);
+        let (acting, inhibit) = self.delay.pass(coils.current_cmd_a, coils.failed_coils);
+        let env = self.integrate_tick(tick.index, tick.t_s(), next.t_s(), &acting, inhibit);
         self.sample(next.index, &env)
     }
 }
@@ -947,8 +980,10 @@ mod tests {
             })
             .expect("the plant builds");
             let mut d = msgs::Digest::default();
+            // The sensors as they were before the coil currents were measured.
+            let old_sensor_fields = 4;
             let out = p.initial_output();
-            d.add(&out.sensors);
+            d.add_prefix(&out.sensors, old_sensor_fields);
             d.add(&out.truth);
             let clock = runtime::LockstepClock::new(5000.0, 1.0);
             for k in 0..400u64 {
@@ -961,7 +996,7 @@ mod tests {
                     *i = 0.8 * ((k as f64) * 0.013 * (1.0 + a as f64)).sin();
                 }
                 let out = p.step(clock.tick(k), &coils);
-                d.add(&out.sensors);
+                d.add_prefix(&out.sensors, old_sensor_fields);
                 d.add(&out.truth);
             }
             d.0

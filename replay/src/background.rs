@@ -14,8 +14,11 @@ use crate::info::RunEnd;
 use crate::recorder::{RecordError, Recorder, RecordingStats};
 use msgs::Topic;
 
-/// Any recordable message, by value.
+/// Any recordable message, by value. The estimate is the largest; boxing it
+/// would cost the loop an allocation per message, which the batches exist
+/// to avoid.
 #[derive(Debug, Clone, Copy)]
+#[allow(clippy::large_enum_variant)]
 pub enum AnyMessage {
     Sensors(Sensors),
     Truth(Truth),

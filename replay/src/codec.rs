@@ -189,11 +189,23 @@ pub enum DecodeError {
 
 /// Decode a message written by [`encode`]: exact bits, every field checked.
 pub fn decode<T: Recordable>(bytes: &[u8]) -> Result<T, DecodeError> {
+    decode_prefix(bytes, usize::MAX)
+}
+
+/// Decode a message whose schema has only the first `fields` fields of this
+/// build's (an older build's, which had fewer): the rest keep the type's
+/// default. `usize::MAX` (or the type's field count) is [`decode`].
+pub fn decode_prefix<T: Recordable>(bytes: &[u8], fields: usize) -> Result<T, DecodeError> {
     let mut msg = T::default();
+    let need = if fields == usize::MAX {
+        encoded_len::<T>()
+    } else {
+        prefix_len::<T>(fields)
+    };
     if bytes.len() < 4 {
         return Err(DecodeError::Length {
             got: bytes.len(),
-            need: encoded_len::<T>(),
+            need,
         });
     }
     let head = [bytes[0], bytes[1], bytes[2], bytes[3]];
@@ -201,7 +213,6 @@ pub fn decode<T: Recordable>(bytes: &[u8]) -> Result<T, DecodeError> {
         return Err(DecodeError::Encapsulation(head));
     }
     let body = &bytes[4..];
-    let need = encoded_len::<T>();
     if bytes.len() != need {
         return Err(DecodeError::Length {
             got: bytes.len(),
@@ -217,19 +228,25 @@ pub fn decode<T: Recordable>(bytes: &[u8]) -> Result<T, DecodeError> {
         at += size;
         u64::from_le_bytes(b)
     };
-    msg.fields_mut(&mut |name, _, slot| match slot {
-        Slot::U64(x) => *x = word(8),
-        Slot::F64(x) => *x = f64::from_bits(word(8)),
-        Slot::U32(x) => *x = word(4) as u32,
-        Slot::Mode(m) => {
-            let n = word(4) as u32;
-            match Mode::from_u32(n) {
-                Some(v) => *m = v,
-                None => {
-                    err.get_or_insert(DecodeError::Mode {
-                        field: name,
-                        value: n,
-                    });
+    let mut field = FieldCount::default();
+    msg.fields_mut(&mut |name, _, slot| {
+        if field.next(name) >= fields {
+            return;
+        }
+        match slot {
+            Slot::U64(x) => *x = word(8),
+            Slot::F64(x) => *x = f64::from_bits(word(8)),
+            Slot::U32(x) => *x = word(4) as u32,
+            Slot::Mode(m) => {
+                let n = word(4) as u32;
+                match Mode::from_u32(n) {
+                    Some(v) => *m = v,
+                    None => {
+                        err.get_or_insert(DecodeError::Mode {
+                            field: name,
+                            value: n,
+                        });
+                    }
                 }
             }
         }
@@ -238,6 +255,53 @@ pub fn decode<T: Recordable>(bytes: &[u8]) -> Result<T, DecodeError> {
         Some(e) => Err(e),
         None => Ok(msg),
     }
+}
+
+/// Which field of a walk a scalar belongs to: the walk names every element
+/// of an array with the array's name, one after the other.
+#[derive(Default)]
+struct FieldCount {
+    last: Option<&'static str>,
+    index: usize,
+}
+
+impl FieldCount {
+    /// The field index (from 0) of the scalar named `name`.
+    fn next(&mut self, name: &'static str) -> usize {
+        match self.last {
+            Some(l) if l == name => {}
+            Some(_) => self.index += 1,
+            None => {}
+        }
+        self.last = Some(name);
+        self.index
+    }
+}
+
+/// Bytes of the CDR payload of a type's first `fields` fields, header
+/// included.
+fn prefix_len<T: Recordable>(fields: usize) -> usize {
+    let mut at = 0usize;
+    let mut field = FieldCount::default();
+    T::default().fields(&mut |name, _, v| {
+        if field.next(name) >= fields {
+            return;
+        }
+        let size = match v {
+            Value::U32(_) | Value::Mode(_) => 4,
+            _ => 8,
+        };
+        at = at.div_ceil(size) * size + size;
+    });
+    4 + at
+}
+
+/// The number of fields of a type, as its schema lists them.
+pub fn field_count<T: Recordable>() -> usize {
+    let mut field = FieldCount::default();
+    let mut n = 0;
+    T::default().fields(&mut |name, _, _| n = field.next(name) + 1);
+    n
 }
 
 /// Bytes of a type's CDR payload, header included.
@@ -257,6 +321,26 @@ mod tests {
         assert_eq!(buf.len(), encoded_len::<T>());
         let back: T = decode(&buf).unwrap();
         assert_eq!(msgs::first_difference(&msg, &back), None, "{}", T::TYPE);
+    }
+
+    /// A message of an older layout with fewer fields at the end decodes
+    /// with ours, the missing ones at their defaults; a length that is
+    /// neither is refused.
+    #[test]
+    fn an_older_shorter_layout_decodes_onto_ours() {
+        let mut s = msgs::distinct_scalars::<Sensors>();
+        let mut full = Vec::new();
+        encode(&s, &mut full);
+        let fields = field_count::<Sensors>();
+        assert_eq!(fields, 5);
+        let older = &full[..prefix_len::<Sensors>(fields - 1)];
+        assert_eq!(older.len(), full.len() - 64);
+        let back: Sensors = decode_prefix(older, fields - 1).unwrap();
+        s.coil_current_a = [0.0; 8];
+        assert_eq!(msgs::first_difference(&s, &back), None);
+        assert!(decode_prefix::<Sensors>(&full, fields - 1).is_err());
+        assert!(decode::<Sensors>(older).is_err());
+        assert_eq!(prefix_len::<Sensors>(fields), encoded_len::<Sensors>());
     }
 
     #[test]

@@ -144,6 +144,10 @@ pub struct Recording {
     pub channels: BTreeSet<Topic>,
     /// Messages on channels this build does not know (skipped).
     pub foreign_messages: u64,
+    /// Topics recorded with fewer fields than this build's layout has (an
+    /// older build's): how many they had. The rest read as their defaults,
+    /// and a replay compares only these.
+    pub older_layouts: BTreeMap<Topic, usize>,
     /// Why the file stops early, if it does (cut, or damaged: a CRC that
     /// does not match, a record too long): where, and how much was read.
     pub truncated: Option<String>,
@@ -152,6 +156,15 @@ pub struct Recording {
 }
 
 impl Recording {
+    /// The fields of `topic` the recording has: this build's count, or an
+    /// older layout's.
+    pub fn fields_of(&self, topic: Topic) -> usize {
+        self.older_layouts
+            .get(&topic)
+            .copied()
+            .unwrap_or(usize::MAX)
+    }
+
     /// An attachment as text.
     pub fn attachment_text(&self, name: &str) -> Option<&str> {
         self.attachments
@@ -168,7 +181,10 @@ impl Recording {
 struct Builder {
     path: PathBuf,
     schemas: BTreeMap<u16, (String, String, Vec<u8>)>,
-    channels: BTreeMap<u16, Topic>,
+    /// Each channel's topic and the fields its schema has (an older
+    /// build's may have fewer than ours).
+    channels: BTreeMap<u16, (Topic, usize)>,
+    older_layouts: BTreeMap<Topic, usize>,
     present: BTreeSet<Topic>,
     run: Option<RunInfo>,
     end: Option<RunEnd>,
@@ -187,6 +203,8 @@ struct Builder {
 struct Push<'a> {
     header: &'a mcap::records::MessageHeader,
     data: &'a [u8],
+    /// The fields the channel's schema has.
+    fields: usize,
     at: Option<Result<u32, codec::DecodeError>>,
     /// Bytes one entry of the series takes.
     size: usize,
@@ -195,15 +213,17 @@ struct Push<'a> {
 impl<T: TopicMessage + Recordable> VisitMut<SeriesOf, T> for Push<'_> {
     fn visit_mut(&mut self, _: Port<T>, series: &mut Series<T>) {
         self.size = std::mem::size_of::<Entry<T>>();
-        self.at = Some(codec::decode::<T>(self.data).map(|msg| {
-            series.entries.push(Entry {
-                msg,
-                log_time_ns: self.header.log_time,
-                publish_time_ns: self.header.publish_time,
-                seq: self.header.sequence,
-            });
-            (series.entries.len() - 1) as u32
-        }));
+        self.at = Some(
+            codec::decode_prefix::<T>(self.data, self.fields).map(|msg| {
+                series.entries.push(Entry {
+                    msg,
+                    log_time_ns: self.header.log_time,
+                    publish_time_ns: self.header.publish_time,
+                    seq: self.header.sequence,
+                });
+                (series.entries.len() - 1) as u32
+            }),
+        );
     }
 }
 
@@ -226,13 +246,14 @@ impl Builder {
             }
             Record::Channel(c) => self.channel(c)?,
             Record::Message { header, data } => {
-                let Some(&topic) = self.channels.get(&header.channel_id) else {
+                let Some(&(topic, fields)) = self.channels.get(&header.channel_id) else {
                     self.foreign += 1;
                     return Ok(());
                 };
                 let mut push = Push {
                     header: &header,
                     data: &data,
+                    fields,
                     at: None,
                     size: 0,
                 };
@@ -331,14 +352,21 @@ impl Builder {
                 codec::SCHEMA_ENCODING
             )));
         }
-        if text.as_slice() != want_text.as_bytes() {
+        let Some(fields) = schema_compatible(text, want_text.as_bytes()) else {
             return Err(fail(format!(
                 "schema {name} has another layout than this build's (same version {}): \
                      recorded by an incompatible build",
                 msgs::SCHEMA_VERSION
             )));
+        };
+        self.channels.insert(c.id, (topic, fields));
+        let ours = want_text
+            .lines()
+            .filter(|l| !l.contains('=') && !l.starts_with('#'))
+            .count();
+        if fields < ours {
+            self.older_layouts.insert(topic, fields);
         }
-        self.channels.insert(c.id, topic);
         self.present.insert(topic);
         Ok(())
     }
@@ -380,6 +408,7 @@ impl Builder {
             path: path.to_path_buf(),
             schemas: BTreeMap::new(),
             channels: BTreeMap::new(),
+            older_layouts: BTreeMap::new(),
             present: BTreeSet::new(),
             run: None,
             end: None,
@@ -550,9 +579,76 @@ impl Builder {
             messages: self.messages,
             order: self.order,
             channels: self.present,
+            older_layouts: self.older_layouts,
             foreign_messages: self.foreign,
             truncated,
             file_bytes,
         })
+    }
+}
+
+/// A recorded schema text this build reads: the same fields in the same
+/// order, or the first of them (the comment line included, which names the schema version), and
+/// named constants (`uint32 MODE_SAFE=4`) that this build's text also has. An
+/// older build that knew fewer modes wrote a subset of ours; a message of it
+/// decodes the same (its mode numbers keep their meaning), which is what lets
+/// recordings made before SafeCentre and SafeHold (issue 12) replay. An
+/// older build may also have had fewer fields at the end (the measured coil
+/// currents came later): its messages decode with ours at their defaults.
+/// Returns the recorded fields' count, or `None` when the layouts differ.
+fn schema_compatible(recorded: &[u8], ours: &[u8]) -> Option<usize> {
+    let (Ok(recorded), Ok(ours)) = (std::str::from_utf8(recorded), std::str::from_utf8(ours))
+    else {
+        return None;
+    };
+    let split = |t: &str| -> (Vec<String>, Vec<String>) {
+        let (constants, fields): (Vec<&str>, Vec<&str>) = t.lines().partition(|l| l.contains('='));
+        (
+            fields.into_iter().map(str::to_owned).collect(),
+            constants.into_iter().map(str::to_owned).collect(),
+        )
+    };
+    let (rec_fields, rec_constants) = split(recorded);
+    let (our_fields, our_constants) = split(ours);
+    let prefix = rec_fields.len() <= our_fields.len()
+        && rec_fields.iter().zip(&our_fields).all(|(a, b)| a == b);
+    (prefix && rec_constants.iter().all(|c| our_constants.contains(c)))
+        .then(|| rec_fields.iter().filter(|l| !l.starts_with('#')).count())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::schema_compatible;
+
+    #[test]
+    fn an_older_schema_with_fewer_modes_or_fields_is_read_and_nothing_else() {
+        let ours = "# v2\nuint32 MODE_IDLE=0\nuint32 MODE_SAFE=4\nuint32 MODE_SAFECENTRE=5\nuint64 tick\nuint32 mode\n";
+        let older = "# v2\nuint32 MODE_IDLE=0\nuint32 MODE_SAFE=4\nuint64 tick\nuint32 mode\n";
+        assert_eq!(
+            schema_compatible(older.as_bytes(), ours.as_bytes()),
+            Some(2)
+        );
+        assert_eq!(schema_compatible(ours.as_bytes(), ours.as_bytes()), Some(2));
+        // Fewer fields at the end: read, the rest at their defaults.
+        let shorter = "# v2\nuint32 MODE_IDLE=0\nuint64 tick\n";
+        assert_eq!(
+            schema_compatible(shorter.as_bytes(), ours.as_bytes()),
+            Some(1)
+        );
+        let longer = format!("{ours}float64 extra\n");
+        assert_eq!(schema_compatible(longer.as_bytes(), ours.as_bytes()), None);
+        // A mode we do not know, a mode renumbered, a field changed: refused.
+        let newer = format!("{ours}uint32 MODE_OTHER=9\n");
+        assert_eq!(schema_compatible(newer.as_bytes(), ours.as_bytes()), None);
+        let renumbered = older.replace("MODE_SAFE=4", "MODE_SAFE=3");
+        assert_eq!(
+            schema_compatible(renumbered.as_bytes(), ours.as_bytes()),
+            None
+        );
+        let field = older.replace("uint32 mode", "uint64 mode");
+        assert_eq!(schema_compatible(field.as_bytes(), ours.as_bytes()), None);
+        let version = older.replace("# v2", "# v3");
+        assert_eq!(schema_compatible(version.as_bytes(), ours.as_bytes()), None);
+        assert_eq!(schema_compatible(&[0xff, 0xfe], ours.as_bytes()), None);
     }
 }

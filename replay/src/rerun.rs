@@ -229,9 +229,16 @@ impl std::fmt::Display for Verdict {
     }
 }
 
-fn compare<T: Fields>(tick: u64, topic: Topic, recorded: &T, replayed: &T) -> Option<Mismatch> {
+/// The first difference between a recorded message and its replay, in the
+/// fields the recording has (`fields`, [`Recording::fields_of`]).
+fn compare<T: Fields>(
+    (tick, fields): (u64, usize),
+    topic: Topic,
+    recorded: &T,
+    replayed: &T,
+) -> Option<Mismatch> {
     let (field, index, recorded_value, replayed_value) =
-        msgs::first_difference(recorded, replayed)?;
+        msgs::first_difference_in(recorded, replayed, fields)?;
     let mut scalars_of_field = 0;
     recorded.fields(&mut |name, _, _| scalars_of_field += usize::from(name == field));
     Some(Mismatch {
@@ -393,7 +400,10 @@ where
             break;
         };
         let replayed = node.step(tick_of(rec, tr.tick), &input);
-        tally.add([compare(tr.tick, topic, recorded, &replayed), None]);
+        tally.add([
+            compare((tr.tick, rec.fields_of(topic)), topic, recorded, &replayed),
+            None,
+        ]);
         if tally.ticks.is_multiple_of(PROGRESS_EVERY) {
             progress(tr.tick);
         }
@@ -505,8 +515,18 @@ pub fn plant(
         return tally.verdict();
     };
     tally.add([
-        compare(0, Topic::Sensors, s0, &first.sensors),
-        compare(0, Topic::Truth, t0, &first.truth),
+        compare(
+            (0, rec.fields_of(Topic::Sensors)),
+            Topic::Sensors,
+            s0,
+            &first.sensors,
+        ),
+        compare(
+            (0, rec.fields_of(Topic::Truth)),
+            Topic::Truth,
+            t0,
+            &first.truth,
+        ),
     ]);
     let initial = msgs::Coils {
         tick: msgs::INITIAL_COILS_TICK,
@@ -535,8 +555,18 @@ pub fn plant(
         };
         let out = node.step(tick_of(rec, k), &coils);
         tally.add([
-            compare(k + 1, Topic::Sensors, s, &out.sensors),
-            compare(k + 1, Topic::Truth, t, &out.truth),
+            compare(
+                (k + 1, rec.fields_of(Topic::Sensors)),
+                Topic::Sensors,
+                s,
+                &out.sensors,
+            ),
+            compare(
+                (k + 1, rec.fields_of(Topic::Truth)),
+                Topic::Truth,
+                t,
+                &out.truth,
+            ),
         ]);
         if k.is_multiple_of(PROGRESS_EVERY) {
             progress(k);
@@ -566,6 +596,7 @@ mod tests {
             messages: Messages::default(),
             order: Vec::new(),
             channels: Default::default(),
+            older_layouts: Default::default(),
             foreign_messages: 0,
             truncated: None,
             file_bytes: 0,

@@ -79,6 +79,7 @@ fn write(path: &Path, ticks: u64, finish: bool) {
             base_accel_mps2: fill(k, 0),
             platform_accel_mps2: fill(k, 6),
             psd_m: fill(k, 12),
+            coil_current_a: fill(k, 18),
         };
         r.record(Topic::Sensors, 0, seq, t, t + 11, &s).unwrap();
         let truth = Truth {
@@ -134,6 +135,7 @@ fn write(path: &Path, ticks: u64, finish: bool) {
             requested: fill(k, 15),
             achieved: fill(k, 16),
             saturation_scale: f(k, 17),
+            failed_coils: k % 3,
         };
         r.record(Topic::Coils, 0, seq, t, t + 17, &c).unwrap();
         if k % 10 == 0 {

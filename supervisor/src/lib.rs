@@ -20,8 +20,13 @@
 //! * **Capture** — an emergency only (a base shock on a collision course):
 //!   when the gap use crosses `hard_limit`, capture law only, until the gap
 //!   use falls below `release_limit`;
-//! * **Safe** when the estimate has been invalid for `invalid_ticks_to_safe`
-//!   ticks: coils off, until it has been valid as long again (then Levitate);
+//! * **Safe** when the estimate has been short of valid for
+//!   `invalid_ticks_to_safe` ticks, in the least severe of its three forms
+//!   that still flies (module `failsafe`): **SafeCentre** (capture law on the
+//!   PSDs, the accelerometers out), **SafeHold** (capture law on the pose
+//!   predicted on the accelerometers, the PSDs out, `hold_s` at most), or
+//!   **Safe** with the coils off; until the estimate has been valid as long
+//!   again (then Levitate);
 //! * **Idle** when control is off.
 //!
 //! Ticks with a gap use ≥ 1 are counted as collisions. Heartbeats and deadline
@@ -35,6 +40,9 @@ use model::{Params, N_COILS};
 use msgs::{port, Estimate, Mode, Port, Supervision};
 use runtime::{Node, Tick};
 use serde::{Deserialize, Serialize};
+
+pub mod failsafe;
+use failsafe::{Action, Failsafe, FailsafeInputs};
 
 /// Longest run of invalid estimates (ticks) before Safe that a
 /// configuration may ask for.
@@ -83,6 +91,16 @@ pub struct SupervisorFile {
     pub levitate_release_s: f64,
     /// Consecutive invalid estimates before Safe.
     pub invalid_ticks_to_safe: u32,
+    /// Longest SafeHold (s): the capture law on the pose predicted from the
+    /// accelerometers, which drifts, before the coils are cut. Absent
+    /// (recordings made before SafeHold, whose estimates never asked for
+    /// it): 1 s.
+    #[serde(default = "default_hold_s")]
+    pub hold_s: f64,
+}
+
+fn default_hold_s() -> f64 {
+    1.0
 }
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -109,6 +127,7 @@ impl SupervisorFile {
             levitate_s: 0.2,
             levitate_release_s: 1.0,
             invalid_ticks_to_safe: 25,
+            hold_s: 1.0,
         }
     }
 
@@ -158,6 +177,12 @@ impl SupervisorFile {
                 reason: "must be a finite number ≥ 0",
             });
         }
+        if !(self.hold_s.is_finite() && self.hold_s > 0.0 && self.hold_s <= 60.0) {
+            return Err(SupervisorError {
+                key: "hold_s",
+                reason: "must be a finite number in (0, 60] s",
+            });
+        }
         if !(self.levitate_release_s.is_finite() && (0.0..=60.0).contains(&self.levitate_release_s))
         {
             return Err(SupervisorError {
@@ -185,8 +210,8 @@ pub struct Supervisor {
     cfg: SupervisorFile,
     mode: Mode,
     collision_ticks: u64,
-    invalid_run: u32,
-    valid_run: u32,
+    /// What Safe does, and when (module `failsafe`).
+    failsafe: Failsafe,
     /// Time at which the current Levitate phase ends (s).
     levitate_until_s: f64,
     /// Gap-use envelope: peak hold with exponential decay.
@@ -303,7 +328,9 @@ impl Supervisor {
         // The supervisor's clock is the tick; its period comes from the
         // parameters' control rate, passed in the spec as `rate_hz`.
         let dt = 1.0 / rate_hz;
+        let hold_ticks = (cfg.hold_s * rate_hz).ceil().min(f64::from(u32::MAX)) as u32;
         Ok(Supervisor {
+            failsafe: Failsafe::new(cfg.invalid_ticks_to_safe, hold_ticks),
             params,
             levitate_until_s: cfg.levitate_s,
             gap_envelope: 0.0,
@@ -322,8 +349,6 @@ impl Supervisor {
                 Mode::Idle
             },
             collision_ticks: 0,
-            invalid_run: 0,
-            valid_run: 0,
         })
     }
 }
@@ -355,28 +380,23 @@ impl Node for Supervisor {
         if max_gap >= 1.0 {
             self.collision_ticks += 1;
         }
-        if est.valid == 1 && pose_finite {
-            self.invalid_run = 0;
-            self.valid_run = self.valid_run.saturating_add(1);
-        } else {
-            self.valid_run = 0;
-            self.invalid_run = self.invalid_run.saturating_add(1);
-        }
+        let action = self.failsafe.update(FailsafeInputs {
+            validity: est.valid,
+            pose_finite,
+        });
         let t = tick.t_s();
         let c = &self.cfg;
-        self.mode = match self.mode {
-            Mode::Idle => Mode::Idle,
-            _ if self.invalid_run >= c.invalid_ticks_to_safe => Mode::Safe,
-            Mode::Safe => {
-                if self.valid_run >= c.invalid_ticks_to_safe {
-                    self.levitate_until_s = t + c.levitate_s;
-                    Mode::Levitate
-                } else {
-                    Mode::Safe
-                }
+        self.mode = match (self.mode, action) {
+            (Mode::Idle, _) => Mode::Idle,
+            (_, Action::CentreOnPsd) => Mode::SafeCentre,
+            (_, Action::HoldOnAccel) => Mode::SafeHold,
+            (_, Action::CoilsOff) => Mode::Safe,
+            (m, Action::None) if m.is_safe() => {
+                self.levitate_until_s = t + c.levitate_s;
+                Mode::Levitate
             }
-            Mode::Levitate if t < self.levitate_until_s => Mode::Levitate,
-            Mode::Capture if max_gap >= c.release_limit => Mode::Capture,
+            (Mode::Levitate, _) if t < self.levitate_until_s => Mode::Levitate,
+            (Mode::Capture, _) if max_gap >= c.release_limit => Mode::Capture,
             _ if max_gap >= c.hard_limit => Mode::Capture,
             _ => Mode::Isolate,
         };
@@ -392,7 +412,7 @@ impl Node for Supervisor {
                 self.release_ticks = (!self.started_up).then_some(0);
                 1.0
             }
-            Mode::Capture => {
+            Mode::Capture | Mode::SafeCentre | Mode::SafeHold => {
                 self.release_ticks = None;
                 1.0
             }
@@ -670,6 +690,30 @@ mod tests {
         assert_eq!(r.steps(3, est(0.0, 1)).mode, Mode::Levitate);
         let out = r.steps(10, est(0.0, 1));
         assert_eq!((out.mode, out.capture_weight), (Mode::Isolate, 0.0));
+    }
+
+    #[test]
+    fn safe_flies_on_what_is_left() {
+        use msgs::validity::{ACCEL_ONLY, PSD_ONLY, VALID};
+        let mut r = Run::new(true);
+        r.steps(20, est(0.0, VALID));
+        // Accelerometers out: the capture law centres on the PSDs.
+        r.steps(2, est(0.0, PSD_ONLY));
+        let out = r.step(est(0.0, PSD_ONLY));
+        assert_eq!((out.mode, out.capture_weight), (Mode::SafeCentre, 1.0));
+        // The PSD pose out too, briefly: still centring (debounced).
+        r.steps(2, est(0.0, 0));
+        assert_eq!(r.step(est(0.0, PSD_ONLY)).mode, Mode::SafeCentre);
+        // The PSDs out, the accelerometers back: hold on the predicted pose
+        // for hold_s (1 s here), then coils off.
+        assert_eq!(r.steps(3, est(0.0, ACCEL_ONLY)).mode, Mode::SafeHold);
+        let out = r.steps(5000 - 4, est(0.0, ACCEL_ONLY));
+        assert_eq!((out.mode, out.capture_weight), (Mode::SafeHold, 1.0));
+        let out = r.steps(2, est(0.0, ACCEL_ONLY));
+        assert_eq!((out.mode, out.capture_weight), (Mode::Safe, 0.0));
+        // Everything back: Levitate, then Isolate.
+        assert_eq!(r.steps(3, est(0.0, VALID)).mode, Mode::Levitate);
+        assert_eq!(r.steps(10, est(0.0, VALID)).mode, Mode::Isolate);
     }
 
     #[test]

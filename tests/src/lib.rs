@@ -40,18 +40,44 @@ pub struct Digests {
     pub wrench_rel: Digest,
     pub supervision: Digest,
     pub coils: Digest,
+    /// Every field of every message, those appended since the fixtures
+    /// were made included (not in a fixture).
+    pub whole: Digest,
+}
+
+/// Fields of the messages whose layout grew since the fixtures were made,
+/// as they had them then: the per-topic digests cover these, so that the
+/// fixtures keep proving the older fields unchanged (issue 12 appended the
+/// measured coil currents and the coils flown around).
+pub const FIXTURE_FIELDS: [(&str, usize); 3] = [("sensors", 4), ("estimate", 14), ("coils", 5)];
+
+fn fixture_fields(topic: &str) -> usize {
+    FIXTURE_FIELDS
+        .iter()
+        .find(|(t, _)| *t == topic)
+        .map_or(usize::MAX, |(_, n)| *n)
 }
 
 impl Digests {
     pub fn add(&mut self, r: &TickRecord) {
         self.ticks += 1;
-        self.sensors.add(&r.sensors);
+        self.sensors
+            .add_prefix(&r.sensors, fixture_fields("sensors"));
         self.truth.add(&r.truth);
-        self.estimate.add(&r.estimate);
+        self.estimate
+            .add_prefix(&r.estimate, fixture_fields("estimate"));
         self.wrench_abs.add(&r.wrench_abs);
         self.wrench_rel.add(&r.wrench_rel);
         self.supervision.add(&r.supervision);
-        self.coils.add(&r.coils);
+        self.coils.add_prefix(&r.coils, fixture_fields("coils"));
+        let w = &mut self.whole;
+        w.add(&r.sensors);
+        w.add(&r.truth);
+        w.add(&r.estimate);
+        w.add(&r.wrench_abs);
+        w.add(&r.wrench_rel);
+        w.add(&r.supervision);
+        w.add(&r.coils);
     }
 
     /// The digests as kept in a fixture: the tick count and each topic's
@@ -81,6 +107,7 @@ impl Digests {
             wrench_rel: topic("wrench/rel")?,
             supervision: topic("supervision")?,
             coils: topic("coils")?,
+            whole: Digest::default(),
         })
     }
 
@@ -96,14 +123,29 @@ impl Digests {
         ]
     }
 
-    /// The topics whose digests differ.
+    /// The topics whose digests differ, "every field" if the whole
+    /// messages do.
     pub fn differing_topics(&self, other: &Digests) -> Vec<&'static str> {
-        self.named()
+        let mut out = self.differing_from_fixture(other);
+        if self.whole != other.whole {
+            out.push("every field");
+        }
+        out
+    }
+
+    /// The topics whose digests differ in the fields a fixture has.
+    pub fn differing_from_fixture(&self, fixture: &Digests) -> Vec<&'static str> {
+        let mut out: Vec<&'static str> = self
+            .named()
             .iter()
-            .zip(other.named())
+            .zip(fixture.named())
             .filter(|((_, a), (_, b))| a != b)
             .map(|((n, _), _)| *n)
-            .collect()
+            .collect();
+        if self.ticks != fixture.ticks {
+            out.push("ticks");
+        }
+        out
     }
 }
 

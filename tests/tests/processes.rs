@@ -44,11 +44,10 @@ fn same_bits_on_every_transport(scenario: &str, sets: &[&str], waits: &[Wait], f
     assert!(one.ticks > 0);
     let kept = fixture_digests(fixture);
     assert_eq!(
-        one.differing_topics(&kept),
+        one.differing_from_fixture(&kept),
         Vec::<&str>::new(),
         "one thread against tests/fixtures/digests.json, case {fixture}"
     );
-    assert_eq!(one, kept);
     let (threads, threads_summary) = digests_and_summary(&cfg, seed, Transport::Threads).unwrap();
     assert_eq!(
         threads.differing_topics(&one),

@@ -1,5 +1,6 @@
 //! What makes a run a failure however its isolation reads — a true state
-//! or a coil command that is not a number, a collision, Safe — counted per
+//! or a coil command that is not a number, a collision, Safe in any of its
+//! three forms — counted per
 //! tick by the analysis, and the one-line reason the summary carries and
 //! `maglev run` exits 3 with. Must never decide from the isolation table:
 //! a failed run's table can look perfect (a NaN platform read as still).
@@ -28,9 +29,22 @@ pub struct FailureCounts {
     pub rejected_channel_ticks: u64,
     pub first_rejected_channel_s: Option<f64>,
     pub rejected_channels_ever: u32,
+    /// Ticks on which the allocator flew around a coil it found faulty
+    /// from its measured current (`Coils::failed_coils`, less the coils
+    /// configured as failed), when it first did, and every such coil (bit
+    /// a: coil a + 1). Not a failure: seven coils carry six DOF.
+    pub failed_coil_ticks: u64,
+    pub first_failed_coil_s: Option<f64>,
+    pub failed_coils_ever: u32,
     /// Ticks in Safe (coils off).
     pub safe_ticks: u64,
     pub first_safe_s: Option<f64>,
+    /// Ticks in SafeCentre (the capture law on the PSDs, accelerometers out).
+    pub safe_centre_ticks: u64,
+    pub first_safe_centre_s: Option<f64>,
+    /// Ticks in SafeHold (the capture law on the predicted pose, PSDs out).
+    pub safe_hold_ticks: u64,
+    pub first_safe_hold_s: Option<f64>,
     /// When the first contact began.
     pub first_collision_s: Option<f64>,
 }
@@ -75,6 +89,20 @@ pub fn failure_reason(collisions: u64, f: &FailureCounts) -> Option<String> {
             "Safe (coils off) on {} ticks{}",
             f.safe_ticks,
             at(f.first_safe_s)
+        ));
+    }
+    if f.safe_centre_ticks > 0 {
+        why.push(format!(
+            "Safe (centring on the PSDs, accelerometers out) on {} ticks{}",
+            f.safe_centre_ticks,
+            at(f.first_safe_centre_s)
+        ));
+    }
+    if f.safe_hold_ticks > 0 {
+        why.push(format!(
+            "Safe (holding on the accelerometers, PSD pose out) on {} ticks{}",
+            f.safe_hold_ticks,
+            at(f.first_safe_hold_s)
         ));
     }
     (!why.is_empty()).then(|| why.join("; "))

@@ -189,6 +189,50 @@ pub fn fault_campaign(base: &Loaded, opts: &Options) -> anyhow::Result<FaultCamp
     })
 }
 
+/// The name of channel `bit` of `Estimate::rejected_channels`, as a fault
+/// target is written.
+pub fn channel_name(bit: u32) -> String {
+    match bit {
+        0..=5 => format!("base_accel_mps2[{bit}]"),
+        6..=11 => format!("platform_accel_mps2[{}]", bit - 6),
+        _ => format!("psd_m[{}]", bit - 12),
+    }
+}
+
+/// What the estimator and the supervisor did: the channels left out, then
+/// the forms of Safe entered, in order of severity; "none" if nothing.
+fn action(f: &crate::failure::FailureCounts) -> String {
+    let mut parts = Vec::new();
+    let left_out: Vec<String> = (0..20)
+        .filter(|b| f.rejected_channels_ever & (1 << b) != 0)
+        .map(channel_name)
+        .collect();
+    if !left_out.is_empty() {
+        parts.push(format!("left out {}", left_out.join(" ")));
+    }
+    let coils: Vec<String> = (0..8)
+        .filter(|a| f.failed_coils_ever & (1 << a) != 0)
+        .map(|a| format!("coil[{a}]"))
+        .collect();
+    if !coils.is_empty() {
+        parts.push(format!("flew around {}", coils.join(" ")));
+    }
+    for (ticks, what) in [
+        (f.safe_centre_ticks, "safe: centre on PSDs"),
+        (f.safe_hold_ticks, "safe: hold on accels"),
+        (f.safe_ticks, "safe: coils off"),
+    ] {
+        if ticks > 0 {
+            parts.push(what.to_string());
+        }
+    }
+    if parts.is_empty() {
+        "none".into()
+    } else {
+        parts.join("; ")
+    }
+}
+
 fn row(fault: &str, command: &str, at_s: f64, summary: Result<crate::Summary, String>) -> FaultRun {
     let s = match summary {
         Ok(s) => s,
@@ -213,8 +257,11 @@ fn row(fault: &str, command: &str, at_s: f64, summary: Result<crate::Summary, St
     // start on: a channel left out, an invalid estimate, Safe.
     let detected_at = [
         f.first_rejected_channel_s,
+        f.first_failed_coil_s,
         f.first_invalid_estimate_s,
         f.first_safe_s,
+        f.first_safe_centre_s,
+        f.first_safe_hold_s,
     ]
     .into_iter()
     .flatten()
@@ -226,13 +273,7 @@ fn row(fault: &str, command: &str, at_s: f64, summary: Result<crate::Summary, St
         fault: fault.to_string(),
         detected: detected_at.is_some(),
         detect_latency_s: detected_at.map(|t| t - at_s),
-        action: if f.safe_ticks > 0 {
-            "safe (coils off)".into()
-        } else if f.rejected_channel_ticks > 0 {
-            "channel left out".into()
-        } else {
-            "none".into()
-        },
+        action: action(f),
         collisions: s.collisions,
         max_gap_fraction: s.max_gap_fraction,
         nonfinite_commands: f.nonfinite_command_ticks,
@@ -251,8 +292,14 @@ impl FaultCampaign {
             "faults on {} from {} s; isolation over {}–{} s\n",
             self.scenario, self.fault_at_s, self.analysis_window_s[0], self.analysis_window_s[1]
         );
+        // The action column is as wide as its longest entry.
+        let w = self
+            .runs
+            .iter()
+            .map(|r| r.action.chars().count())
+            .fold("action".len(), usize::max);
         out += &format!(
-            "{:<42} {:>14} {:<17} {:>10} {:>8} {:>9} {:>8}\n",
+            "{:<42} {:>14} {:<w$} {:>10} {:>8} {:>9} {:>8}\n",
             "fault", "detected (s)", "action", "collisions", "max gap", "ratio", "nonfin"
         );
         for r in &self.runs {
@@ -265,7 +312,7 @@ impl FaultCampaign {
                 .map_or("no".to_string(), |l| format!("yes ({l:.4})"));
             let ratio = r.ratio_after.map_or("-".to_string(), |v| format!("{v:.4}"));
             out += &format!(
-                "{:<42} {:>14} {:<17} {:>10} {:>8.3} {:>9} {:>8}\n",
+                "{:<42} {:>14} {:<w$} {:>10} {:>8.3} {:>9} {:>8}\n",
                 r.fault,
                 detected,
                 r.action,

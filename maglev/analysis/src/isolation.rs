@@ -61,17 +61,23 @@ pub enum Law {
     Capture,
     /// Coils off.
     Safe,
+    /// Safe on the PSDs: the capture law alone, accelerometers out.
+    SafeCentre,
+    /// Safe on the accelerometers: the capture law on the predicted pose.
+    SafeHold,
 }
 
 impl Law {
     /// Every law, in the order of [`ModeCounts`]'s arrays.
-    pub const ALL: [Law; 6] = [
+    pub const ALL: [Law; 8] = [
         Law::Idle,
         Law::Levitate,
         Law::Isolate,
         Law::Centring,
         Law::Capture,
         Law::Safe,
+        Law::SafeCentre,
+        Law::SafeHold,
     ];
 
     /// The name the summary JSON uses.
@@ -83,6 +89,8 @@ impl Law {
             Law::Centring => "centring",
             Law::Capture => "capture",
             Law::Safe => "safe",
+            Law::SafeCentre => "safe_centre",
+            Law::SafeHold => "safe_hold",
         }
     }
 
@@ -96,6 +104,8 @@ impl Law {
             Mode::Levitate => Law::Levitate,
             Mode::Capture => Law::Capture,
             Mode::Safe => Law::Safe,
+            Mode::SafeCentre => Law::SafeCentre,
+            Mode::SafeHold => Law::SafeHold,
             Mode::Isolate if s.centring_weight > 0.0 || s.capture_weight > 0.0 => Law::Centring,
             Mode::Isolate => Law::Isolate,
         }
@@ -110,8 +120,8 @@ impl Law {
 /// one) of each [`Law`], indexed as [`Law::ALL`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct ModeCounts {
-    pub ticks: [u64; 6],
-    pub episodes: [u64; 6],
+    pub ticks: [u64; 8],
+    pub episodes: [u64; 8],
 }
 
 /// Decimated histories for plots. Index i is sample i.
@@ -183,6 +193,9 @@ pub struct Analysis {
     /// A DOF whose true platform acceleration was non-finite in the window:
     /// its peak-to-peak is NaN from then on (`f64::max` would skip it).
     plat_nonfinite: [bool; 6],
+    /// The coils failed on the first tick: the configured ones (the coil
+    /// check cannot find one before its first comparison, ticks later).
+    configured_failed_coils: Option<u32>,
 }
 
 /// One DOF of the isolation table.
@@ -247,6 +260,7 @@ impl Analysis {
             open_transition: None,
             failures: FailureCounts::default(),
             plat_nonfinite: [false; 6],
+            configured_failed_coils: None,
         }
     }
 
@@ -406,8 +420,18 @@ impl Analysis {
             );
             f.rejected_channels_ever |= r.estimate.rejected_channels;
         }
-        if r.supervision.mode == Mode::Safe {
-            count_at(&mut f.safe_ticks, &mut f.first_safe_s, t);
+        let failed = r.coils.failed_coils as u32;
+        let configured = *self.configured_failed_coils.get_or_insert(failed);
+        let found_coils = failed & !configured;
+        if found_coils != 0 {
+            count_at(&mut f.failed_coil_ticks, &mut f.first_failed_coil_s, t);
+            f.failed_coils_ever |= found_coils;
+        }
+        match r.supervision.mode {
+            Mode::Safe => count_at(&mut f.safe_ticks, &mut f.first_safe_s, t),
+            Mode::SafeCentre => count_at(&mut f.safe_centre_ticks, &mut f.first_safe_centre_s, t),
+            Mode::SafeHold => count_at(&mut f.safe_hold_ticks, &mut f.first_safe_hold_s, t),
+            _ => {}
         }
     }
 

@@ -155,6 +155,10 @@ pub struct Modes {
     pub capture: ModeCount,
     /// Coils off.
     pub safe: ModeCount,
+    /// Safe on the PSDs (capture law, accelerometers out).
+    pub safe_centre: ModeCount,
+    /// Safe on the accelerometers (capture law on the predicted pose).
+    pub safe_hold: ModeCount,
 }
 
 impl Modes {
@@ -170,11 +174,13 @@ impl Modes {
             centring: m(Law::Centring),
             capture: m(Law::Capture),
             safe: m(Law::Safe),
+            safe_centre: m(Law::SafeCentre),
+            safe_hold: m(Law::SafeHold),
         }
     }
 
     /// (name, count) in the order of [`Law::ALL`].
-    pub fn as_array(&self) -> [(&'static str, ModeCount); 6] {
+    pub fn as_array(&self) -> [(&'static str, ModeCount); 8] {
         [
             ("idle", self.idle),
             ("levitate", self.levitate),
@@ -182,6 +188,8 @@ impl Modes {
             ("centring", self.centring),
             ("capture", self.capture),
             ("safe", self.safe),
+            ("safe_centre", self.safe_centre),
+            ("safe_hold", self.safe_hold),
         ]
     }
 }

@@ -220,6 +220,7 @@ impl NodeSpecs {
         let allocator = AllocatorSpec {
             params: params.clone(),
             allocator: c.allocator.clone(),
+            command_latency_ticks: c.plant.compute_latency_ticks,
         };
         // On the ground the run starts levitated: the bias already flows.
         let initial_current_a = if opts.control_on {
@@ -278,6 +279,7 @@ impl NodeSpecs {
                 rate_hz: rate,
                 gravity_m_per_s2: cfg.params.gravity_m_per_s2,
                 psd_range_m: c.sensor_noise.psd_range_mm * 1e-3,
+                sensors_noisy: s.noise,
             },
             controller: ControllerSpec {
                 params: params.clone(),

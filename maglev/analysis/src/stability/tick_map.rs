@@ -733,13 +733,9 @@ mod tests {
         let weight = cfg.params.mass_kg * cfg.params.gravity_m_per_s2;
         assert!(weight > 150.0);
         let i0 = rest_currents_a(&cfg.params, weight);
-        let alloc = allocator::Allocator::new(
-            cfg.params.clone(),
-            &allocator::AllocatorFile {
-                failed_coils: vec![],
-            },
-        )
-        .unwrap();
+        let alloc =
+            allocator::Allocator::new(cfg.params.clone(), &allocator::AllocatorFile::default())
+                .unwrap();
         let bias = alloc.bias_currents_a();
         for a in 0..N_COILS {
             assert!(

@@ -168,15 +168,25 @@ fn check_config(c: &ConfigFile) -> Result<(model::Params, model::sensors::Sensor
         ));
     }
     if let Err(e) = allocator::Allocator::new(params.clone(), &c.allocator) {
-        let message = match e {
-            allocator::AllocatorError::NoSuchCoil(c) => {
-                format!("coil {c} does not exist (coils are 1–8)")
-            }
-            allocator::AllocatorError::Uncontrollable(v) => {
-                format!("without coils {v:?} the others cannot produce all six wrench components")
-            }
+        let (key, message) = match e {
+            allocator::AllocatorError::NoSuchCoil(c) => (
+                "allocator.failed_coils",
+                format!("coil {c} does not exist (coils are 1–8)"),
+            ),
+            allocator::AllocatorError::Uncontrollable(v) => (
+                "allocator.failed_coils",
+                format!("without coils {v:?} the others cannot produce all six wrench components"),
+            ),
+            allocator::AllocatorError::Tolerance(v) => (
+                "allocator.coil_current_tolerance_a",
+                format!("{v} must be finite and in [0, 1] A"),
+            ),
+            allocator::AllocatorError::CheckTicks(n) => (
+                "allocator.coil_check_ticks",
+                format!("{n} must be in [1, 10000]"),
+            ),
         };
-        return Err(failed("allocator.failed_coils", message));
+        return Err(failed(key, message));
     }
     estimator::Estimator::new(
         &c.estimator,
