@@ -31,6 +31,7 @@
 
 mod circuit;
 pub mod coil_drive;
+mod coil_lines;
 mod delay;
 mod excitation;
 pub mod faults;
@@ -55,9 +56,6 @@ pub use circuit::coil_velocities_mps;
 use circuit::CircuitDrive;
 use delay::CommandDelay;
 pub use delay::MAX_COMPUTE_LATENCY_TICKS;
-
-/// Steps of the coils' current sense over ±I_max (16 bits).
-pub const CURRENT_SENSE_STEPS: f64 = 65536.0;
 pub use excitation::{Excitation, PlantFile};
 pub use faults::{FaultFile, FaultKind, FaultTarget, Faults};
 pub use passive::passive_acceleration;
@@ -413,18 +411,10 @@ impl Plant {
         if !self.faults.is_empty() {
             self.faults.apply_coils(k, &mut i0, &mut ic, lim);
         }
-        // An inhibited amplifier's coil is switched out of its circuit: it
-        // carries nothing at once, whatever its amplifier does (a stuck or
-        // railed one included). The allocator inhibits the coils it flies
-        // around. With `drive = "circuit"` (which models no coil faults) the
-        // command of such a coil is 0 already.
+        // With `drive = "circuit"` (which models no coil faults) the command
+        // of an inhibited coil is 0 already.
         if inhibit != 0 && self.circuit.is_none() {
-            for a in 0..N_COILS {
-                if inhibit & (1 << a) != 0 {
-                    i0[a] = 0.0;
-                    ic[a] = 0.0;
-                }
-            }
+            coil_lines::inhibit(inhibit, &mut i0, &mut ic);
         }
         let h = self.dt_s / self.substeps as f64;
         let mut s = self.state;
@@ -553,21 +543,8 @@ impl Plant {
         for ch in 0..8 {
             sensors.psd_m[ch] = e.psd.read(psd_ideal[ch], e.psd_bias[ch], rng, e.noise_on);
         }
-        // Each amplifier's current sense: with the sensor errors on, a
-        // 16-bit reading over ±I_max (61 µA at 2 A); it draws no noise, so
-        // the other channels' noise streams stay as they were.
-        let sense_lsb_a = if e.noise_on {
-            2.0 * self.params.current_limit_a / CURRENT_SENSE_STEPS
-        } else {
-            0.0
-        };
-        sensors.coil_current_a = currents.map(|i| {
-            if sense_lsb_a > 0.0 {
-                (i / sense_lsb_a).round() * sense_lsb_a
-            } else {
-                i
-            }
-        });
+        sensors.coil_current_a =
+            coil_lines::sensed(&currents, self.params.current_limit_a, e.noise_on);
         if !self.faults.is_empty() {
             self.faults.apply_sensors(k, &mut sensors);
         }

@@ -111,6 +111,35 @@ pub fn ros2msg_schema<T: Recordable>() -> String {
     text
 }
 
+/// A recorded schema text this build reads: the same fields in the same
+/// order, or the first of them (the comment line included, which names the schema version), and
+/// named constants (`uint32 MODE_SAFE=4`) that this build's text also has. An
+/// older build that knew fewer modes wrote a subset of ours; a message of it
+/// decodes the same (its mode numbers keep their meaning), which is what lets
+/// recordings made before SafeCentre and SafeHold (issue 12) replay. An
+/// older build may also have had fewer fields at the end (the measured coil
+/// currents came later): its messages decode with ours at their defaults.
+/// Returns the recorded fields' count, or `None` when the layouts differ.
+pub fn schema_compatible(recorded: &[u8], ours: &[u8]) -> Option<usize> {
+    let (Ok(recorded), Ok(ours)) = (std::str::from_utf8(recorded), std::str::from_utf8(ours))
+    else {
+        return None;
+    };
+    let split = |t: &str| -> (Vec<String>, Vec<String>) {
+        let (constants, fields): (Vec<&str>, Vec<&str>) = t.lines().partition(|l| l.contains('='));
+        (
+            fields.into_iter().map(str::to_owned).collect(),
+            constants.into_iter().map(str::to_owned).collect(),
+        )
+    };
+    let (rec_fields, rec_constants) = split(recorded);
+    let (our_fields, our_constants) = split(ours);
+    let prefix = rec_fields.len() <= our_fields.len()
+        && rec_fields.iter().zip(&our_fields).all(|(a, b)| a == b);
+    (prefix && rec_constants.iter().all(|c| our_constants.contains(c)))
+        .then(|| rec_fields.iter().filter(|l| !l.starts_with('#')).count())
+}
+
 /// Bytes the largest message's CDR payload may take, header included (the
 /// largest, Estimate, takes 516; a test checks every type fits).
 const MAX_ENCODED: usize = 1024;
@@ -382,14 +411,15 @@ mod tests {
     }
 
     /// The CDR layout follows the alignment rules: Supervision has 4 bytes of
-    /// padding after `mode` (then two weights), Estimate ends on two packed u32s.
+    /// padding after `mode` (then two weights), Estimate packs two u32s
+    /// before its eight coil currents (no padding: they end 8-aligned).
     #[test]
     fn alignment_follows_cdr() {
         assert_eq!(
             encoded_len::<Supervision>(),
             4 + 8 + 4 + 4 + 8 + 8 + 64 + 8 + 8
         );
-        assert_eq!(encoded_len::<Estimate>(), 4 + 8 + 62 * 8 + 4 + 4);
+        assert_eq!(encoded_len::<Estimate>(), 4 + 8 + 62 * 8 + 4 + 4 + 8 * 8);
         assert_eq!(encoded_len::<Heartbeat>(), 4 + 4 + 4 + 8 * 4);
     }
 
@@ -475,5 +505,37 @@ mod tests {
         let w = ros2msg_schema::<Wrench>();
         assert!(w.contains("float64[6] filtered\n"), "{w}");
         assert_eq!(schema_name::<Coils>(), "maglev_msgs/msg/Coils");
+    }
+
+    #[test]
+    fn an_older_schema_with_fewer_modes_or_fields_is_read_and_nothing_else() {
+        let ours = "# v2\nuint32 MODE_IDLE=0\nuint32 MODE_SAFE=4\nuint32 MODE_SAFECENTRE=5\nuint64 tick\nuint32 mode\n";
+        let older = "# v2\nuint32 MODE_IDLE=0\nuint32 MODE_SAFE=4\nuint64 tick\nuint32 mode\n";
+        assert_eq!(
+            schema_compatible(older.as_bytes(), ours.as_bytes()),
+            Some(2)
+        );
+        assert_eq!(schema_compatible(ours.as_bytes(), ours.as_bytes()), Some(2));
+        // Fewer fields at the end: read, the rest at their defaults.
+        let shorter = "# v2\nuint32 MODE_IDLE=0\nuint64 tick\n";
+        assert_eq!(
+            schema_compatible(shorter.as_bytes(), ours.as_bytes()),
+            Some(1)
+        );
+        let longer = format!("{ours}float64 extra\n");
+        assert_eq!(schema_compatible(longer.as_bytes(), ours.as_bytes()), None);
+        // A mode we do not know, a mode renumbered, a field changed: refused.
+        let newer = format!("{ours}uint32 MODE_OTHER=9\n");
+        assert_eq!(schema_compatible(newer.as_bytes(), ours.as_bytes()), None);
+        let renumbered = older.replace("MODE_SAFE=4", "MODE_SAFE=3");
+        assert_eq!(
+            schema_compatible(renumbered.as_bytes(), ours.as_bytes()),
+            None
+        );
+        let field = older.replace("uint32 mode", "uint64 mode");
+        assert_eq!(schema_compatible(field.as_bytes(), ours.as_bytes()), None);
+        let version = older.replace("# v2", "# v3");
+        assert_eq!(schema_compatible(version.as_bytes(), ours.as_bytes()), None);
+        assert_eq!(schema_compatible(&[0xff, 0xfe], ours.as_bytes()), None);
     }
 }

@@ -223,16 +223,31 @@ fn honest_recordings_read_within_the_bound() {
 
 /// `maglev fuzz recording --seed 1` case 88253: a schema name with a line
 /// break, changed behind a matching chunk CRC, made a message of two lines.
+/// (The fuzz case itself moved when the layouts grew: the file is made
+/// here with that schema name.)
 #[test]
 fn fuzz_case_88253_a_line_break_in_a_schema_name_stays_on_one_line() {
-    let corpus: Vec<Vec<u8>> = [Compression::None, Compression::Lz4, Compression::Zstd]
-        .into_iter()
-        .map(|c| sample_of(&format!("corpus-{}.mcap", c.name()), c, 60))
-        .collect();
-    let mut rng = replay::mutate::Rng::new(1u64.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 88253);
-    let base = &corpus[rng.below(3)];
-    let donor = &corpus[rng.below(3)];
-    let (_, bytes) = replay::mutate::mutate(base, donor, &mut rng);
+    let mut bytes = Vec::new();
+    {
+        let mut w = mcap::Writer::new(std::io::Cursor::new(&mut bytes)).unwrap();
+        let (_, text) = replay::recorder::schema_of(msgs::Topic::Sensors);
+        let schema = w
+            .add_schema("maglev_msgs/msg/Sensors\nevil", "ros2msg", text.as_bytes())
+            .unwrap();
+        let meta = std::collections::BTreeMap::from([(
+            "maglev_schema_version".to_string(),
+            msgs::SCHEMA_VERSION.to_string(),
+        )]);
+        let channel = w.add_channel(schema, "/sensors", "cdr", &meta).unwrap();
+        let header = mcap::records::MessageHeader {
+            channel_id: channel,
+            sequence: 1,
+            log_time: 0,
+            publish_time: 0,
+        };
+        w.write_to_known_channel(&header, &[0, 1, 0, 0]).unwrap();
+        w.finish().unwrap();
+    }
     let text = match read(&bytes) {
         Ok(rec) => rec.truncated.unwrap_or_default(),
         Err(e) => e.to_string(),

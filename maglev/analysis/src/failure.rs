@@ -77,33 +77,27 @@ pub fn failure_reason(collisions: u64, f: &FailureCounts) -> Option<String> {
                 .map_or(String::new(), |t| format!(" (the first at t = {t:.4} s)"))
         ));
     }
-    if f.nonfinite_command_ticks > 0 {
-        why.push(format!(
-            "non-finite coil commands on {} ticks{}",
+    for (ticks, first, what) in [
+        (
             f.nonfinite_command_ticks,
-            at(f.first_nonfinite_command_s)
-        ));
-    }
-    if f.safe_ticks > 0 {
-        why.push(format!(
-            "Safe (coils off) on {} ticks{}",
-            f.safe_ticks,
-            at(f.first_safe_s)
-        ));
-    }
-    if f.safe_centre_ticks > 0 {
-        why.push(format!(
-            "Safe (centring on the PSDs, accelerometers out) on {} ticks{}",
+            f.first_nonfinite_command_s,
+            "non-finite coil commands",
+        ),
+        (f.safe_ticks, f.first_safe_s, "Safe (coils off)"),
+        (
             f.safe_centre_ticks,
-            at(f.first_safe_centre_s)
-        ));
-    }
-    if f.safe_hold_ticks > 0 {
-        why.push(format!(
-            "Safe (holding on the accelerometers, PSD pose out) on {} ticks{}",
+            f.first_safe_centre_s,
+            "Safe (centring on the PSDs, accelerometers out)",
+        ),
+        (
             f.safe_hold_ticks,
-            at(f.first_safe_hold_s)
-        ));
+            f.first_safe_hold_s,
+            "Safe (holding on the accelerometers, PSD pose out)",
+        ),
+    ] {
+        if ticks > 0 {
+            why.push(format!("{what} on {ticks} ticks{}", at(first)));
+        }
     }
     (!why.is_empty()).then(|| why.join("; "))
 }

@@ -16,6 +16,7 @@ pub mod failure;
 pub mod fault_campaign;
 pub mod isolation;
 pub mod linearize;
+pub mod modes;
 pub mod montecarlo;
 pub mod parallel;
 pub mod spectrum;
