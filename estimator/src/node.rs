@@ -21,6 +21,9 @@ pub(crate) struct Solved {
     pub(crate) base_acc: [f64; 6],
     /// `Estimate::valid`, `Estimate::rejected_channels`.
     pub(crate) valid: u32,
+    /// Every base accelerometer channel is in. v2 flies on without them
+    /// (`step_v2`): the control needs the platform's motion, not the base's.
+    pub(crate) base_ok: bool,
     pub(crate) rejected: u32,
     /// The largest accelerometer reading of the tick, both sets (m/s²).
     pub(crate) accel_level_mps2: f64,
@@ -134,7 +137,17 @@ impl Estimator {
         let theta_rel = DVec3::new(rel_pose[3], rel_pose[4], rel_pose[5]);
         let platform_acc = self.solve_accel(&clean.platform_accel_mps2, theta_rel);
         let base_acc = self.solve_accel(&clean.base_accel_mps2, DVec3::ZERO);
-        let accel_ok = rejected & 0xfff == 0;
+        let base_ok = rejected & 0x3f == 0;
+        let platform_ok = rejected & 0xfc0 == 0;
+        // v2 isolates on without the base's set: the absolute loop needs the
+        // platform's acceleration, the relative loop the pose and its rate,
+        // which the filter gets from the PSDs when the base's acceleration
+        // (its input) is unknown. v1's observer runs on the difference of
+        // both sets and has no such mode.
+        let accel_ok = match self.kind {
+            EstimatorKind::V1 => base_ok && platform_ok,
+            EstimatorKind::V2 => platform_ok,
+        };
         let valid = match (pose_ok, accel_ok) {
             (true, true) => validity::VALID,
             (true, false) => validity::PSD_ONLY,
@@ -148,6 +161,7 @@ impl Estimator {
             platform_acc,
             base_acc,
             valid,
+            base_ok,
             rejected,
             accel_level_mps2: clean
                 .base_accel_mps2

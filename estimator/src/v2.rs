@@ -36,6 +36,28 @@ pub const TILT_CORNER_HZ: f64 = 0.01;
 /// to r and v (whose variance has grown) and not to the bias difference.
 pub const MISSED_ACCEL_SIGMA: f64 = 2.0;
 
+/// Averaging time of the base's acceleration level (s), for the filter's
+/// unknown input once the base's set is out.
+pub const BASE_LEVEL_S: f64 = 10.0;
+
+/// The unknown base acceleration's 1σ per sample is this many times its rms
+/// before the set was lost (as [`MISSED_ACCEL_SIGMA`] is about twice
+/// table2's vibration). A fixed σ of 2 m/s² there gave the filter ≈ 200 Hz
+/// of bandwidth on the PSDs, 0.45 mm/s rms of velocity noise on a quiet
+/// base (test `a_lost_base_channel_leaves_the_platform_set_and_the_psds_to_fly_on`).
+pub const BASE_UNKNOWN_MARGIN: f64 = 2.0;
+
+/// What the filter's input, the relative acceleration, is made of this tick.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Input {
+    /// Both accelerometer sets are in: u = a_p − a_b.
+    Known,
+    /// The base's set is out: u = a_p, the base's acceleration unknown.
+    BaseUnknown,
+    /// The platform's set is out: nothing known.
+    Unknown,
+}
+
 /// Estimator v2's state.
 #[derive(Debug, Clone)]
 pub(crate) struct V2 {
@@ -45,6 +67,9 @@ pub(crate) struct V2 {
     pub(crate) lowpass: Biquad,
     /// Base angular rate (base frame) from its angular acceleration.
     base_rate: [Section; 3],
+    /// The platform's angular rate from its own angular acceleration, once
+    /// the base's is unknown (a base channel out); `None` before.
+    platform_rate: Option<[Section; 3]>,
     /// The filter's input u of the previous tick.
     u_prev: [f64; 6],
     /// The fusion correction is held at 0 until `ticks` passes this: after
@@ -67,6 +92,14 @@ pub(crate) struct V2 {
     /// The filter's velocity at the last tick `rel_acc` counted (0 at the
     /// start: the platform starts at rest).
     level_v: [f64; 6],
+    /// The base's tilt of the last tick its accelerometers were all in (rad).
+    tilt_rad: [f64; 2],
+    /// Mean square of the base's acceleration per DOF over the last
+    /// [`BASE_LEVEL_S`] it was measured ((m/s²)², (rad/s²)²), and the
+    /// average's weight per tick: once the base's set is out, the filter's
+    /// unknown input is given this level (`filter_step`).
+    base_mean_square: [f64; 6],
+    base_level_decay: f64,
 }
 
 impl V2 {
@@ -86,6 +119,7 @@ impl V2 {
             fusion: [BiquadState::default(); 6],
             lowpass: Biquad::butterworth_lowpass(fusion_corner_hz, dt),
             base_rate: [Section::leaky(2.0 * std::f64::consts::PI * BASE_RATE_CORNER_HZ, dt); 3],
+            platform_rate: None,
             u_prev: [0.0; 6],
             settle_ticks: (FUSION_SETTLE_S * rate_hz).ceil() as u64,
             settle_len: (FUSION_SETTLE_S * rate_hz).ceil() as u64,
@@ -96,6 +130,9 @@ impl V2 {
             base_level: Levelling::new(level_s, dt),
             rel_acc: [0.0; 6],
             level_v: [0.0; 6],
+            tilt_rad: [0.0; 2],
+            base_mean_square: [0.0; 6],
+            base_level_decay: (-dt / BASE_LEVEL_S).exp(),
         }
     }
 }
@@ -109,6 +146,7 @@ impl Estimator {
             platform_acc,
             base_acc,
             valid,
+            base_ok,
             rejected,
             ..
         } = *solved;
@@ -120,14 +158,33 @@ impl Estimator {
         // reach the fused acceleration through the fusion low-pass's 1 s
         // transient, which no later mean removes cleanly.
         let levelled_platform = self.v2.platform_level.step(platform_acc, self.v2.rel_acc);
-        let levelled_base = self.v2.base_level.step(base_acc, [0.0; 6]);
-        let (u, a_p) = self.filter_input(&pose, levelled_platform, levelled_base);
-        let base_tilt_rad = self.base_tilt(base_acc);
+        // Without the base's accelerometers (a channel out) the filter's input
+        // is the platform's acceleration alone, the base's being unknown: the
+        // relative motion then comes from the PSDs (`filter_step`), the
+        // absolute from the platform's set. A base channel cannot be told
+        // from the platform's by the cross-check, so that case never reaches
+        // here: it leaves the pair out.
+        let base_acc = if base_ok { base_acc } else { [0.0; 6] };
+        let levelled_base = if base_ok {
+            self.v2.base_level.step(base_acc, [0.0; 6])
+        } else {
+            base_acc
+        };
+        let (u, a_p) = self.filter_input(&pose, levelled_platform, levelled_base, base_ok);
+        if base_ok {
+            self.v2.tilt_rad = self.base_tilt(base_acc);
+        }
+        let base_tilt_rad = self.v2.tilt_rad;
         let was_started = self.started;
         let accel_ok = valid == validity::VALID || valid == validity::ACCEL_ONLY;
-        let correction = self.filter_step(pose, u, accel_ok);
+        let input = match (accel_ok, base_ok) {
+            (true, true) => Input::Known,
+            (true, false) => Input::BaseUnknown,
+            (false, _) => Input::Unknown,
+        };
+        let correction = self.filter_step(pose, u, input);
         let v2 = &mut self.v2;
-        if !accel_ok {
+        if input != Input::Known {
             // Back on the accelerometers, the filter re-converges first (as
             // after missed ticks).
             v2.settle_ticks = v2.ticks.saturating_add(1 + v2.settle_len);
@@ -146,13 +203,27 @@ impl Estimator {
         };
         let mut lp = [0.0; 6];
         let fused: [f64; 6] = std::array::from_fn(|i| {
+            if !base_ok {
+                // v1's read-out: the platform's own set (docs/faults.md,
+                // "A base channel lost"). Two read-outs that also took a bias
+                // off did worse, measured: holding the fusion's last offset,
+                // w·(δ̂ − l), carried the base's bias (δ is the difference of
+                // both sets' biases) into the platform's acceleration, gap
+                // use 0.58 against 0.34 in table2 over 10–20 s; the platform
+                // set's bias seen by the PSDs, L(u) − d/dt L(v̂) below
+                // 0.01 Hz, rectified the noise of the rotating-frame terms
+                // (ω_b = ω_p − ω_rel, from the filter's velocity): 0.83
+                // against 0.62 in quiet over 300 s. The bias it would remove
+                // is 0.1 µg plus 0.05 µg/√s.
+                return a_p[i];
+            }
             let c = if fusing { correction[i] } else { 0.0 };
             lp[i] = v2.fusion[i].step(&v2.lowpass, c);
             a_p[i] - v2.noise[i].fusion_weight * (v2.kf[i].z[2] - lp[i])
         });
         // The acceleration the PSDs do not see stands in one channel: a bias
         // step there, in the base's set or the platform's (`crosscheck.rs`).
-        if fusing && accel_ok {
+        if fusing && input == Input::Known {
             let level = solved.accel_level_mps2;
             if let Some(j) = self
                 .crosscheck
@@ -196,11 +267,14 @@ impl Estimator {
     /// The filter's input u = [r̈, θ̈] (the relative acceleration, base frame)
     /// from the solved accelerations, and the platform's acceleration cleared
     /// of its centripetal terms: `(u, a_p)`. Steps the base-rate integrators.
+    /// `base_known` false: `base_acc` is unknown (zero), the platform's rate
+    /// comes from its own angular acceleration.
     fn filter_input(
         &mut self,
         pose: &Pose,
         platform_acc: [f64; 6],
         base_acc: [f64; 6],
+        base_known: bool,
     ) -> ([f64; 6], [f64; 6]) {
         let dt = self.dt_s;
         // Rotating-frame kinematics. The PSDs measure the platform in the base
@@ -225,6 +299,9 @@ impl Estimator {
             self.v2.base_rate[2].y,
         );
         let w_rel = DVec3::new(v[3], v[4], v[5]);
+        if !base_known {
+            return self.filter_input_base_unknown(r, v, platform_acc);
+        }
         let cb = self.centripetal(w_b_prev);
         let cp = self.centripetal(w_rel + w_b_prev);
         let a_b: [f64; 6] = std::array::from_fn(|i| base_acc[i] - cb[i]);
@@ -234,6 +311,10 @@ impl Estimator {
             self.v2.base_rate[1].leaky_step(a_b[4]),
             self.v2.base_rate[2].leaky_step(a_b[5]),
         );
+        let decay = self.v2.base_level_decay;
+        for (ms, a) in self.v2.base_mean_square.iter_mut().zip(a_b) {
+            *ms = decay * *ms + (1.0 - decay) * a * a;
+        }
         let theta = DVec3::new(r[3], r[4], r[5]);
         let (lin_p, ang_p) = (
             DVec3::new(a_p[0], a_p[1], a_p[2]),
@@ -254,6 +335,55 @@ impl Estimator {
         let u_ang = ang_p - alpha_b + theta.cross(alpha_b) + w_rel.cross(w_b);
         let u = [u_lin.x, u_lin.y, u_lin.z, u_ang.x, u_ang.y, u_ang.z];
         (u, a_p)
+    }
+
+    /// `filter_input` without the base's acceleration. The platform's
+    /// centripetal terms need its absolute rate, ω_rel + ω_b until now: with
+    /// ω_b unknown, ω_rel alone would rectify the base's 5 Hz rocking into a
+    /// constant acceleration (0.15 mg in table2, which drove the platform 4 mm
+    /// off centre in 4 s, measured). So the platform's rate is integrated from
+    /// its own angular acceleration, started at ω_rel + ω_b, and the base's is
+    /// what is left, ω_p − ω_rel. The base's acceleration in u is taken as 0:
+    /// the filter runs on it as an unknown input (`filter_step`).
+    fn filter_input_base_unknown(
+        &mut self,
+        r: [f64; 6],
+        v: [f64; 6],
+        platform_acc: [f64; 6],
+    ) -> ([f64; 6], [f64; 6]) {
+        let dt = self.dt_s;
+        let w_rel = DVec3::new(v[3], v[4], v[5]);
+        let base_rate = &self.v2.base_rate;
+        let rate = *self.v2.platform_rate.get_or_insert_with(|| {
+            let mut p = [Section::leaky(2.0 * std::f64::consts::PI * BASE_RATE_CORNER_HZ, dt); 3];
+            for (j, s) in p.iter_mut().enumerate() {
+                s.y = base_rate[j].y + w_rel[j];
+            }
+            p
+        });
+        let w_p_prev = DVec3::new(rate[0].y, rate[1].y, rate[2].y);
+        let cp = self.centripetal(w_p_prev);
+        let a_p: [f64; 6] = std::array::from_fn(|i| platform_acc[i] - cp[i]);
+        let rate = self.v2.platform_rate.as_mut().expect("set above");
+        let w_p = DVec3::new(
+            rate[0].leaky_step(a_p[3]),
+            rate[1].leaky_step(a_p[4]),
+            rate[2].leaky_step(a_p[5]),
+        );
+        let w_b = w_p - w_rel;
+        for (j, s) in self.v2.base_rate.iter_mut().enumerate() {
+            s.y = w_b[j];
+        }
+        let theta = DVec3::new(r[3], r[4], r[5]);
+        let (lin_p, ang_p) = (
+            DVec3::new(a_p[0], a_p[1], a_p[2]),
+            DVec3::new(a_p[3], a_p[4], a_p[5]),
+        );
+        let (r_lin, v_lin) = (DVec3::new(r[0], r[1], r[2]), DVec3::new(v[0], v[1], v[2]));
+        let u_lin =
+            lin_p + theta.cross(lin_p) - 2.0 * w_b.cross(v_lin) - w_b.cross(w_b.cross(r_lin));
+        let u_ang = ang_p + w_rel.cross(w_b);
+        ([u_lin.x, u_lin.y, u_lin.z, u_ang.x, u_ang.y, u_ang.z], a_p)
     }
 
     /// The base's tilt [θx, θy] (rad) from its specific force, or zero
@@ -284,10 +414,11 @@ impl Estimator {
     /// Start the filters (the first tick), or predict them with `u` and
     /// update them with `pose`: the acceleration correction per DOF, zero on
     /// the first tick and without a pose. Without the accelerometers
-    /// (`accel_ok` false) the filters predict with an unknown input (0,
+    /// ([`Input::Unknown`]) the filters predict with an unknown input (0,
     /// variance [`MISSED_ACCEL_SIGMA`]²), so the velocity is the PSD pose's,
-    /// and the correction is zero.
-    fn filter_step(&mut self, pose: Pose, u: [f64; 6], accel_ok: bool) -> [f64; 6] {
+    /// and the correction is zero; without the base's ([`Input::BaseUnknown`])
+    /// the same, on the platform's acceleration.
+    fn filter_step(&mut self, pose: Pose, u: [f64; 6], input: Input) -> [f64; 6] {
         let dt = self.dt_s;
         let v2 = &mut self.v2;
         let mut correction = [0.0; 6];
@@ -309,8 +440,14 @@ impl Estimator {
             let q_unknown = MISSED_ACCEL_SIGMA * MISSED_ACCEL_SIGMA;
             for i in 0..6 {
                 let kf = &mut v2.kf[i];
-                if !accel_ok {
-                    kf.predict_with(0.0, q_unknown.max(v2.noise[i].q_accel));
+                if input != Input::Known {
+                    let (u_known, q) = if input == Input::BaseUnknown {
+                        let m2 = BASE_UNKNOWN_MARGIN * BASE_UNKNOWN_MARGIN;
+                        (u[i], m2 * v2.base_mean_square[i])
+                    } else {
+                        (0.0, q_unknown)
+                    };
+                    kf.predict_with(u_known, q.max(v2.noise[i].q_accel));
                     if let Some((y, cov)) = &pose {
                         kf.update(y[i], cov[i] * v2.noise[i].psd_channel_var);
                     }

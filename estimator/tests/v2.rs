@@ -841,3 +841,56 @@ fn faulty_channels_are_found_and_healthy_ones_never() {
             .all(|v| v.is_finite()));
     }
 }
+
+/// (g) Issue 12: a base accelerometer channel lost. The base's set is needed
+/// only by the filter's input and the fusion, so v2 flies on: the estimate
+/// stays valid, on the platform's set (its acceleration as measured, bias
+/// and noise included) and the PSDs (the relative motion, the base's
+/// acceleration an unknown input). Before, the estimate fell to the PSDs
+/// alone and the supervisor centred on them (ratio 0.227 in table2).
+#[test]
+fn a_lost_base_channel_leaves_the_platform_set_and_the_psds_to_fly_on() {
+    let model = noise(0.1);
+    let mut est = estimator(EstimatorKind::V2, &model).check_channels(true);
+    let mut src = Synth::new(23, &model, true, false);
+    let start = (5.0 * RATE_HZ) as u64;
+    let end = (8.0 * RATE_HZ) as u64;
+    let (mut vel_err2, mut acc_err2, mut n) = ([0.0f64; 6], [0.0f64; 6], 0.0);
+    for k in 0..end {
+        let (mut s, truth) = src.next();
+        if k >= start {
+            s.base_accel_mps2[3] = f64::NAN;
+        }
+        let out = step(&mut est, k, &s);
+        if k < start {
+            continue;
+        }
+        assert_eq!(out.rejected_channels, 1 << 3, "tick {k}");
+        assert_eq!(out.valid, msgs::validity::VALID, "tick {k}");
+        assert_eq!(out.base_acc, [0.0; 6], "tick {k}: the base's set is out");
+        // The last second, once the filter has settled on the PSDs.
+        if k >= end - RATE_HZ as u64 {
+            n += 1.0;
+            for i in 0..6 {
+                vel_err2[i] += (out.rel_vel[i] - truth.v[i]).powi(2);
+                // The platform's set as measured: its own noise, solved.
+                acc_err2[i] += (out.platform_acc[i] - truth.acc[i] - truth.n_p[i]).powi(2);
+            }
+        }
+    }
+    for i in 0..6 {
+        let (vel_rms, acc_rms) = ((vel_err2[i] / n).sqrt(), (acc_err2[i] / n).sqrt());
+        // The motion's velocity amplitude is 1 mm/s (5 mrad/s): the PSDs
+        // alone give it to a few percent.
+        let motion = if i < 3 { 1e-3 } else { 2.5e-3 };
+        assert!(
+            vel_rms < 0.05 * motion,
+            "DOF {i}: velocity error {vel_rms:e} rms"
+        );
+        // What is left is the platform set's bias (0.1 µg per channel).
+        assert!(
+            acc_rms < 1e-5,
+            "DOF {i}: acceleration error {acc_rms:e} rms"
+        );
+    }
+}

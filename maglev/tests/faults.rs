@@ -285,3 +285,49 @@ fn the_fault_campaign_reports_each_fault_with_the_run_that_reproduces_it() {
     assert_eq!(s["collisions"], row["collisions"]);
     assert_eq!(s["max_gap_fraction"], row["max_gap_fraction"]);
 }
+
+/// Issue 12: a base accelerometer channel lost. Before, the estimate fell
+/// to the PSDs alone, the supervisor centred on them and isolation was gone
+/// (ratio 0.227 in table2, exit 3 for Safe). Now the platform's set and the
+/// PSDs fly on: no Safe, the channel named, every DOF above the paper's
+/// Table 2.
+#[test]
+fn a_lost_base_channel_is_flown_around_and_isolation_holds() {
+    let d = tmp("base-lost");
+    let out = maglev_in(
+        &d.0,
+        &[
+            "run",
+            "--no-record",
+            "--quiet",
+            "--summary",
+            "s.json",
+            "--scenario",
+            "table2",
+            "--set",
+            "duration_s=6",
+            "--set",
+            "analysis_window_s=[4.0, 6.0]",
+            "--fault",
+            "base_accel_mps2[3]:nan@2",
+        ],
+    );
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    let s = json(&d.0.join("s.json"));
+    let f = &s["metrics"]["failures"];
+    assert_eq!(f["rejected_channels_ever"], 1 << 3, "{f}");
+    assert_eq!(s["collisions"], 0);
+    // The paper's Table 2 (the reference every run is judged against).
+    let table2 = [
+        ("x", 0.9492),
+        ("y", 0.9638),
+        ("z", 0.9548),
+        ("rx", 0.8566),
+        ("ry", 0.8650),
+        ("rz", 0.8734),
+    ];
+    for (dof, paper) in table2 {
+        let ratio = s["isolation"][dof]["ratio"].as_f64().expect("ratio");
+        assert!(ratio > paper, "{dof}: {ratio} against Table 2's {paper}");
+    }
+}

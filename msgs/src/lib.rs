@@ -108,7 +108,9 @@ pub struct Estimate {
     /// integrates. v1: its own accelerometers; v2: fused with the base
     /// accelerometers and the PSDs below the fusion corner (docs/estimator.md).
     pub platform_acc: [f64; 6],
-    /// Base absolute acceleration (m/s², rad/s²), from its accelerometers.
+    /// Base absolute acceleration (m/s², rad/s²), from its accelerometers;
+    /// v2: zero once one of their channels is out (`rejected_channels` bits
+    /// 0–5), the estimate staying valid on the platform's set and the PSDs.
     pub base_acc: [f64; 6],
     /// Band-limited absolute velocity of the platform (m/s, rad/s): the
     /// accelerometers integrated through a high-pass (no DC, bias-free).

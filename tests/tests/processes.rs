@@ -311,11 +311,11 @@ fn a_process_that_does_not_come_up_is_named() {
     }
 }
 
-#[test]
-fn a_hung_process_is_reported_by_the_heartbeat_watchdog() {
-    let _serial = serial();
+/// Run table2 on processes with `node` frozen (SIGSTOP) at tick 5000: the
+/// run's error and how long after the freeze it ended.
+fn freeze_in_lockstep(node: &'static str, tag: u32) -> (String, Duration) {
     let cfg = load("table2", &[]);
-    let run = test_run_id(40);
+    let run = test_run_id(tag);
     let going = Arc::new(AtomicBool::new(false));
     let stopped_at: Arc<std::sync::Mutex<Option<Instant>>> = Arc::default();
     let freezer = {
@@ -327,7 +327,7 @@ fn a_hung_process_is_reported_by_the_heartbeat_watchdog() {
             }
             let p = processes_of_run(&run)
                 .into_iter()
-                .find(|p| p.node == "controller-rel")?;
+                .find(|p| p.node == node)?;
             *stopped_at.lock().unwrap() = Some(Instant::now());
             // SAFETY: kill(2) on a pid read from /proc for this run; SIGSTOP
             // freezes it without ending it, as a hang would.
@@ -349,16 +349,13 @@ fn a_hung_process_is_reported_by_the_heartbeat_watchdog() {
         }
     });
     let ended = Instant::now();
-    let pid = freezer.join().unwrap().expect("controller-rel found");
+    let pid = freezer
+        .join()
+        .unwrap()
+        .unwrap_or_else(|| panic!("{node} found"));
     let msg = format!(
         "{:#}",
         outcome.expect_err("a hung process must end the run")
-    );
-    assert!(msg.contains("no heartbeat from controller-rel"), "{msg}");
-    let after = ended - stopped_at.lock().unwrap().unwrap();
-    assert!(
-        after < Duration::from_secs(3),
-        "reported {after:?} after the hang (timeout 1 s)"
     );
     // The frozen process was killed in the teardown.
     assert!(
@@ -366,6 +363,38 @@ fn a_hung_process_is_reported_by_the_heartbeat_watchdog() {
             || processes_of_run(&run).is_empty()
     );
     assert_nothing_left(&run);
+    let frozen_at = stopped_at.lock().unwrap().expect("frozen");
+    (msg, ended - frozen_at)
+}
+
+#[test]
+fn a_hung_process_is_reported_by_the_heartbeat_watchdog() {
+    let _serial = serial();
+    let (msg, after) = freeze_in_lockstep("controller-rel", 40);
+    assert!(
+        msg.contains("the supervisor reports no heartbeat from controller-rel"),
+        "{msg}"
+    );
+    assert!(
+        after < Duration::from_secs(3),
+        "reported {after:?} after the hang (timeout 1 s)"
+    );
+}
+
+/// Issue 12: a SIGSTOP of the supervisor hung the whole run, the watchdog
+/// living only there. The launcher now watches every heartbeat itself.
+#[test]
+fn a_hung_supervisor_is_reported_by_the_launcher() {
+    let _serial = serial();
+    let (msg, after) = freeze_in_lockstep("supervisor", 41);
+    assert!(
+        msg.contains("no heartbeat from supervisor") && msg.contains("the launcher's watch"),
+        "{msg}"
+    );
+    assert!(
+        after < Duration::from_secs(5),
+        "reported {after:?} after the hang (launcher's limit 2 s)"
+    );
 }
 
 /// Real time: the plant keeps its period whatever the loop does, and a loop

@@ -13,7 +13,7 @@ use msgs::{port, Coils, Health, Heartbeat, Port, Topic, PROCESSES};
 use replay::background::IntoAny;
 use runtime::crew::Crew;
 use runtime::ipc::{self, Housekeeping, In, Ipc, IpcError, RunId, Wait};
-use runtime::process::Clock;
+use runtime::process::{Clock, HEARTBEAT_TIMEOUT};
 
 use crate::record::RunRecorder;
 use crate::sim::TickRecord;
@@ -194,7 +194,18 @@ struct Watch {
     health_seen: Vec<(Health, ipc::Stamp)>,
     /// Real time: when the plant was seen to have finished.
     plant_done: Option<Instant>,
+    /// When each process was last heard of (its heartbeat), or the watch
+    /// began; whether it said it finished.
+    last_heard: [Instant; PROCESSES.len()],
+    finished: [bool; PROCESSES.len()],
 }
+
+/// The launcher's own watch over every process's heartbeat (issue 12): the
+/// supervisor's watchdog reports a silent process after
+/// [`HEARTBEAT_TIMEOUT`], but nothing watched the supervisor itself, so a
+/// frozen supervisor hung the whole run. Twice the supervisor's timeout, so
+/// that its report, which names the process first, comes first.
+pub const LAUNCHER_SILENCE: Duration = Duration::from_secs(2 * HEARTBEAT_TIMEOUT.as_secs());
 
 impl Watch {
     /// Between two waits: Ctrl-C, a child that died, a silent process the
@@ -215,6 +226,7 @@ impl Watch {
             self.check_health(health)?;
         }
         self.drain_beats(beats)?;
+        self.check_silence()?;
         if self.clock == Clock::Realtime && crew.members()[0].status.is_some() {
             let since = *self.plant_done.get_or_insert_with(Instant::now);
             if since.elapsed() > Duration::from_millis(300) {
@@ -252,12 +264,34 @@ impl Watch {
         Ok(())
     }
 
+    /// A process not heard of for [`LAUNCHER_SILENCE`] that has not
+    /// finished ends the run, whichever it is.
+    fn check_silence(&self) -> anyhow::Result<()> {
+        let silent = (0..PROCESSES.len())
+            .filter(|&i| !self.finished[i])
+            .map(|i| (i, self.last_heard[i].elapsed()))
+            .filter(|&(_, quiet)| quiet > LAUNCHER_SILENCE)
+            .max_by_key(|&(_, quiet)| quiet);
+        if let Some((i, quiet)) = silent {
+            bail!(
+                "no heartbeat from {} for {:.1} s (the launcher's watch): frozen or stalled",
+                PROCESSES[i],
+                quiet.as_secs_f64()
+            );
+        }
+        Ok(())
+    }
+
     fn drain_beats(&mut self, beats: &mut ipc::LossyIn<Heartbeat>) -> Result<(), IpcError> {
         let recording = self.recording;
+        let now = Instant::now();
         let (newest, seen) = (&mut self.newest_beat, &mut self.beats_seen);
+        let (heard, finished) = (&mut self.last_heard, &mut self.finished);
         beats.drain_stamped(|b, stamp| {
             if let Some(slot) = newest.get_mut(b.process as usize) {
                 *slot = Some(b);
+                heard[b.process as usize] = now;
+                finished[b.process as usize] |= b.finished != 0;
             }
             if recording {
                 seen.push((b, stamp));
@@ -342,6 +376,8 @@ impl Observer {
             beats_seen: Vec::new(),
             health_seen: Vec::new(),
             plant_done: None,
+            last_heard: [Instant::now(); PROCESSES.len()],
+            finished: [false; PROCESSES.len()],
         };
         let mut incomplete_ticks = 0u64;
         let mut k = 0u64;
