@@ -363,7 +363,9 @@ impl Node for Allocator {
         } else {
             DVec3::ZERO
         };
-        let mut b = effectiveness(&self.params, attitude_matrix(theta), theta);
+        // Unmasked: what a coil found faulty still pushes with (below).
+        let full = effectiveness(&self.params, attitude_matrix(theta), theta);
+        let mut b = full;
         if !self.all_working {
             for (a, m) in self.mask.iter().enumerate() {
                 b.column_mut(a).scale_mut(*m);
@@ -379,7 +381,6 @@ impl Node for Allocator {
         // amplifier) pushes with the weight: the others carry both.
         let mut held = self.weight_wrench;
         if self.found_failed != 0 {
-            let full = effectiveness(&self.params, attitude_matrix(theta), theta);
             for a in 0..N_COILS {
                 let i = input.estimate.coil_current_a[a];
                 if self.found_failed & (1 << a) != 0 && i.is_finite() {
