@@ -3,6 +3,7 @@
 
 mod common;
 use common::{maglev_in, scratch, text, Scratch};
+use maglev_analysis::isolation::PAPER_TABLE2_RATIO;
 
 use std::path::Path;
 use std::process::Command;
@@ -317,16 +318,8 @@ fn a_lost_base_channel_is_flown_around_and_isolation_holds() {
     let f = &s["metrics"]["failures"];
     assert_eq!(f["rejected_channels_ever"], 1 << 3, "{f}");
     assert_eq!(s["collisions"], 0);
-    // The paper's Table 2 (the reference every run is judged against).
-    let table2 = [
-        ("x", 0.9492),
-        ("y", 0.9638),
-        ("z", 0.9548),
-        ("rx", 0.8566),
-        ("ry", 0.8650),
-        ("rz", 0.8734),
-    ];
-    for (dof, paper) in table2 {
+    let dofs = ["x", "y", "z", "rx", "ry", "rz"];
+    for (dof, paper) in dofs.into_iter().zip(PAPER_TABLE2_RATIO) {
         let ratio = s["isolation"][dof]["ratio"].as_f64().expect("ratio");
         assert!(ratio > paper, "{dof}: {ratio} against Table 2's {paper}");
     }

@@ -21,6 +21,7 @@ use plant::{FaultFile, FaultKind};
 use serde::Serialize;
 
 use crate::isolation::PAPER_TABLE2_RATIO;
+use crate::montecarlo::quoted;
 use crate::Analysed;
 
 /// A bias step per sensor kind: about a hundred times the noise floor and
@@ -112,10 +113,6 @@ pub struct Options {
     pub reproduce_with: String,
     /// Only the faults whose `--fault` form contains this.
     pub only: Option<String>,
-}
-
-fn quoted(s: &str) -> String {
-    format!("'{}'", s.replace('\'', r"'\''"))
 }
 
 /// Fly `base` once per single fault.

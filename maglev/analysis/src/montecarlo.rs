@@ -181,8 +181,9 @@ fn draw_rng(seed: u64) -> rand_chacha::ChaCha8Rng {
     rng
 }
 
-/// Quote a `--set` for a POSIX shell.
-fn quoted(s: &str) -> String {
+/// Quote a `--set` for a POSIX shell (the reproducing command lines of
+/// this campaign and of the fault campaign).
+pub(crate) fn quoted(s: &str) -> String {
     format!("'{}'", s.replace('\'', r"'\''"))
 }
 
