@@ -507,7 +507,6 @@ fn a_real_time_recording_with_a_stalled_node_replays_bit_for_bit_from_its_traces
         "{}",
         text(&out.stderr)
     );
-    let failed_physically = out.status.code() == Some(3);
     let s = json(&d.path().join("rt.json"));
     let estimator_misses = s["deadline_misses_by_process"]["estimator"]
         .as_u64()
@@ -518,6 +517,7 @@ fn a_real_time_recording_with_a_stalled_node_replays_bit_for_bit_from_its_traces
     );
     assert_eq!(s["dropped_messages"], 0);
 
+    let rec = replay::read(&file).unwrap();
     let out = maglev(&["replay", file.to_str().unwrap(), "--all", "--quiet"]);
     let stdout = text(&out.stdout);
     assert!(out.status.success(), "{stdout}\n{}", text(&out.stderr));
@@ -533,14 +533,19 @@ fn a_real_time_recording_with_a_stalled_node_replays_bit_for_bit_from_its_traces
             .and_then(|t| t.split(' ').next())
             .and_then(|t| t.parse().ok())
             .unwrap();
-        // The estimator published one step per tick it was awake for; so
-        // did every node of a run that stayed out of Safe (in Safe the
-        // loops stop: 2946 controller-abs steps in a run that collided).
-        if node == replay::rerun::NodeKind::Estimator || !failed_physically {
-            assert!(n > 3000, "{line}");
-        } else {
-            assert!(n > 0, "{line}");
-        }
+        // Every step the process traced is replayed, none dropped. How many
+        // steps that is belongs to the scheduler (CI saw the estimator
+        // publish 2887 of 4000 ticks after its 150 ms stop, and in Safe the
+        // loops stop), so it is the recording's count that is compared.
+        let process = msgs::process_index(node.name()).map(|i| i as u32);
+        let traced = rec
+            .messages
+            .trace
+            .messages()
+            .filter(|t| Some(t.process) == process)
+            .count() as u64;
+        assert!(n > 0, "{line}");
+        assert_eq!(n, traced, "{line}");
         println!("{line}");
     }
     // A changed gain still shows, at a traced step.
