@@ -295,16 +295,9 @@ fn the_fault_campaign_reports_each_fault_with_the_run_that_reproduces_it() {
 #[test]
 fn a_lost_base_channel_is_flown_around_and_isolation_holds() {
     let d = tmp("base-lost");
-    let out = maglev_in(
+    let (out, s) = run_with_summary(
         &d.0,
         &[
-            "run",
-            "--no-record",
-            "--quiet",
-            "--summary",
-            "s.json",
-            "--scenario",
-            "table2",
             "--set",
             "duration_s=6",
             "--set",
@@ -314,7 +307,6 @@ fn a_lost_base_channel_is_flown_around_and_isolation_holds() {
         ],
     );
     assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
-    let s = json(&d.0.join("s.json"));
     let f = &s["metrics"]["failures"];
     assert_eq!(f["rejected_channels_ever"], 1 << 3, "{f}");
     assert_eq!(s["collisions"], 0);
@@ -323,4 +315,142 @@ fn a_lost_base_channel_is_flown_around_and_isolation_holds() {
         let ratio = s["isolation"][dof]["ratio"].as_f64().expect("ratio");
         assert!(ratio > paper, "{dof}: {ratio} against Table 2's {paper}");
     }
+}
+
+/// `maglev run --no-record --quiet --summary s.json` of table2 with `extra`
+/// in `dir`: the output and the summary (JSON null if none was written).
+fn run_with_summary(dir: &Path, extra: &[&str]) -> (std::process::Output, serde_json::Value) {
+    let _ = std::fs::remove_file(dir.join("s.json"));
+    let out = maglev_in(
+        dir,
+        &[
+            &[
+                "run",
+                "--no-record",
+                "--quiet",
+                "--summary",
+                "s.json",
+                "--scenario",
+                "table2",
+            ][..],
+            extra,
+        ]
+        .concat(),
+    );
+    let s = std::fs::read_to_string(dir.join("s.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .unwrap_or(serde_json::Value::Null);
+    (out, s)
+}
+
+/// A frozen estimator, played on ticks in one thread (issue 12: its
+/// real-time verdict was the scheduler's): every node waiting on it and the
+/// plant miss exactly the frozen ticks, the run's summary is the same every
+/// time, and the held inputs are counted from the freeze's first tick.
+#[test]
+fn a_frozen_estimator_is_played_on_ticks_the_same_every_time() {
+    let d = tmp("frozen");
+    let args = [
+        "--set",
+        "duration_s=3",
+        "--set",
+        "analysis_window_s=[2.0, 3.0]",
+        "--fault",
+        "process[estimator]:freeze@1..1.5",
+    ];
+    let mut summaries = Vec::new();
+    for _ in 0..2 {
+        let (out, mut s) = run_with_summary(&d.0, &args);
+        assert!(
+            matches!(out.status.code(), Some(0 | 3)),
+            "{}",
+            text(&out.stderr)
+        );
+        s.as_object_mut().unwrap().remove("wall_s");
+        s.as_object_mut().unwrap().remove("real_time_factor");
+        summaries.push(s);
+    }
+    assert_eq!(summaries[0], summaries[1], "the same run twice");
+    let s = &summaries[0];
+    for process in [
+        "plant",
+        "estimator",
+        "supervisor",
+        "controller-abs",
+        "controller-rel",
+        "allocator",
+    ] {
+        assert_eq!(
+            s["deadline_misses_by_process"][process], 2500,
+            "{process}: {}",
+            s["deadline_misses_by_process"]
+        );
+    }
+    let f = &s["metrics"]["failures"];
+    assert_eq!(f["stale_input_ticks"], 2500, "{f}");
+    assert_eq!(f["first_stale_input_s"], 1.0, "{f}");
+    assert!(f["ended_early_s"].is_null(), "{f}");
+}
+
+/// A killed process: the run ends 1 s later (the heartbeat timeout), exit
+/// 3, the summary written up to then, the failure naming the process.
+#[test]
+fn a_killed_process_ends_the_run_by_the_watchdog() {
+    let d = tmp("killed");
+    let (out, s) = run_with_summary(
+        &d.0,
+        &[
+            "--set",
+            "duration_s=4",
+            "--set",
+            "analysis_window_s=[0.5, 4.0]",
+            "--fault",
+            "process[allocator]:kill@1",
+        ],
+    );
+    let stderr = text(&out.stderr);
+    assert_eq!(out.status.code(), Some(3), "{stderr}");
+    assert!(stderr.contains("no heartbeat from allocator"), "{stderr}");
+    let why = s["failure"].as_str().expect("a failure");
+    assert!(
+        why.contains("no heartbeat from allocator since tick 5000"),
+        "{why}"
+    );
+    let ended = s["metrics"]["failures"]["ended_early_s"].as_f64().unwrap();
+    assert!((ended - 2.0).abs() < 1e-3, "ended at {ended} s");
+}
+
+/// Process faults run in one thread and are not recorded yet: anything
+/// else is a one-line usage error, and a plain `maglev run` with one says
+/// it records nothing (and does not).
+#[test]
+fn process_faults_are_refused_where_they_cannot_be_played() {
+    let d = tmp("process-refused");
+    let fault = "process[supervisor]:freeze@1..1.5";
+    for (extra, needle) in [
+        (&["--transport", "threads"][..], "--transport in-process"),
+        (&["--record", "r.mcap"][..], "cannot be recorded"),
+    ] {
+        let out = maglev_in(
+            &d.0,
+            &[&["run", "--quiet", "--fault", fault][..], extra, &SHORT].concat(),
+        );
+        let stderr = text(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{extra:?}: {stderr}");
+        assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
+        assert!(stderr.contains(needle), "{extra:?}: {stderr}");
+    }
+    let out = maglev_in(&d.0, &[&["run", "--fault", fault][..], &SHORT].concat());
+    assert!(
+        matches!(out.status.code(), Some(0 | 3)),
+        "{}",
+        text(&out.stderr)
+    );
+    assert!(
+        text(&out.stdout).contains("not recorded"),
+        "{}",
+        text(&out.stdout)
+    );
+    assert!(!d.0.join("runs").exists(), "nothing recorded");
 }

@@ -20,6 +20,14 @@ pub enum DeliveryError {
         pending: u64,
         tick: u64,
     },
+    /// A process published nothing from tick `since` to tick `tick`, past
+    /// the heartbeat timeout: the run ends, as the watchdog ends it
+    /// (a process fault in one thread, `maglev_launch::sim`).
+    Silent {
+        process: &'static str,
+        since: u64,
+        tick: u64,
+    },
 }
 
 // Written out rather than derived (thiserror): this crate depends on `msgs` alone.
@@ -44,6 +52,15 @@ impl std::fmt::Display for DeliveryError {
             } => write!(
                 f,
                 "topic {topic}: tick {tick} published before tick {pending} was consumed"
+            ),
+            DeliveryError::Silent {
+                process,
+                since,
+                tick,
+            } => write!(
+                f,
+                "no heartbeat from {process} since tick {since} (tick {tick} now): frozen or \
+                 dead past the heartbeat timeout, the watchdog ends the run"
             ),
         }
     }

@@ -1,7 +1,9 @@
 //! Faults injected into the plant at chosen ticks (`[[faults]]` of a
 //! scenario, `--fault`): a sensor channel that reads NaN, sticks, drops out,
 //! steps its bias or bursts noise; a coil that opens, sticks, or whose
-//! amplifier gives half the commanded current or sits at its rail.
+//! amplifier gives half the commanded current or sits at its rail; a node
+//! process that freezes or dies (`process[estimator]`: these the plant
+//! leaves to whoever runs the loop, `maglev_launch::sim`).
 //!
 //! They are part of the plant's spec, so a recording replays them bit for
 //! bit. A noise burst draws from its own generator, seeded by the run's seed
@@ -21,7 +23,8 @@ use serde::{Deserialize, Serialize};
 pub struct FaultFile {
     /// What fails: a sensor channel, `base_accel_mps2[i]` or
     /// `platform_accel_mps2[i]` (i = 0…5) or `psd_m[i]` (i = 0…7), as the
-    /// channels are named in a recording; or `coil[i]` (i = 0…7, coil i + 1).
+    /// channels are named in a recording; or `coil[i]` (i = 0…7, coil i + 1);
+    /// or `process[NAME]`, a node process of the graph but the plant's.
     pub target: String,
     pub kind: FaultKind,
     /// When it starts (s): it acts from the tick nearest this time.
@@ -57,6 +60,11 @@ pub enum FaultKind {
     HalfGain,
     /// A coil's amplifier sits at its rail.
     Saturated,
+    /// A process stops stepping and publishing until `end_s` (as SIGSTOP
+    /// would), then steps the ticks it missed on its last inputs.
+    Freeze,
+    /// A process stops for good (as SIGKILL would).
+    Kill,
 }
 
 impl FaultKind {
@@ -73,6 +81,7 @@ impl FaultKind {
         FaultKind::HalfGain,
         FaultKind::Saturated,
     ];
+    pub const PROCESS: [FaultKind; 2] = [FaultKind::Freeze, FaultKind::Kill];
 
     /// The name a scenario writes.
     pub fn name(self) -> &'static str {
@@ -85,6 +94,8 @@ impl FaultKind {
             FaultKind::Open => "open",
             FaultKind::HalfGain => "half_gain",
             FaultKind::Saturated => "saturated",
+            FaultKind::Freeze => "freeze",
+            FaultKind::Kill => "kill",
         }
     }
 
@@ -92,6 +103,7 @@ impl FaultKind {
         Self::SENSOR
             .iter()
             .chain(&Self::COIL)
+            .chain(&Self::PROCESS)
             .copied()
             .find(|k| k.name() == name)
     }
@@ -141,6 +153,9 @@ impl SensorArray {
 pub enum FaultTarget {
     Sensor(SensorArray, usize),
     Coil(usize),
+    /// A node process, by its index in `msgs::PROCESSES` (never 0, the
+    /// plant: it is the clock every other process follows).
+    Process(usize),
 }
 
 impl FaultTarget {
@@ -149,10 +164,19 @@ impl FaultTarget {
         let bad = || {
             format!(
                 "target {text:?}: expected base_accel_mps2[0-5], platform_accel_mps2[0-5], \
-                 psd_m[0-7] or coil[0-7]"
+                 psd_m[0-7], coil[0-7] or process[NAME] (NAME one of {})",
+                msgs::PROCESSES[1..].join(", ")
             )
         };
         let (name, rest) = text.trim().split_once('[').ok_or_else(bad)?;
+        if name == "process" {
+            return rest
+                .strip_suffix(']')
+                .and_then(|n| msgs::process_index(n.trim()))
+                .filter(|i| *i > 0)
+                .map(FaultTarget::Process)
+                .ok_or_else(bad);
+        }
         let index: usize = rest
             .strip_suffix(']')
             .and_then(|i| i.trim().parse().ok())
@@ -177,6 +201,7 @@ impl std::fmt::Display for FaultTarget {
         match self {
             FaultTarget::Sensor(a, i) => write!(f, "{}[{i}]", a.name()),
             FaultTarget::Coil(i) => write!(f, "coil[{i}]"),
+            FaultTarget::Process(i) => write!(f, "process[{}]", msgs::PROCESSES[*i]),
         }
     }
 }
@@ -236,6 +261,7 @@ impl FaultFile {
         let fits = match target {
             FaultTarget::Sensor(..) => FaultKind::SENSOR.contains(&kind),
             FaultTarget::Coil(_) => FaultKind::COIL.contains(&kind),
+            FaultTarget::Process(_) => FaultKind::PROCESS.contains(&kind),
         };
         if !fits {
             return Err(format!(
@@ -259,6 +285,16 @@ impl FaultFile {
                 ));
             }
         }
+        // A freeze ends (a process that never wakes is killed); a kill does not.
+        match (kind, self.end_s) {
+            (FaultKind::Freeze, None) => {
+                return Err("end_s: a freeze needs an end (one that never ends is kill)".into())
+            }
+            (FaultKind::Kill, Some(_)) => {
+                return Err("end_s: a killed process does not come back; give no end".into())
+            }
+            _ => {}
+        }
         let needs_value = matches!(kind, FaultKind::BiasStep | FaultKind::NoiseBurst);
         let takes_value = needs_value || matches!(kind, FaultKind::Stuck | FaultKind::Saturated);
         match self.value {
@@ -278,9 +314,10 @@ impl FaultFile {
 fn kinds_text() -> String {
     let names = |ks: &[FaultKind]| ks.iter().map(|k| k.name()).collect::<Vec<_>>().join(", ");
     format!(
-        "a sensor channel can be {}; a coil can be {}",
+        "a sensor channel can be {}; a coil can be {}; a process can be {}",
         names(&FaultKind::SENSOR),
-        names(&FaultKind::COIL)
+        names(&FaultKind::COIL),
+        names(&FaultKind::PROCESS)
     )
 }
 
@@ -380,8 +417,13 @@ impl Faults {
                     let n: f64 = f.rng.sample(StandardNormal);
                     *reading + f.value.unwrap_or(0.0) * n
                 }
-                // Coil kinds are refused for sensors by `FaultFile::check`.
-                FaultKind::Open | FaultKind::HalfGain | FaultKind::Saturated => *reading,
+                // Coil and process kinds are refused for sensors by
+                // `FaultFile::check`.
+                FaultKind::Open
+                | FaultKind::HalfGain
+                | FaultKind::Saturated
+                | FaultKind::Freeze
+                | FaultKind::Kill => *reading,
             };
         }
     }
@@ -411,11 +453,14 @@ impl Faults {
                     ic[a] *= 0.5;
                     continue;
                 }
-                // Sensor kinds are refused for coils by `FaultFile::check`.
+                // Sensor and process kinds are refused for coils by
+                // `FaultFile::check`.
                 FaultKind::Nan
                 | FaultKind::Dropout
                 | FaultKind::BiasStep
-                | FaultKind::NoiseBurst => continue,
+                | FaultKind::NoiseBurst
+                | FaultKind::Freeze
+                | FaultKind::Kill => continue,
             };
             // An open circuit carries nothing at once; a stuck or railed
             // amplifier holds its current whatever the command.
@@ -449,6 +494,27 @@ mod tests {
         );
     }
 
+    /// Every node process but the plant's can freeze or be killed.
+    #[test]
+    fn a_process_fault_names_its_process() {
+        for (i, name) in msgs::PROCESSES.iter().enumerate().skip(1) {
+            let f = fault(&format!("process[{name}]:freeze@1..1.5"));
+            assert_eq!(f.check(20.0), Ok(FaultTarget::Process(i)));
+            assert_eq!(
+                FaultTarget::Process(i).to_string(),
+                format!("process[{name}]")
+            );
+            assert_eq!(fault(&f.compact()), f);
+        }
+        let f = fault("process[controller-rel]:kill@3");
+        assert_eq!((f.kind, f.end_s), (FaultKind::Kill, None));
+        // The plant leaves them alone: its sensors and coils are unchanged.
+        let mut faults = Faults::new(&[f], 1000.0, 1).unwrap();
+        let mut s = sensors(1.0);
+        faults.apply_sensors(5000, &mut s);
+        assert_eq!(s, sensors(1.0));
+    }
+
     #[test]
     fn impossible_faults_are_refused_with_a_reason() {
         for (text, why) in [
@@ -463,6 +529,13 @@ mod tests {
             ("coil[0]:open@5=1", "takes none"),
             ("psd_m[0]:noise_burst@5=-1", "≥ 0"),
             ("psd_m[0]:stuck@5=1e300", "finite"),
+            ("process[plant]:freeze@1..2", "expected"),
+            ("process[gyro]:kill@1", "expected"),
+            ("process[estimator]:nan@1", "cannot be nan"),
+            ("psd_m[0]:freeze@1..2", "cannot be freeze"),
+            ("process[estimator]:freeze@1", "needs an end"),
+            ("process[allocator]:kill@1..2", "does not come back"),
+            ("process[allocator]:kill@1=3", "takes none"),
         ] {
             let err = fault(text).check(20.0).expect_err(text);
             assert!(err.contains(why), "{text}: {err}");

@@ -47,6 +47,17 @@ pub struct FailureCounts {
     pub first_safe_hold_s: Option<f64>,
     /// When the first contact began.
     pub first_collision_s: Option<f64>,
+    /// Ticks on which a message of the loop was older than the tick's
+    /// sensors: a process stopped, so the plant acted on held coils or a
+    /// node on a held input (a process fault in one thread,
+    /// `maglev_launch::sim`; a real-time observer sees whole ticks only and
+    /// counts deadline misses instead), and when it first was. Not a
+    /// failure alone.
+    pub stale_input_ticks: u64,
+    pub first_stale_input_s: Option<f64>,
+    /// When the run was ended before its end: a process silent past the
+    /// heartbeat timeout, the watchdog's end (`Summary::failure` says which).
+    pub ended_early_s: Option<f64>,
 }
 
 /// Count a tick of one kind of failure at `t` (s).

@@ -4,8 +4,10 @@
 //! left the allocator, and the isolation in a window after the fault.
 //!
 //! The list ([`single_faults`]) is every sensor channel × {NaN, stuck,
-//! dropout, bias step} and every coil × {open, stuck, half gain, saturated}.
-//! Faults of messages and processes are not injected yet (docs/faults.md).
+//! dropout, bias step} and every coil × {open, stuck, half gain, saturated},
+//! and every node process × {frozen for [`FREEZE_S`], killed}, played in one
+//! thread on ticks (`maglev_launch::sim`, `stalls.rs`). Lost and late
+//! messages of a running process are not injected yet (docs/faults.md).
 //!
 //! Detection today is what the estimator and the supervisor do: a channel
 //! left out by the estimator's range check, an invalid estimate, Safe. A
@@ -28,6 +30,10 @@ use crate::Analysed;
 /// well inside the range, a fault a cross-check should catch.
 pub const ACCEL_BIAS_STEP_MPS2: f64 = 0.01;
 pub const PSD_BIAS_STEP_M: f64 = 1e-4;
+
+/// How long a process is frozen (s): half the heartbeat timeout, so that
+/// the loop must ride it out (the watchdog does not end the run).
+pub const FREEZE_S: f64 = 0.5;
 
 /// Every single fault of the campaign, starting at `at_s`.
 pub fn single_faults(at_s: f64) -> Vec<FaultFile> {
@@ -61,6 +67,17 @@ pub fn single_faults(at_s: f64) -> Vec<FaultFile> {
                 kind,
                 start_s: at_s,
                 end_s: None,
+                value: None,
+            });
+        }
+    }
+    for process in &msgs::PROCESSES[1..] {
+        for kind in FaultKind::PROCESS {
+            list.push(FaultFile {
+                target: format!("process[{process}]"),
+                kind,
+                start_s: at_s,
+                end_s: (kind == FaultKind::Freeze).then_some(at_s + FREEZE_S),
                 value: None,
             });
         }
@@ -214,6 +231,12 @@ fn action(f: &crate::failure::FailureCounts) -> String {
     if !coils.is_empty() {
         parts.push(format!("flew around {}", coils.join(" ")));
     }
+    if f.stale_input_ticks > 0 {
+        parts.push(format!("rode {} ticks of held inputs", f.stale_input_ticks));
+    }
+    if f.ended_early_s.is_some() {
+        parts.push("watchdog ended the run".into());
+    }
     for (ticks, what) in [
         (f.safe_centre_ticks, "safe: centre on PSDs"),
         (f.safe_hold_ticks, "safe: hold on accels"),
@@ -259,6 +282,8 @@ fn row(fault: &str, command: &str, at_s: f64, summary: Result<crate::Summary, St
         f.first_safe_s,
         f.first_safe_centre_s,
         f.first_safe_hold_s,
+        f.first_stale_input_s,
+        f.ended_early_s,
     ]
     .into_iter()
     .flatten()
@@ -339,10 +364,11 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_list_holds_every_channel_and_coil_with_each_kind_once() {
+    fn the_list_holds_every_channel_coil_and_process_with_each_kind_once() {
         let list = single_faults(10.0);
-        // 20 sensor channels × 4 kinds + 8 coils × 4 kinds.
-        assert_eq!(list.len(), 20 * 4 + 8 * 4);
+        // 20 sensor channels × 4 kinds + 8 coils × 4 kinds + 5 node
+        // processes × {freeze, kill}.
+        assert_eq!(list.len(), 20 * 4 + 8 * 4 + 5 * 2);
         let mut names: Vec<String> = list.iter().map(FaultFile::compact).collect();
         names.sort();
         names.dedup();

@@ -398,6 +398,17 @@ impl Analysis {
             // A gap use that is not a number is no evidence of a free gap.
             self.max_gap_fraction = f64::NAN;
         }
+        let now = r.sensors.tick;
+        let stamps = [
+            r.estimate.tick,
+            r.supervision.tick,
+            r.wrench_abs.tick,
+            r.wrench_rel.tick,
+            r.coils.tick,
+        ];
+        if stamps.iter().any(|&m| m < now) {
+            count_at(&mut f.stale_input_ticks, &mut f.first_stale_input_s, t);
+        }
         if !r.coils.current_cmd_a.iter().all(|c| c.is_finite()) {
             count_at(
                 &mut f.nonfinite_command_ticks,

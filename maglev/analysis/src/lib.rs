@@ -60,6 +60,16 @@ pub fn summary_of(run: &RunInfo, analysis: &Analysis, end: &RunEnd) -> Summary {
     summary.deadline_misses_by_process = end.deadline_misses_by_process.clone();
     summary.overflows = end.overflows;
     summary.incomplete_ticks = end.incomplete_ticks;
+    if !end.error.is_empty() {
+        // A run the watchdog ended (a process fault in one thread): a
+        // failure whatever the ticks before it read.
+        let ended = format!("ended at tick {}: {}", end.ticks_observed, end.error);
+        summary.metrics.failures.ended_early_s = Some(end.ticks_observed as f64 / run.rate_hz);
+        summary.failure = Some(match summary.failure.take() {
+            Some(why) => format!("{why}; {ended}"),
+            None => ended,
+        });
+    }
     summary.dropped_messages_by_topic = end.dropped.clone();
     summary.dropped_messages = end
         .dropped

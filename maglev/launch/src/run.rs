@@ -87,6 +87,17 @@ impl RunProgress {
     }
 }
 
+/// Whether the scenario stops a node process (`process[NAME]:freeze|kill`),
+/// which only the one-thread loop plays (`sim::stalls`).
+pub fn has_process_faults(cfg: &Loaded) -> bool {
+    cfg.scenario.faults.iter().any(|f| {
+        matches!(
+            plant::FaultTarget::parse(&f.target),
+            Ok(plant::FaultTarget::Process(_))
+        )
+    })
+}
+
 /// A run to be made: the scenario, the options, the transport, whether to
 /// show progress and where to record.
 pub struct Run<'a> {
@@ -163,6 +174,21 @@ impl<'a> Run<'a> {
             show_progress,
             mut recorder,
         } = self;
+        if has_process_faults(cfg) {
+            if transport != Transport::InProcess {
+                anyhow::bail!(
+                    "process faults (process[NAME]) are played in one thread, on ticks \
+                     (--transport in-process); on {} stop a process with SIGSTOP or SIGKILL",
+                    transport.name()
+                );
+            }
+            if recorder.is_some() {
+                anyhow::bail!(
+                    "a run with process faults is not recorded: its held inputs are not in \
+                     the record a replay feeds (run it with --no-record)"
+                );
+            }
+        }
         let label = format!(
             "{} (control {})",
             cfg.name,
@@ -172,6 +198,10 @@ impl<'a> Run<'a> {
         let start = Instant::now();
         let mut observed = 0u64;
         let mut process_run = None;
+        // One thread with process faults: the misses the loop counted, and
+        // the watchdog's end of the run (`sim::stalls`).
+        let mut stall_misses = None;
+        let mut ended_by_watchdog = None;
         let outcome = {
             // One thread and threads: the recorder sees what the observer sees.
             let (mut tick_recorder, process_recorder) = match transport {
@@ -187,9 +217,17 @@ impl<'a> Run<'a> {
                 progress.tick(r.truth.tick);
             };
             match transport {
-                Transport::InProcess => {
-                    ClosedLoop::new(cfg, opts).and_then(|mut l| Ok(l.run(observe)?))
-                }
+                Transport::InProcess => ClosedLoop::new(cfg, opts).and_then(|mut l| {
+                    let ran = l.run(observe);
+                    stall_misses = l.stall_misses();
+                    match ran {
+                        Err(e @ runtime::DeliveryError::Silent { .. }) => {
+                            ended_by_watchdog = Some(e.to_string());
+                            Ok(())
+                        }
+                        other => Ok(other?),
+                    }
+                }),
                 Transport::Threads => crate::threads::run_threads(cfg, opts, observe),
                 Transport::Processes { wait, clock } => {
                     let popts = crate::processes::ProcessOptions {
@@ -221,6 +259,16 @@ impl<'a> Run<'a> {
         };
         if let Some(run) = &process_run {
             run.add_to(&mut end);
+        }
+        if let Some(misses) = stall_misses {
+            end.deadline_misses = misses.iter().map(|(_, m)| m).sum();
+            end.deadline_misses_by_process = misses
+                .into_iter()
+                .map(|(p, m)| (p.to_string(), m))
+                .collect();
+        }
+        if let Some(why) = ended_by_watchdog {
+            end.error = why;
         }
         let stats = match recorder {
             Some(r) => {

@@ -27,6 +27,9 @@ use supervisor::SupervisorSpec;
 
 use crate::config::Loaded;
 
+mod stalls;
+use stalls::{step_node_stalled, Stalls, TakeTickOrLast};
+
 /// Everything that was said on one tick: one message per loop topic.
 pub type TickRecord = PerTopic<Plain>;
 
@@ -80,6 +83,8 @@ pub struct ClosedLoop {
     pub clock: LockstepClock,
     nodes: Nodes,
     bus: Bus,
+    /// The scenario's process faults (`stalls.rs`), if it has any.
+    stalls: Option<Box<Stalls>>,
 }
 
 /// A tick-bound mailbox per topic.
@@ -121,6 +126,16 @@ impl<T: LoopMessage> Make<Plain, T> for TakeTick<'_> {
 /// A node's inputs of tick k, read from the bus in its declared order.
 trait FromBus: InputPorts {
     fn peek(&self, bus: &mut Bus, k: u64) -> Result<Self::Msgs, DeliveryError>;
+    /// The same, a `silent` topic's message taken from `last` (`stalls.rs`).
+    fn peek_or_last(
+        &self,
+        bus: &mut Bus,
+        k: u64,
+        silent: &[Topic],
+        last: Option<&TickRecord>,
+    ) -> Result<Self::Msgs, DeliveryError>;
+    /// The input its process waits for.
+    fn first_topic(&self) -> Topic;
 }
 
 macro_rules! from_bus {
@@ -129,6 +144,18 @@ macro_rules! from_bus {
             #[inline]
             fn peek(&self, bus: &mut Bus, k: u64) -> Result<Self::Msgs, DeliveryError> {
                 Ok(($(bus.get(self.$i).peek(k)?,)+))
+            }
+            fn peek_or_last(
+                &self,
+                bus: &mut Bus,
+                k: u64,
+                silent: &[Topic],
+                last: Option<&TickRecord>,
+            ) -> Result<Self::Msgs, DeliveryError> {
+                Ok(($(stalls::or_last(bus, self.$i, k, silent, last)?,)+))
+            }
+            fn first_topic(&self) -> Topic {
+                self.0.topic
             }
         }
     };
@@ -165,6 +192,17 @@ pub enum Stage {
 }
 
 impl Stage {
+    /// The stage's process, as `msgs::PROCESSES` names it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Stage::Estimator => Estimator::NAME,
+            Stage::Supervisor => Supervisor::NAME,
+            Stage::ControllerAbs => ControllerAbs::NAME,
+            Stage::ControllerRel => ControllerRel::NAME,
+            Stage::Allocator => Allocator::NAME,
+        }
+    }
+
     /// The stage's node's declared input topics and output topic.
     pub fn ports(self) -> (Vec<Topic>, Topic) {
         fn of<N: Ports>() -> (Vec<Topic>, Topic) {
@@ -328,12 +366,16 @@ impl ClosedLoop {
             clock: nodes.clock,
             nodes,
             bus,
+            stalls: Stalls::new(&cfg.scenario.faults, cfg.config.control.rate_hz).map(Box::new),
         })
     }
 
     /// Run one tick of every node, in the order of the process graph.
     #[inline]
     pub fn step(&mut self, tick: Tick) -> Result<TickRecord, DeliveryError> {
+        if self.stalls.is_some() {
+            return self.step_with_stalls(tick);
+        }
         let k = tick.index;
         let (n, bus) = (&mut self.nodes, &mut self.bus);
         for stage in STAGES {
@@ -354,6 +396,99 @@ impl ClosedLoop {
             bus.truth.publish(out.truth)?;
         }
         record
+    }
+
+    /// One tick of a loop with process faults (`stalls.rs`).
+    fn step_with_stalls(&mut self, tick: Tick) -> Result<TickRecord, DeliveryError> {
+        let k = tick.index;
+        let (n, bus, clock) = (&mut self.nodes, &mut self.bus, &self.clock);
+        let Some(st) = self.stalls.as_deref_mut() else {
+            unreachable!("step_with_stalls is called with stalls")
+        };
+        st.silent.clear();
+        let last = st.last.as_ref();
+        for (i, stage) in STAGES.into_iter().enumerate() {
+            let stopped = st.stopped(i, k)?;
+            let silent = &mut st.silent;
+            match stage {
+                Stage::Estimator => step_node_stalled(
+                    &mut n.estimator,
+                    &mut st.estimator,
+                    bus,
+                    clock,
+                    tick,
+                    stopped,
+                    silent,
+                    last,
+                    &mut st.misses[i + 1],
+                )?,
+                Stage::Supervisor => step_node_stalled(
+                    &mut n.supervisor,
+                    &mut st.supervisor,
+                    bus,
+                    clock,
+                    tick,
+                    stopped,
+                    silent,
+                    last,
+                    &mut st.misses[i + 1],
+                )?,
+                Stage::ControllerAbs => step_node_stalled(
+                    &mut n.controller_abs,
+                    &mut st.controller_abs,
+                    bus,
+                    clock,
+                    tick,
+                    stopped,
+                    silent,
+                    last,
+                    &mut st.misses[i + 1],
+                )?,
+                Stage::ControllerRel => step_node_stalled(
+                    &mut n.controller_rel,
+                    &mut st.controller_rel,
+                    bus,
+                    clock,
+                    tick,
+                    stopped,
+                    silent,
+                    last,
+                    &mut st.misses[i + 1],
+                )?,
+                Stage::Allocator => step_node_stalled(
+                    &mut n.allocator,
+                    &mut st.allocator,
+                    bus,
+                    clock,
+                    tick,
+                    stopped,
+                    silent,
+                    last,
+                    &mut st.misses[i + 1],
+                )?,
+            }
+        }
+        let record = TickRecord::try_make(&mut TakeTickOrLast {
+            bus,
+            k,
+            silent: &st.silent,
+            last,
+        })?;
+        if st.silent.contains(&Topic::Coils) {
+            st.misses[0] += 1;
+        }
+        let out = n.plant.step(tick, &record.coils);
+        bus.sensors.publish(out.sensors)?;
+        bus.truth.publish(out.truth)?;
+        st.last = Some(record);
+        Ok(record)
+    }
+
+    /// A loop with process faults: each process's deadline misses, as a
+    /// real-time run of processes counts them (`stalls.rs`).
+    pub fn stall_misses(&self) -> Option<Vec<(&'static str, u64)>> {
+        let st = self.stalls.as_deref()?;
+        Some(msgs::PROCESSES.iter().copied().zip(st.misses).collect())
     }
 
     /// Run every tick, handing each record to `observe`.
@@ -394,5 +529,113 @@ mod tests {
             published.push(output);
         }
         assert_eq!(published.last(), Some(&Topic::Coils));
+    }
+
+    /// The stall path counts misses by `msgs::PROCESSES` index, stage i at
+    /// i + 1 (the plant is 0).
+    #[test]
+    fn the_stages_are_the_processes_after_the_plant() {
+        let names: Vec<&str> = STAGES.iter().map(|s| s.name()).collect();
+        assert_eq!(names, msgs::PROCESSES[1..]);
+    }
+
+    fn table2_with(sets: &[&str]) -> Loaded {
+        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        Loaded::load(
+            &crate::config::Source::paper(),
+            &crate::config::Source::scenario("table2").unwrap(),
+            &sets,
+        )
+        .unwrap()
+    }
+
+    /// A frozen supervisor (`stalls.rs`): the estimator goes on; the
+    /// supervisor and every node waiting on it publish nothing, so the
+    /// tick's record holds their last messages and the plant acts on held
+    /// coils; on waking they step the present again. Before the freeze the
+    /// loop is the plain path's, bit for bit.
+    #[test]
+    fn a_frozen_process_stops_its_consumers_and_its_last_messages_are_held() {
+        let rate = 5000;
+        let cfg = table2_with(&["duration_s=0.2", "analysis_window_s=[0.0, 0.2]"]);
+        let frozen = table2_with(&[
+            "duration_s=0.2",
+            "analysis_window_s=[0.0, 0.2]",
+            "fault=process[supervisor]:freeze@0.1..0.102",
+        ]);
+        let opts = RunOptions {
+            control_on: true,
+            seed: 3,
+        };
+        let mut plain = ClosedLoop::new(&cfg, opts).unwrap();
+        let mut faulted = ClosedLoop::new(&frozen, opts).unwrap();
+        assert!(plain.stalls.is_none() && faulted.stalls.is_some());
+        let (start, end) = (rate / 10, rate / 10 + 10);
+        for tick in plain.clock.iter() {
+            let a = plain.step(tick).unwrap();
+            let b = faulted.step(tick).unwrap();
+            let k = tick.index;
+            if k < start {
+                assert_eq!(a, b, "tick {k}");
+                continue;
+            }
+            assert_eq!(b.estimate.tick, k, "the estimator goes on");
+            let held = (start..end).contains(&k);
+            let expect = if held { start - 1 } else { k };
+            for (topic, stamp) in [
+                ("supervision", b.supervision.tick),
+                ("wrench_abs", b.wrench_abs.tick),
+                ("wrench_rel", b.wrench_rel.tick),
+                ("coils", b.coils.tick),
+            ] {
+                assert_eq!(stamp, expect, "{topic} at tick {k}");
+            }
+        }
+        let misses = faulted.stall_misses().unwrap();
+        assert_eq!(
+            misses,
+            vec![
+                ("plant", 10),
+                ("estimator", 0),
+                ("supervisor", 10),
+                ("controller-abs", 10),
+                ("controller-rel", 10),
+                ("allocator", 10),
+            ]
+        );
+    }
+
+    /// Killed: the run ends once the process has been silent past the
+    /// heartbeat timeout (1 s), naming it.
+    #[test]
+    fn a_killed_process_ends_the_run_after_the_heartbeat_timeout() {
+        let cfg = table2_with(&[
+            "duration_s=2",
+            "analysis_window_s=[0.0, 2.0]",
+            "fault=process[controller-rel]:kill@0.5",
+        ]);
+        let mut l = ClosedLoop::new(
+            &cfg,
+            RunOptions {
+                control_on: true,
+                seed: 1,
+            },
+        )
+        .unwrap();
+        let mut last = 0;
+        let e = l.run(|r| last = r.truth.tick).unwrap_err();
+        assert_eq!(
+            e,
+            DeliveryError::Silent {
+                process: "controller-rel",
+                since: 2500,
+                tick: 7501
+            }
+        );
+        assert_eq!(last, 7500);
+        assert!(
+            e.to_string().contains("no heartbeat from controller-rel"),
+            "{e}"
+        );
     }
 }

@@ -118,11 +118,28 @@ pub fn run(a: RunArgs) -> Outcome {
     if let Some(note) = &cfg.window_note {
         say(&format!("{note}\n"));
     }
+    let process_faults = maglev_launch::run::has_process_faults(&cfg);
     let record_path = match (a.no_record, &a.record) {
         (true, _) => None,
         (false, Some(p)) => Some(p.clone()),
+        (false, None) if process_faults => {
+            say("note: a run with process faults is not recorded (replay cannot feed it the inputs a stopped process left held)\n");
+            None
+        }
         (false, None) => Some(default_path(&cfg.name)),
     };
+    if process_faults && transport != Transport::InProcess {
+        return Err(usage(
+            "process faults (process[NAME]) are played in one thread, on ticks: use --transport \
+             in-process (on processes, stop a process with SIGSTOP or SIGKILL)",
+        ));
+    }
+    if process_faults && record_path.is_some() {
+        return Err(usage(
+            "a run with process faults cannot be recorded yet: its held inputs are not in the \
+             record a replay feeds (drop --record)",
+        ));
+    }
     let compression = Compression::from(a.compression);
     if record_path.is_some() && cfg.scenario.duration_s > LONG_RECORDING_S {
         let ticks = cfg.scenario.duration_s * cfg.config.control.rate_hz;

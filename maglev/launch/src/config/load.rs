@@ -382,6 +382,29 @@ fn check_scenario(s: &ScenarioFile, rate_hz: f64) -> Result<(), Failed> {
 }
 
 /// The built-in name or the file stem.
+/// The initial pose must leave every coil inside its gap, in the plant's
+/// own geometry (`truth`): at 1.0 of the clearance a coil touches its stop, so
+/// a pose past it is one the platform cannot be released from.
+fn check_initial_gap(s: &ScenarioFile, truth: &model::Params) -> Result<(), Failed> {
+    let pose = s.initial_rel_pose_mm_mrad.map(|v| v * 1e-3);
+    let gaps = supervisor::gap_fractions(truth, &pose);
+    let (coil, worst) =
+        gaps.iter()
+            .enumerate()
+            .fold((0, 0.0f64), |m, (a, g)| if *g > m.1 { (a, *g) } else { m });
+    if worst >= 1.0 {
+        return Err(failed(
+            "initial_rel_pose_mm_mrad",
+            format!(
+                "puts coil {} at {worst:.2} of its clearance: the platform would start inside \
+                 its stops (1.0 is contact); keep every coil under 1.0",
+                coil + 1
+            ),
+        ));
+    }
+    Ok(())
+}
+
 fn scenario_name(scenario: &Source) -> String {
     scenario
         .name
@@ -428,6 +451,7 @@ impl Loaded {
         let (truth_params, _) = check_physics(&truth_file, "truth.").map_err(located)?;
         check_coil_drive(&config_file, &truth_params).map_err(located)?;
         check_scenario(&scenario_file, config_file.control.rate_hz).map_err(located)?;
+        check_initial_gap(&scenario_file, &truth_params).map_err(located)?;
         Ok(Loaded {
             name: scenario_name(scenario),
             config: config_file,

@@ -418,6 +418,28 @@ mod tests {
             .contains("built-in"));
     }
 
+    /// A start past the stops is refused, the coil and its gap use named
+    /// (issue 12: a 6.5 mm offset ran, "colliding" at t = 0); a start at the
+    /// edge of the gap, or one that the truth's geometry allows, loads.
+    #[test]
+    fn an_initial_pose_inside_the_stops_is_refused() {
+        let at = |pose: &str| {
+            Loaded::load(
+                &Source::paper(),
+                &Source::scenario("table2").unwrap(),
+                &[format!("initial_rel_pose_mm_mrad={pose}")],
+            )
+        };
+        let e = at("[6.5, 0, 0, 0, 0, 0]").unwrap_err();
+        assert_eq!(e.key, "initial_rel_pose_mm_mrad", "{e}");
+        assert!(e.to_string().contains("at 1.30 of its clearance"), "{e}");
+        // 4 mrad about z moves the coils 191 mm off the z axis by 0.77 mm in x.
+        let e = at("[4.5, 0, 0, 0, 0, 4]").unwrap_err();
+        assert!(e.to_string().contains("inside its stops"), "{e}");
+        at("[4.9, 0, 0, 0, 0, 0]").unwrap();
+        at("[0, -4.9, 0, 0, 0, 0]").unwrap();
+    }
+
     #[test]
     fn set_overrides_and_scenario_tables_merge() {
         let l = Loaded::load(

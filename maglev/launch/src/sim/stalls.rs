@@ -1,0 +1,201 @@
+//! Process faults in the one-thread loop (`process[NAME]:freeze|kill`),
+//! played as the processes transport lives them in real time, but on ticks,
+//! so that a run with one is the same bits every time (issue 12: a frozen
+//! estimator's real-time verdict belonged to the scheduler).
+//!
+//! - A stopped process neither steps nor publishes.
+//! - A node whose first input (the one its process waits for,
+//!   `runtime::Ports::INPUTS`) was not published this tick waits too: it
+//!   publishes nothing either.
+//! - Any other input that was not published is read as the last one that
+//!   was (`Process::recv_also`: a deadline miss).
+//! - A node that can step again first steps the ticks it missed on its last
+//!   inputs (`Node::step_missed`, as `Process::catch_up`), then the present
+//!   on the newest.
+//! - The plant acts on the last coils published; the tick's record holds,
+//!   for a topic nobody published, the last message of it (its stamp says
+//!   how old).
+//! - A process stopped for longer than the heartbeat timeout ends the run,
+//!   as the watchdog and the launcher end a processes run.
+
+use super::{Bus, FromBus, TickRecord, STAGES};
+use msgs::per_topic::{LoopMessage, Make, Plain};
+use msgs::{Port, Topic};
+use plant::{FaultFile, FaultKind, FaultTarget};
+use runtime::ports::InputPorts;
+use runtime::{DeliveryError, LockstepClock, Node, Ports, Tick};
+
+/// A node's last input and the first tick it has not stepped.
+pub(super) struct Held<N: Node> {
+    input: Option<N::Input>,
+    next: u64,
+}
+
+impl<N: Node> Default for Held<N> {
+    fn default() -> Self {
+        Held {
+            input: None,
+            next: 0,
+        }
+    }
+}
+
+/// The one-thread loop's process faults and what they leave behind.
+pub(super) struct Stalls {
+    /// Per stage (the order of `STAGES`): the ticks `[start, end)` its
+    /// process is stopped (`end` = `u64::MAX`: killed).
+    stops: [Vec<(u64, u64)>; STAGES.len()],
+    /// Ticks of silence after which the run ends.
+    timeout_ticks: u64,
+    /// The topics nobody published this tick.
+    pub(super) silent: Vec<Topic>,
+    /// The last tick's record.
+    pub(super) last: Option<TickRecord>,
+    /// Per process of `msgs::PROCESSES`, its deadline misses as a real-time
+    /// run counts them: a node's ticks not stepped when due and its inputs
+    /// read held; the plant's ticks on held coils.
+    pub(super) misses: [u64; msgs::PROCESSES.len()],
+    pub(super) estimator: Held<estimator::Estimator>,
+    pub(super) supervisor: Held<supervisor::Supervisor>,
+    pub(super) controller_abs: Held<controller_abs::ControllerAbs>,
+    pub(super) controller_rel: Held<controller_rel::ControllerRel>,
+    pub(super) allocator: Held<allocator::Allocator>,
+}
+
+/// Seconds of silence after which a process is taken for dead: the
+/// watchdog's (`runtime::process::HEARTBEAT_TIMEOUT`).
+fn timeout_s() -> f64 {
+    runtime::process::HEARTBEAT_TIMEOUT.as_secs_f64()
+}
+
+impl Stalls {
+    /// The process faults of `faults` at `rate_hz`; `None` if there are none
+    /// (the loop then runs its plain path).
+    pub(super) fn new(faults: &[FaultFile], rate_hz: f64) -> Option<Stalls> {
+        let mut stops: [Vec<(u64, u64)>; STAGES.len()] = Default::default();
+        let tick_at = |t: f64| (t * rate_hz).round().max(0.0) as u64;
+        for f in faults {
+            let Ok(FaultTarget::Process(p)) = FaultTarget::parse(&f.target) else {
+                continue;
+            };
+            let name = msgs::PROCESSES[p];
+            let Some(stage) = STAGES.iter().position(|s| s.name() == name) else {
+                continue;
+            };
+            let end = match f.kind {
+                FaultKind::Kill => u64::MAX,
+                _ => f.end_s.map_or(u64::MAX, tick_at),
+            };
+            stops[stage].push((tick_at(f.start_s), end));
+        }
+        if stops.iter().all(Vec::is_empty) {
+            return None;
+        }
+        Some(Stalls {
+            stops,
+            timeout_ticks: (timeout_s() * rate_hz).round() as u64,
+            silent: Vec::with_capacity(STAGES.len() + 2),
+            last: None,
+            misses: [0; msgs::PROCESSES.len()],
+            estimator: Held::default(),
+            supervisor: Held::default(),
+            controller_abs: Held::default(),
+            controller_rel: Held::default(),
+            allocator: Held::default(),
+        })
+    }
+
+    /// Whether stage `stage`'s process is stopped at tick `k`; an error once
+    /// it has been silent past the heartbeat timeout.
+    pub(super) fn stopped(&self, stage: usize, k: u64) -> Result<bool, DeliveryError> {
+        for &(start, end) in &self.stops[stage] {
+            if (start..end).contains(&k) {
+                if k - start > self.timeout_ticks {
+                    return Err(DeliveryError::Silent {
+                        process: STAGES[stage].name(),
+                        since: start,
+                        tick: k,
+                    });
+                }
+                return Ok(true);
+            }
+        }
+        Ok(false)
+    }
+}
+
+/// Step one node of a loop with process faults at tick `tick` (the module's
+/// rules): `stopped` whether its own process is.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn step_node_stalled<N>(
+    node: &mut N,
+    held: &mut Held<N>,
+    bus: &mut Bus,
+    clock: &LockstepClock,
+    tick: Tick,
+    stopped: bool,
+    silent: &mut Vec<Topic>,
+    last: Option<&TickRecord>,
+    misses: &mut u64,
+) -> Result<(), DeliveryError>
+where
+    N: Ports,
+    N::Inputs: FromBus,
+    N::Output: LoopMessage,
+{
+    let k = tick.index;
+    if stopped || silent.contains(&N::INPUTS.first_topic()) {
+        silent.push(N::OUTPUT.topic);
+        *misses += 1;
+        return Ok(());
+    }
+    if N::INPUTS.topics().iter().any(|t| silent.contains(t)) {
+        *misses += 1;
+    }
+    if let Some(input) = &held.input {
+        for j in held.next..k {
+            node.step_missed(clock.tick(j), input);
+        }
+    }
+    let input = N::assemble(N::INPUTS.peek_or_last(bus, k, silent, last)?);
+    let out = node.step(tick, &input);
+    bus.get_mut(N::OUTPUT).publish(out)?;
+    held.input = Some(input);
+    held.next = k + 1;
+    Ok(())
+}
+
+/// Tick k's record taken off the bus, a silent topic's slot from the last
+/// record (a default message before there was one).
+pub(super) struct TakeTickOrLast<'a> {
+    pub(super) bus: &'a mut Bus,
+    pub(super) k: u64,
+    pub(super) silent: &'a [Topic],
+    pub(super) last: Option<&'a TickRecord>,
+}
+
+impl<T: LoopMessage + Default> Make<Plain, T> for TakeTickOrLast<'_> {
+    type Error = DeliveryError;
+    #[inline]
+    fn make(&mut self, port: Port<T>) -> Result<T, DeliveryError> {
+        if self.silent.contains(&port.topic) {
+            return Ok(self.last.map(|l| *l.get(port)).unwrap_or_default());
+        }
+        self.bus.get_mut(port).take(self.k)
+    }
+}
+
+/// The last message of a silent topic, else this tick's.
+#[inline]
+pub(super) fn or_last<T: LoopMessage + Default>(
+    bus: &Bus,
+    port: Port<T>,
+    k: u64,
+    silent: &[Topic],
+    last: Option<&TickRecord>,
+) -> Result<T, DeliveryError> {
+    if silent.contains(&port.topic) {
+        return Ok(last.map(|l| *l.get(port)).unwrap_or_default());
+    }
+    bus.get(port).peek(k)
+}
