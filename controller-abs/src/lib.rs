@@ -204,6 +204,21 @@ impl Node for ControllerAbs {
             sliding,
         }
     }
+
+    /// A tick missed (its process stopped, or one it waits on): the held
+    /// estimate's acceleration is one sample of the platform's motion, and
+    /// stepping it once per missed tick integrates it into a displacement
+    /// and velocity that are not there, which the sliding law then pushes
+    /// against (a 0.5 s stall at 5 kHz on a quiet base: 2500 copies of one
+    /// sample, 390 N asked on waking, gap use 0.85; issue 12). Nothing is
+    /// known of the motion meanwhile, so the band-pass keeps time on no
+    /// acceleration: its memories are held, decaying as the crossover's
+    /// (gap use 0.22 in the same run).
+    fn step_missed(&mut self, tick: Tick, held: &AbsInput) {
+        let mut input = *held;
+        input.estimate.platform_acc = [0.0; 6];
+        let _ = self.step(tick, &input);
+    }
 }
 
 #[cfg(test)]
@@ -360,6 +375,37 @@ mod tests {
         let ground = run(9.80665);
         assert!(orbit < -1.0, "brakes the remembered velocity: {orbit}");
         assert!(ground.abs() < 1e-9, "{ground}");
+    }
+
+    /// Missed ticks integrate no acceleration: after a stall on a held
+    /// sample, the loop asks what it asks when the platform kept still, not
+    /// the push against a motion integrated from copies of one sample.
+    #[test]
+    fn missed_ticks_integrate_no_motion() {
+        let tick = |index| Tick { index, dt_s: 2e-4 };
+        let moving = Estimate {
+            platform_acc: [1e-3, 0.0, 0.0, 0.0, 0.0, 0.0],
+            ..Default::default()
+        };
+        let still = Estimate::default();
+        let mut missed = ControllerAbs::new(Params::paper(), &control());
+        let mut kept_still = ControllerAbs::new(Params::paper(), &control());
+        missed.step(tick(0), &isolate(moving));
+        kept_still.step(tick(0), &isolate(moving));
+        for k in 1..2500 {
+            missed.step_missed(tick(k), &isolate(moving));
+            kept_still.step(tick(k), &isolate(still));
+        }
+        let a = missed.step(tick(2500), &isolate(still));
+        let b = kept_still.step(tick(2500), &isolate(still));
+        assert_eq!(a.filtered, b.filtered);
+        // Stepping the held sample instead is a push of newtons.
+        let mut stepped = ControllerAbs::new(Params::paper(), &control());
+        for k in 0..2500 {
+            stepped.step(tick(k), &isolate(moving));
+        }
+        let c = stepped.step(tick(2500), &isolate(still));
+        assert!((c.filtered[0] - b.filtered[0]).abs() > 1.0, "{c:?}");
     }
 
     #[test]

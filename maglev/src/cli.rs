@@ -53,9 +53,10 @@ pub struct Common {
     /// Override a configuration or scenario key, e.g. --set control.abs.k1=200.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub sets: Vec<String>,
-    /// Inject a fault into the plant, e.g. --fault psd_m[3]:nan@10..12,
-    /// --fault coil[2]:open@5, --fault platform_accel_mps2[1]:bias_step@10=0.01
-    /// (the same as --set fault=…; docs/faults.md).
+    /// Inject a fault, e.g. --fault psd_m[3]:nan@10..12, --fault coil[2]:open@5,
+    /// --fault platform_accel_mps2[1]:bias_step@10=0.01, --fault
+    /// process[estimator]:freeze@10..10.5 (the same as --set fault=…;
+    /// docs/faults.md).
     #[arg(long = "fault", value_name = "TARGET:KIND@START[..END][=VALUE]")]
     pub faults: Vec<String>,
     /// Seed of the sensor noise.

@@ -55,7 +55,8 @@ enum Command {
     /// distribution of every measure, and the worst run's command line.
     Montecarlo(cmd::montecarlo::MonteCarloArgs),
     /// Fly a scenario once per single fault (every sensor channel, every
-    /// coil): detection, action, collisions, gap use, isolation after.
+    /// coil, every node process): detection, action, collisions, gap use,
+    /// isolation after.
     Faults(cmd::faults::FaultsArgs),
     /// Feed damaged recordings or configurations to their readers: counts
     /// panics, messages of several lines and peak memory (exit 1 if any).

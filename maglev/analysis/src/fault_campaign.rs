@@ -232,7 +232,7 @@ fn action(f: &crate::failure::FailureCounts) -> String {
         parts.push(format!("flew around {}", coils.join(" ")));
     }
     if f.stale_input_ticks > 0 {
-        parts.push(format!("rode {} ticks of held inputs", f.stale_input_ticks));
+        parts.push(format!("held inputs on {} ticks", f.stale_input_ticks));
     }
     if f.ended_early_s.is_some() {
         parts.push("watchdog ended the run".into());

@@ -1,5 +1,5 @@
 //! `maglev faults`: the scenario flown once per single fault (every sensor
-//! channel and every coil), and what each fault did.
+//! channel, every coil, every node process), and what each fault did.
 
 use std::path::PathBuf;
 
