@@ -121,6 +121,8 @@ pub struct ControllerAbs {
     /// Gravity on: the ground start-up levitates on a quiet base, so the
     /// loop starts from rest when the levitation ends.
     ground: bool,
+    /// `ControlFile::abs_missed_ticks_still`.
+    missed_ticks_still: bool,
 }
 
 impl ControllerAbs {
@@ -136,6 +138,7 @@ impl ControllerAbs {
             isolation: HighPassedLoop::new(control, Blend::Isolation),
             centring: HighPassedLoop::new(control, Blend::Centring),
             ground: params.gravity_m_per_s2 > 0.0,
+            missed_ticks_still: control.abs_missed_ticks_still,
         }
     }
 }
@@ -216,7 +219,9 @@ impl Node for ControllerAbs {
     /// (gap use 0.22 in the same run).
     fn step_missed(&mut self, tick: Tick, held: &AbsInput) {
         let mut input = *held;
-        input.estimate.platform_acc = [0.0; 6];
+        if self.missed_ticks_still {
+            input.estimate.platform_acc = [0.0; 6];
+        }
         let _ = self.step(tick, &input);
     }
 }
@@ -406,6 +411,17 @@ mod tests {
         }
         let c = stepped.step(tick(2500), &isolate(still));
         assert!((c.filtered[0] - b.filtered[0]).abs() > 1.0, "{c:?}");
+        // Which a recording made before the key replays with (absent: false).
+        let old = ControlFile {
+            abs_missed_ticks_still: false,
+            ..control()
+        };
+        let mut as_recorded = ControllerAbs::new(Params::paper(), &old);
+        as_recorded.step(tick(0), &isolate(moving));
+        for k in 1..2500 {
+            as_recorded.step_missed(tick(k), &isolate(moving));
+        }
+        assert_eq!(as_recorded.step(tick(2500), &isolate(still)), c);
     }
 
     #[test]

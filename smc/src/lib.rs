@@ -484,6 +484,14 @@ pub struct ControlFile {
     /// whatever the key says. Absent (an older recording): 0.
     #[serde(default)]
     pub levitate_trim_s: f64,
+    /// The absolute loop steps a tick it missed (a stall, `Node::step_missed`)
+    /// on no acceleration instead of on the held estimate's, which copied
+    /// once per missed tick is a motion that was not there
+    /// (`controller-abs`). Absent (a recording made before 2026-12-21):
+    /// false, the held estimate as it is, so that such a recording replays
+    /// as it ran.
+    #[serde(default)]
+    pub abs_missed_ticks_still: bool,
 }
 
 /// Which of the two complementary blends a filter bank belongs to.
@@ -538,6 +546,7 @@ impl ControlFile {
             centring_crossover_hz: 0.025,
             centring_rotation_crossover_hz: 0.1,
             levitate_trim_s: 1.0,
+            abs_missed_ticks_still: true,
         }
     }
 
