@@ -28,7 +28,7 @@ use supervisor::SupervisorSpec;
 use crate::config::Loaded;
 
 mod stalls;
-use stalls::{step_node_stalled, Stalls, TakeTickOrLast};
+use stalls::{StallTick, Stalls, TakeTickOrLast};
 
 /// Everything that was said on one tick: one message per loop topic.
 pub type TickRecord = PerTopic<Plain>;
@@ -406,66 +406,35 @@ impl ClosedLoop {
             unreachable!("step_with_stalls is called with stalls")
         };
         st.silent.clear();
+        let stopped = st.stopped_at(k)?;
         let last = st.last.as_ref();
+        let mut t = StallTick {
+            bus: &mut *bus,
+            clock,
+            tick,
+            silent: &mut st.silent,
+            last,
+        };
         for (i, stage) in STAGES.into_iter().enumerate() {
-            let stopped = st.stopped(i, k)?;
-            let silent = &mut st.silent;
+            let (stopped, misses) = (stopped[i], &mut st.misses[i + 1]);
             match stage {
-                Stage::Estimator => step_node_stalled(
-                    &mut n.estimator,
-                    &mut st.estimator,
-                    bus,
-                    clock,
-                    tick,
-                    stopped,
-                    silent,
-                    last,
-                    &mut st.misses[i + 1],
-                )?,
-                Stage::Supervisor => step_node_stalled(
-                    &mut n.supervisor,
-                    &mut st.supervisor,
-                    bus,
-                    clock,
-                    tick,
-                    stopped,
-                    silent,
-                    last,
-                    &mut st.misses[i + 1],
-                )?,
-                Stage::ControllerAbs => step_node_stalled(
+                Stage::Estimator => t.step(&mut n.estimator, &mut st.estimator, stopped, misses)?,
+                Stage::Supervisor => {
+                    t.step(&mut n.supervisor, &mut st.supervisor, stopped, misses)?
+                }
+                Stage::ControllerAbs => t.step(
                     &mut n.controller_abs,
                     &mut st.controller_abs,
-                    bus,
-                    clock,
-                    tick,
                     stopped,
-                    silent,
-                    last,
-                    &mut st.misses[i + 1],
+                    misses,
                 )?,
-                Stage::ControllerRel => step_node_stalled(
+                Stage::ControllerRel => t.step(
                     &mut n.controller_rel,
                     &mut st.controller_rel,
-                    bus,
-                    clock,
-                    tick,
                     stopped,
-                    silent,
-                    last,
-                    &mut st.misses[i + 1],
+                    misses,
                 )?,
-                Stage::Allocator => step_node_stalled(
-                    &mut n.allocator,
-                    &mut st.allocator,
-                    bus,
-                    clock,
-                    tick,
-                    stopped,
-                    silent,
-                    last,
-                    &mut st.misses[i + 1],
-                )?,
+                Stage::Allocator => t.step(&mut n.allocator, &mut st.allocator, stopped, misses)?,
             }
         }
         let record = TickRecord::try_make(&mut TakeTickOrLast {

@@ -105,9 +105,17 @@ impl Stalls {
         })
     }
 
-    /// Whether stage `stage`'s process is stopped at tick `k`; an error once
-    /// it has been silent past the heartbeat timeout.
-    pub(super) fn stopped(&self, stage: usize, k: u64) -> Result<bool, DeliveryError> {
+    /// Whether each stage's process is stopped at tick `k`; an error once
+    /// one has been silent past the heartbeat timeout.
+    pub(super) fn stopped_at(&self, k: u64) -> Result<[bool; STAGES.len()], DeliveryError> {
+        let mut stopped = [false; STAGES.len()];
+        for (i, s) in stopped.iter_mut().enumerate() {
+            *s = self.stopped(i, k)?;
+        }
+        Ok(stopped)
+    }
+
+    fn stopped(&self, stage: usize, k: u64) -> Result<bool, DeliveryError> {
         for &(start, end) in &self.stops[stage] {
             if (start..end).contains(&k) {
                 if k - start > self.timeout_ticks {
@@ -124,45 +132,52 @@ impl Stalls {
     }
 }
 
-/// Step one node of a loop with process faults at tick `tick` (the module's
-/// rules): `stopped` whether its own process is.
-#[allow(clippy::too_many_arguments)]
-pub(super) fn step_node_stalled<N>(
-    node: &mut N,
-    held: &mut Held<N>,
-    bus: &mut Bus,
-    clock: &LockstepClock,
-    tick: Tick,
-    stopped: bool,
-    silent: &mut Vec<Topic>,
-    last: Option<&TickRecord>,
-    misses: &mut u64,
-) -> Result<(), DeliveryError>
-where
-    N: Ports,
-    N::Inputs: FromBus,
-    N::Output: LoopMessage,
-{
-    let k = tick.index;
-    if stopped || silent.contains(&N::INPUTS.first_topic()) {
-        silent.push(N::OUTPUT.topic);
-        *misses += 1;
-        return Ok(());
-    }
-    if N::INPUTS.topics().iter().any(|t| silent.contains(t)) {
-        *misses += 1;
-    }
-    if let Some(input) = &held.input {
-        for j in held.next..k {
-            node.step_missed(clock.tick(j), input);
+/// What every node of one tick with process faults shares.
+pub(super) struct StallTick<'a> {
+    pub(super) bus: &'a mut Bus,
+    pub(super) clock: &'a LockstepClock,
+    pub(super) tick: Tick,
+    /// The topics nobody published this tick, so far.
+    pub(super) silent: &'a mut Vec<Topic>,
+    pub(super) last: Option<&'a TickRecord>,
+}
+
+impl StallTick<'_> {
+    /// Step one node by the module's rules: `stopped` whether its own
+    /// process is; `misses` its count of deadline misses.
+    pub(super) fn step<N>(
+        &mut self,
+        node: &mut N,
+        held: &mut Held<N>,
+        stopped: bool,
+        misses: &mut u64,
+    ) -> Result<(), DeliveryError>
+    where
+        N: Ports,
+        N::Inputs: FromBus,
+        N::Output: LoopMessage,
+    {
+        let k = self.tick.index;
+        if stopped || self.silent.contains(&N::INPUTS.first_topic()) {
+            self.silent.push(N::OUTPUT.topic);
+            *misses += 1;
+            return Ok(());
         }
+        if N::INPUTS.topics().iter().any(|t| self.silent.contains(t)) {
+            *misses += 1;
+        }
+        if let Some(input) = &held.input {
+            for j in held.next..k {
+                node.step_missed(self.clock.tick(j), input);
+            }
+        }
+        let input = N::assemble(N::INPUTS.peek_or_last(self.bus, k, self.silent, self.last)?);
+        let out = node.step(self.tick, &input);
+        self.bus.get_mut(N::OUTPUT).publish(out)?;
+        held.input = Some(input);
+        held.next = k + 1;
+        Ok(())
     }
-    let input = N::assemble(N::INPUTS.peek_or_last(bus, k, silent, last)?);
-    let out = node.step(tick, &input);
-    bus.get_mut(N::OUTPUT).publish(out)?;
-    held.input = Some(input);
-    held.next = k + 1;
-    Ok(())
 }
 
 /// Tick k's record taken off the bus, a silent topic's slot from the last
