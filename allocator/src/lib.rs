@@ -326,6 +326,10 @@ impl runtime::Ports for Allocator {
         port::SUPERVISION,
     );
     const OUTPUT: Port<Coils> = port::COILS;
+    // Its coils act on the plant, which does not wait: after a stall only
+    // the present's command can still act (its coil check must not take
+    // the backlog's for commands that did).
+    const CATCH_UP: runtime::CatchUp = runtime::CatchUp::Newest;
 
     fn assemble(
         (abs, rel, estimate, supervision): (Wrench, Wrench, Estimate, Supervision),

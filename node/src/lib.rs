@@ -26,7 +26,7 @@ pub mod ports;
 
 pub use clock::{LockstepClock, Tick};
 pub use mailbox::{DeliveryError, Mailbox};
-pub use ports::Ports;
+pub use ports::{CatchUp, Ports};
 
 /// The node contract. `step` must be pure: no wall clock, no I/O, no threads, no
 /// heap allocation, randomness only from a seeded generator in `self`. Everything

@@ -19,9 +19,29 @@ pub trait Ports: Node {
     const INPUTS: Self::Inputs;
     /// The port its output goes to.
     const OUTPUT: Port<Self::Output>;
+    /// How its process steps the ticks it missed, once it can step again.
+    const CATCH_UP: CatchUp = CatchUp::Backlog;
 
     /// The node's input from one message of each input port, in read order.
     fn assemble(msgs: <Self::Inputs as InputPorts>::Msgs) -> Self::Input;
+}
+
+/// How a node steps the ticks it missed while its process, or one it waits
+/// for, was stopped (real time; the one-thread loop's process faults).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CatchUp {
+    /// Every missed tick in order, on its own messages where its readers'
+    /// buffers still hold them, publishing each output for the nodes after
+    /// it (which catch up on those in turn): its filters end as if it had
+    /// never stopped. A tick no longer held is stepped by
+    /// [`Node::step_missed`] on the last inputs.
+    Backlog,
+    /// Straight to the newest input, the ticks between stepped by
+    /// [`Node::step_missed`]: a node whose output acts on the plant, which
+    /// does not wait — a command for a tick gone by would never act, and
+    /// its state must not take it for one that did (the allocator's coil
+    /// check).
+    Newest,
 }
 
 /// A tuple of input ports.

@@ -51,7 +51,8 @@ pub use run_id::{
     SHM_DIR,
 };
 pub use service::{
-    Delivery, Ipc, MAX_HEARTBEAT_PUBLISHERS, MAX_SUBSCRIBERS, OBSERVER_BUFFER, SUBSCRIBER_BUFFER,
+    backlog_depth, Delivery, Ipc, MAX_BACKLOG, MAX_HEARTBEAT_PUBLISHERS, MAX_SUBSCRIBERS,
+    OBSERVER_BUFFER, SUBSCRIBER_BUFFER,
 };
 pub use shm::{node_counter_path, NODE_COUNTER_NAME};
 pub use signals::{install_signal_handlers, signalled};

@@ -22,4 +22,4 @@ pub mod ipc;
 pub mod process;
 
 pub use node::{alloc_check, ports};
-pub use node::{DeliveryError, LockstepClock, Mailbox, Node, Ports, Tick};
+pub use node::{CatchUp, DeliveryError, LockstepClock, Mailbox, Node, Ports, Tick};

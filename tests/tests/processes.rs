@@ -468,10 +468,11 @@ fn real_time_counts_the_deadlines_a_frozen_process_misses() {
 }
 
 /// Real time, a 150 ms freeze of the estimator at 1 kHz: when it wakes, it
-/// acts on the newest sensors and steps its filters through the ticks it
-/// missed (`Node::step_missed`). Acting on its backlog instead (64 ticks of
-/// stale sensors, then a jump) drove the platform to 69 times its clearance;
-/// this asserts the loop does not diverge (gap use < 2). Whether it also
+/// steps every tick it missed on that tick's sensors, which its reader kept,
+/// and the nodes after it do the same on its estimates (`CatchUp::Backlog`).
+/// An earlier backlog-first runtime (64-message readers, then a jump; the
+/// allocator sending the stale coils too) drove the platform to 69 times its
+/// clearance; this asserts the loop does not diverge (gap use < 2). Whether it also
 /// stays clear of contact depends on where in the base's 5 Hz cycle the
 /// freeze falls, i.e. on the scheduler: measured over repeated runs, max gap
 /// use 0.88–0.93 with estimator v1 and 0.89–0.96 with v2 (one run of eight

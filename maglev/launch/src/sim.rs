@@ -28,7 +28,7 @@ use supervisor::SupervisorSpec;
 use crate::config::Loaded;
 
 mod stalls;
-use stalls::{StallTick, Stalls, TakeTickOrLast};
+use stalls::{Backlog, StallTick, Stalls, TakeTickOrLast};
 
 /// Everything that was said on one tick: one message per loop topic.
 pub type TickRecord = PerTopic<Plain>;
@@ -136,6 +136,8 @@ trait FromBus: InputPorts {
     ) -> Result<Self::Msgs, DeliveryError>;
     /// The input its process waits for.
     fn first_topic(&self) -> Topic;
+    /// The same inputs as a tick's record holds them.
+    fn read_record(&self, record: &TickRecord) -> Self::Msgs;
 }
 
 macro_rules! from_bus {
@@ -156,6 +158,9 @@ macro_rules! from_bus {
             }
             fn first_topic(&self) -> Topic {
                 self.0.topic
+            }
+            fn read_record(&self, record: &TickRecord) -> Self::Msgs {
+                ($(*record.get(self.$i),)+)
             }
         }
     };
@@ -414,6 +419,10 @@ impl ClosedLoop {
             tick,
             silent: &mut st.silent,
             last,
+            backlog: Backlog {
+                records: &mut st.backlog,
+                start: st.backlog_start,
+            },
         };
         for (i, stage) in STAGES.into_iter().enumerate() {
             let (stopped, misses) = (stopped[i], &mut st.misses[i + 1]);
@@ -449,7 +458,7 @@ impl ClosedLoop {
         let out = n.plant.step(tick, &record.coils);
         bus.sensors.publish(out.sensors)?;
         bus.truth.publish(out.truth)?;
-        st.last = Some(record);
+        st.keep(k, record);
         Ok(record)
     }
 
@@ -572,6 +581,48 @@ mod tests {
                 ("allocator", 10),
             ]
         );
+    }
+
+    /// Woken, a node steps the ticks it missed on their own messages and
+    /// publishes them for the nodes that waited on it, which do the same:
+    /// the estimator, the supervisor and the absolute loop end exactly
+    /// where a chain that never stopped, fed the same sensors, would be.
+    /// (On the held input, the absolute loop never saw the motion of the
+    /// stall: capture-release cycles on table2, docs/faults.md.)
+    #[test]
+    fn a_woken_chain_catches_up_on_its_backlog_as_if_it_had_never_stopped() {
+        let frozen = table2_with(&[
+            "duration_s=0.2",
+            "analysis_window_s=[0.0, 0.2]",
+            "fault=process[estimator]:freeze@0.1..0.12",
+        ]);
+        let opts = RunOptions {
+            control_on: true,
+            seed: 3,
+        };
+        let mut faulted = ClosedLoop::new(&frozen, opts).unwrap();
+        let mut fresh = Nodes::new(&frozen, opts).unwrap();
+        let (start, end) = (500, 600);
+        for tick in faulted.clock.iter() {
+            let r = faulted.step(tick).unwrap();
+            let estimate = fresh
+                .estimator
+                .step(tick, &Estimator::assemble((r.sensors,)));
+            let supervision = fresh
+                .supervisor
+                .step(tick, &Supervisor::assemble((estimate,)));
+            let wrench_abs = fresh
+                .controller_abs
+                .step(tick, &ControllerAbs::assemble((supervision, estimate)));
+            let k = tick.index;
+            if (start..end).contains(&k) {
+                assert_eq!(r.estimate.tick, start - 1, "held at {k}");
+                continue;
+            }
+            assert_eq!(r.estimate, estimate, "estimate at tick {k}");
+            assert_eq!(r.supervision, supervision, "supervision at tick {k}");
+            assert_eq!(r.wrench_abs, wrench_abs, "wrench_abs at tick {k}");
+        }
     }
 
     /// Killed: the run ends once the process has been silent past the

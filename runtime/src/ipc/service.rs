@@ -19,6 +19,40 @@ use super::wait::Wait;
 /// the observer may lag behind the loop by more, and a full buffer makes the
 /// publisher wait rather than drop.
 pub const SUBSCRIBER_BUFFER: usize = 64;
+/// Messages a node's reader keeps for it while its process is stopped: a
+/// whole heartbeat timeout's worth at `rate_hz` (after that the run ends),
+/// so that on waking it steps every tick it missed on that tick's own
+/// messages (`Process::recv_next` reads in order), never fewer than
+/// [`SUBSCRIBER_BUFFER`].
+/// At most [`MAX_BACKLOG`]: above 5 kHz a stall of nearly a whole timeout
+/// is caught up on its last 5000 ticks only.
+pub fn backlog_depth(rate_hz: f64) -> usize {
+    let ticks = crate::process::HEARTBEAT_TIMEOUT.as_secs_f64() * rate_hz;
+    // A rate is bounded by the configuration's checks; a non-finite one
+    // (never built) takes the floor.
+    if ticks.is_finite() {
+        (ticks.ceil() as usize + 1).clamp(SUBSCRIBER_BUFFER, MAX_BACKLOG)
+    } else {
+        SUBSCRIBER_BUFFER
+    }
+}
+
+/// The deepest backlog: one heartbeat timeout at the paper's 5 kHz.
+pub const MAX_BACKLOG: usize = 5001;
+
+/// The deepest reader any service allows, whatever the run's rate, so that
+/// every process (a node, the launcher, a playback, a tool attached to a
+/// run) opens a topic with the same settings. Each publisher maps
+/// `MAX_SUBSCRIBERS` × this many messages; only the pages used are
+/// resident (a lockstep table2 run of processes, 8 s in, 2026-12-22:
+/// /dev/shm 5.1 MB resident, 123 MB mapped; with 1024 before, 6.4 and
+/// 149 MB).
+const SERVICE_MAX_BUFFER: usize = if MAX_BACKLOG > OBSERVER_BUFFER {
+    MAX_BACKLOG
+} else {
+    OBSERVER_BUFFER
+};
+
 /// Messages the launcher's subscribers (the observer and recorder) hold:
 /// deeper than a node's, so a recorder that stalls for a flush or a VM hiccup
 /// (up to 65 ms measured) at 5 kHz loses nothing in real time (200 ms).
@@ -51,6 +85,8 @@ pub struct Ipc {
     pub(super) delivery: Delivery,
     /// Messages dropped for full readers, over all this process's publishers.
     pub(super) overflows: Arc<AtomicU64>,
+    /// Messages a node's reader holds ([`backlog_depth`] at the run's rate).
+    pub(super) backlog: usize,
 }
 
 impl Ipc {
@@ -80,7 +116,27 @@ impl Ipc {
             latency: None,
             delivery: Delivery::Wait,
             overflows: Arc::default(),
+            backlog: SUBSCRIBER_BUFFER,
         })
+    }
+
+    /// The run's loop rate: a node's readers hold a heartbeat timeout of
+    /// ticks ([`backlog_depth`]). Every process of a run, and whoever
+    /// creates its services, sets the same.
+    pub fn set_rate(&mut self, rate_hz: f64) {
+        self.backlog = backlog_depth(rate_hz);
+    }
+
+    /// Messages a node's reader holds.
+    pub fn backlog(&self) -> usize {
+        self.backlog
+    }
+
+    /// Messages any reader of this process's services may hold: the
+    /// launcher's observer and recorder hold this many, so that they lose
+    /// nothing of a node's catching up after a stall either.
+    pub fn max_buffer(&self) -> usize {
+        self.backlog.max(OBSERVER_BUFFER)
     }
 
     /// Lockstep waits for a full reader; real time drops and counts.
@@ -137,7 +193,7 @@ impl Ipc {
             .publish_subscribe::<T>()
             .user_header::<Stamp>()
             .enable_safe_overflow(lossy)
-            .subscriber_max_buffer_size(OBSERVER_BUFFER)
+            .subscriber_max_buffer_size(SERVICE_MAX_BUFFER)
             .subscriber_max_borrowed_samples(2)
             .history_size(0)
             .max_subscribers(MAX_SUBSCRIBERS)

@@ -13,7 +13,7 @@ use msgs::{Port, Stamped};
 
 use super::error::{ice, IpcError};
 use super::latency::LatencyHandle;
-use super::service::{Ipc, OBSERVER_BUFFER, SUBSCRIBER_BUFFER};
+use super::service::{Ipc, SUBSCRIBER_BUFFER};
 use super::stamp::{mono_ns, Stamp};
 use super::wait::{Housekeeping, Wait, HOUSEKEEPING_PERIOD};
 
@@ -329,14 +329,23 @@ impl Ipc {
         self.subscriber_with_buffer(port, SUBSCRIBER_BUFFER)
     }
 
-    /// A subscriber holding up to `buffer` messages (at most [`OBSERVER_BUFFER`]).
+    /// A node's reader of `port`: it holds a heartbeat timeout of messages
+    /// ([`Ipc::backlog`]), which the node catches up on after a stall.
+    pub fn backlog_subscriber<T: ZeroCopySend + Copy + std::fmt::Debug + 'static>(
+        &self,
+        port: Port<T>,
+    ) -> Result<In<T>, IpcError> {
+        self.subscriber_with_buffer(port, self.backlog)
+    }
+
+    /// A subscriber holding up to `buffer` messages (at most [`Ipc::max_buffer`]).
     pub fn subscriber_with_buffer<T: ZeroCopySend + Copy + std::fmt::Debug + 'static>(
         &self,
         port: Port<T>,
         buffer: usize,
     ) -> Result<In<T>, IpcError> {
         let topic = port.name();
-        let subscriber = self.open_subscriber::<T>(topic, false, buffer.min(OBSERVER_BUFFER))?;
+        let subscriber = self.open_subscriber::<T>(topic, false, buffer.min(self.max_buffer()))?;
         let listener = if self.wait.blocks() {
             let event = self.event(topic)?;
             let listener = event.listener_builder().create();

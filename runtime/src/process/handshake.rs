@@ -25,6 +25,7 @@ impl Process {
         let epoch_ns = Arc::new(AtomicU64::new(0));
         watch_stdin(stop.clone(), go.clone(), epoch_ns.clone())?;
         let mut ipc = Ipc::new(&args.run, name, args.wait, stop)?;
+        ipc.set_rate(args.rate_hz);
         if args.latency.is_some() {
             ipc.measure_latency();
         }

@@ -4,6 +4,7 @@
 //! declared input ports ([`Subscribe`]).
 
 use msgs::{Port, Stamped};
+use node::ports::CatchUp;
 
 use super::Process;
 use crate::ipc::{In, Ipc, IpcError, Message};
@@ -40,15 +41,27 @@ impl Process {
     }
 
     /// The input that starts a node's tick. Lockstep: exactly tick `k`.
-    /// Real time: the newest message of tick `k` or later, the older ones
-    /// dropped — after a stall the node acts on the present, not on a
-    /// backlog; the ticks it skipped are stepped by [`Process::catch_up`].
-    pub fn recv_next<T>(&mut self, input: &mut In<T>, k: u64) -> Result<T, IpcError>
+    /// Real time, by the node's [`CatchUp`]: the first message of tick `k`
+    /// or later (`Backlog`: after a stall the node steps its backlog in
+    /// order, each tick on its own messages, and publishes them for the
+    /// nodes after it), or the newest, the older ones dropped (`Newest`:
+    /// it acts on the present). Ticks it never has a message of are
+    /// stepped by [`Process::catch_up`].
+    pub fn recv_next<T>(
+        &mut self,
+        input: &mut In<T>,
+        k: u64,
+        catch_up: CatchUp,
+    ) -> Result<T, IpcError>
     where
         T: Message + Copy + std::fmt::Debug + Stamped + 'static,
     {
         if self.realtime() {
-            let m = input.recv_newest_at_least(k, || self.housekeeping())?;
+            let hk = || self.housekeeping();
+            let m = match catch_up {
+                CatchUp::Backlog => input.recv_at_least(k, hk)?,
+                CatchUp::Newest => input.recv_newest_at_least(k, hk)?,
+            };
             self.note_input(m.tick(), false, true);
             Ok(m)
         } else {
@@ -67,9 +80,15 @@ pub trait Subscribe: InputPorts {
     type Subs;
     /// The message type of the first port, the one a tick waits for.
     type First: Wire;
+    /// A node's readers: each holds the run's backlog ([`Ipc::backlog_subscriber`]).
     fn open(&self, ipc: &Ipc) -> Result<Self::Subs, IpcError>;
     /// The message that starts a tick ([`Process::recv_next`]).
-    fn recv_first(p: &mut Process, subs: &mut Self::Subs, k: u64) -> Result<Self::First, IpcError>;
+    fn recv_first(
+        p: &mut Process,
+        subs: &mut Self::Subs,
+        k: u64,
+        catch_up: CatchUp,
+    ) -> Result<Self::First, IpcError>;
     /// The other inputs of tick `k` ([`Process::recv_also`]), in order.
     fn recv_rest(
         p: &mut Process,
@@ -85,10 +104,15 @@ macro_rules! subscribe {
             type Subs = (In<$a>, $(In<$t>,)*);
             type First = $a;
             fn open(&self, ipc: &Ipc) -> Result<Self::Subs, IpcError> {
-                Ok((ipc.subscriber(self.0)?, $(ipc.subscriber(self.$i)?,)*))
+                Ok((ipc.backlog_subscriber(self.0)?, $(ipc.backlog_subscriber(self.$i)?,)*))
             }
-            fn recv_first(p: &mut Process, subs: &mut Self::Subs, k: u64) -> Result<$a, IpcError> {
-                p.recv_next(&mut subs.0, k)
+            fn recv_first(
+                p: &mut Process,
+                subs: &mut Self::Subs,
+                k: u64,
+                catch_up: CatchUp,
+            ) -> Result<$a, IpcError> {
+                p.recv_next(&mut subs.0, k, catch_up)
             }
             #[allow(unused_variables)]
             fn recv_rest(

@@ -89,9 +89,10 @@ where
 }
 
 /// The loop of every node process but the plant's, from the node's declared
-/// [`Ports`]: wait for the first input of tick k, step the ticks it never
-/// saw on the inputs it last had (real time, after a stall), read the other
-/// inputs of the same tick, step, publish, count the tick.
+/// [`Ports`]: wait for the first input of tick k (real time: the next in
+/// order, or the newest, by `Ports::CATCH_UP`), step the ticks it has no
+/// message of on the inputs it last had, read the other inputs of the same
+/// tick, step, publish, count the tick.
 pub fn run_node<N>(p: &mut Process, mut node: N) -> Result<(), IpcError>
 where
     N: Ports,
@@ -103,7 +104,7 @@ where
     p.ready()?;
     let (clock, mut k, mut held) = (p.clock(), 0, None);
     while k < clock.ticks {
-        let first = N::Inputs::recv_first(p, &mut inputs, k)?;
+        let first = N::Inputs::recv_first(p, &mut inputs, k, N::CATCH_UP)?;
         p.catch_up(&mut node, &held, k, first.tick());
         k = first.tick();
         let input = N::assemble(N::Inputs::recv_rest(p, &mut inputs, first, k)?);

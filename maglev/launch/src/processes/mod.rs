@@ -162,7 +162,7 @@ pub fn run_processes_recorded(
     // Declared before the observer's ports, so dropped after them.
     let mut crew = Crew::new(run.clone()).with_dir(dir.clone());
     let spec_files = start::write_specs(&dir, &specs)?;
-    let mut obs = observer::Observer::open(&run, recorder.is_some())?;
+    let mut obs = observer::Observer::open(&run, specs.clock.rate_hz, recorder.is_some())?;
     start::spawn_all(&mut crew, &exes, &spec_files, &specs, popts, &dir, &run)?;
     start::handshake(&mut crew, popts.startup_timeout)?;
     // Every process has made its ports: none of the run's objects in

@@ -311,10 +311,13 @@ pub(super) struct Observed {
 impl Observer {
     /// The observer's subscribers on run `run`; it always blocks, whatever
     /// the nodes do: it is not in the loop.
-    pub(super) fn open(run: &RunId, recording: bool) -> Result<Observer, IpcError> {
+    pub(super) fn open(run: &RunId, rate_hz: f64, recording: bool) -> Result<Observer, IpcError> {
         let stop = Arc::new(AtomicBool::new(false));
-        let ipc = Ipc::new(run, "launcher", Wait::Block, stop)?;
-        let buffered = ipc::OBSERVER_BUFFER;
+        let mut ipc = Ipc::new(run, "launcher", Wait::Block, stop)?;
+        ipc.set_rate(rate_hz);
+        // At least a node's backlog: what a node publishes catching up
+        // after a stall comes in a burst, and the recorder keeps it all.
+        let buffered = ipc.max_buffer();
         let mut obs = Observer {
             inputs: PerTopic::try_make(&mut Subscribe {
                 ipc: &ipc,

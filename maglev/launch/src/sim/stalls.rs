@@ -9,21 +9,27 @@
 //!   publishes nothing either.
 //! - Any other input that was not published is read as the last one that
 //!   was (`Process::recv_also`: a deadline miss).
-//! - A node that can step again first steps the ticks it missed on its last
-//!   inputs (`Node::step_missed`, as `Process::catch_up`), then the present
-//!   on the newest.
+//! - A node that can step again first steps the ticks it missed, oldest
+//!   first, on their own messages where the backlog holds them (its inputs'
+//!   buffers in real time: `Process::recv_next` reads in order), and
+//!   publishes what it made of them for the nodes after it, which catch up
+//!   on those in turn; a tick whose first input is not in the backlog is
+//!   stepped on the last inputs (`Node::step_missed`, as
+//!   `Process::catch_up`). Then the present.
 //! - The plant acts on the last coils published; the tick's record holds,
 //!   for a topic nobody published, the last message of it (its stamp says
 //!   how old).
 //! - A process stopped for longer than the heartbeat timeout ends the run,
 //!   as the watchdog and the launcher end a processes run.
 
+use std::collections::VecDeque;
+
 use super::{Bus, FromBus, TickRecord, STAGES};
 use msgs::per_topic::{LoopMessage, Make, Plain};
 use msgs::{Port, Topic};
 use plant::{FaultFile, FaultKind, FaultTarget};
 use runtime::ports::InputPorts;
-use runtime::{DeliveryError, LockstepClock, Node, Ports, Tick};
+use runtime::{CatchUp, DeliveryError, LockstepClock, Node, Ports, Tick};
 
 /// A node's last input and the first tick it has not stepped.
 pub(super) struct Held<N: Node> {
@@ -51,6 +57,14 @@ pub(super) struct Stalls {
     pub(super) silent: Vec<Topic>,
     /// The last tick's record.
     pub(super) last: Option<TickRecord>,
+    /// The records of the last ticks, oldest first, with the topics that
+    /// were published on each (bit `Topic as u32`): what a node catching up
+    /// reads. As deep as a real-time subscriber's buffer
+    /// (`runtime::ipc::backlog_depth`).
+    pub(super) backlog: VecDeque<(TickRecord, u32)>,
+    /// The tick of `backlog`'s first record.
+    pub(super) backlog_start: u64,
+    backlog_depth: usize,
     /// Per process of `msgs::PROCESSES`, its deadline misses as a real-time
     /// run counts them: a node's ticks not stepped when due and its inputs
     /// read held; the plant's ticks on held coils.
@@ -91,11 +105,16 @@ impl Stalls {
         if stops.iter().all(Vec::is_empty) {
             return None;
         }
+        let timeout_ticks = (timeout_s() * rate_hz).round() as u64;
+        let backlog_depth = runtime::ipc::backlog_depth(rate_hz);
         Some(Stalls {
             stops,
-            timeout_ticks: (timeout_s() * rate_hz).round() as u64,
+            timeout_ticks,
             silent: Vec::with_capacity(STAGES.len() + 2),
             last: None,
+            backlog: VecDeque::with_capacity(backlog_depth),
+            backlog_start: 0,
+            backlog_depth,
             misses: [0; msgs::PROCESSES.len()],
             estimator: Held::default(),
             supervisor: Held::default(),
@@ -115,6 +134,18 @@ impl Stalls {
         Ok(stopped)
     }
 
+    /// Keep tick `k`'s record (`silent`: the topics nobody published) for
+    /// the nodes that will catch up on it.
+    pub(super) fn keep(&mut self, k: u64, record: TickRecord) {
+        let published = !self.silent.iter().fold(0u32, |m, t| m | bit(*t));
+        if self.backlog.len() == self.backlog_depth {
+            self.backlog.pop_front();
+        }
+        self.backlog.push_back((record, published));
+        self.backlog_start = k + 1 - self.backlog.len() as u64;
+        self.last = Some(record);
+    }
+
     fn stopped(&self, stage: usize, k: u64) -> Result<bool, DeliveryError> {
         for &(start, end) in &self.stops[stage] {
             if (start..end).contains(&k) {
@@ -132,6 +163,26 @@ impl Stalls {
     }
 }
 
+/// A topic's bit in a backlog record's mask of published topics.
+fn bit(t: Topic) -> u32 {
+    1 << t as u32
+}
+
+/// The records of the last ticks that a node catching up reads and adds to.
+pub(super) struct Backlog<'a> {
+    pub(super) records: &'a mut VecDeque<(TickRecord, u32)>,
+    /// The tick of the first record.
+    pub(super) start: u64,
+}
+
+impl Backlog<'_> {
+    /// Tick `j`'s record and its mask of published topics, if still kept.
+    fn at(&mut self, j: u64) -> Option<&mut (TickRecord, u32)> {
+        let i = j.checked_sub(self.start)?;
+        self.records.get_mut(usize::try_from(i).ok()?)
+    }
+}
+
 /// What every node of one tick with process faults shares.
 pub(super) struct StallTick<'a> {
     pub(super) bus: &'a mut Bus,
@@ -140,6 +191,7 @@ pub(super) struct StallTick<'a> {
     /// The topics nobody published this tick, so far.
     pub(super) silent: &'a mut Vec<Topic>,
     pub(super) last: Option<&'a TickRecord>,
+    pub(super) backlog: Backlog<'a>,
 }
 
 impl StallTick<'_> {
@@ -166,10 +218,8 @@ impl StallTick<'_> {
         if N::INPUTS.topics().iter().any(|t| self.silent.contains(t)) {
             *misses += 1;
         }
-        if let Some(input) = &held.input {
-            for j in held.next..k {
-                node.step_missed(self.clock.tick(j), input);
-            }
+        for j in held.next..k {
+            self.catch_up(node, held, j);
         }
         let input = N::assemble(N::INPUTS.peek_or_last(self.bus, k, self.silent, self.last)?);
         let out = node.step(self.tick, &input);
@@ -177,6 +227,37 @@ impl StallTick<'_> {
         held.input = Some(input);
         held.next = k + 1;
         Ok(())
+    }
+}
+
+impl StallTick<'_> {
+    /// Step missed tick `j`: on its own messages if the backlog has the one
+    /// the node waits for (what it makes of them goes into the backlog for
+    /// the nodes after it), else on the last inputs.
+    fn catch_up<N>(&mut self, node: &mut N, held: &mut Held<N>, j: u64)
+    where
+        N: Ports,
+        N::Inputs: FromBus,
+        N::Output: LoopMessage,
+    {
+        let tick = self.clock.tick(j);
+        let backlog = match N::CATCH_UP {
+            CatchUp::Backlog => self.backlog.at(j),
+            CatchUp::Newest => None,
+        };
+        match backlog {
+            Some((record, published)) if *published & bit(N::INPUTS.first_topic()) != 0 => {
+                let input = N::assemble(N::INPUTS.read_record(record));
+                *record.get_mut(N::OUTPUT) = node.step(tick, &input);
+                *published |= bit(N::OUTPUT.topic);
+                held.input = Some(input);
+            }
+            _ => {
+                if let Some(input) = &held.input {
+                    node.step_missed(tick, input);
+                }
+            }
+        }
     }
 }
 
