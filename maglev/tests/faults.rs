@@ -428,9 +428,18 @@ fn a_killed_process_ends_the_run_by_the_watchdog() {
 fn process_faults_are_refused_where_they_cannot_be_played() {
     let d = tmp("process-refused");
     let fault = "process[supervisor]:freeze@1..1.5";
-    for (extra, needle) in [
-        (&["--transport", "threads"][..], "--transport in-process"),
-        (&["--record", "r.mcap"][..], "cannot be recorded"),
+    for (fault, extra, needle) in [
+        (
+            fault,
+            &["--transport", "threads"][..],
+            "--transport in-process",
+        ),
+        (fault, &["--record", "r.mcap"][..], "cannot be recorded"),
+        (
+            "message[coils]:lost@1..1.01",
+            &["--transport", "threads"][..],
+            "message[TOPIC]",
+        ),
     ] {
         let out = maglev_in(
             &d.0,

@@ -65,6 +65,9 @@ pub enum FaultKind {
     Freeze,
     /// A process stops for good (as SIGKILL would).
     Kill,
+    /// Every message of a loop topic published in [start, end) never
+    /// arrives (as a dropped iceoryx2 sample would not).
+    Lost,
 }
 
 impl FaultKind {
@@ -82,6 +85,7 @@ impl FaultKind {
         FaultKind::Saturated,
     ];
     pub const PROCESS: [FaultKind; 2] = [FaultKind::Freeze, FaultKind::Kill];
+    pub const MESSAGE: [FaultKind; 1] = [FaultKind::Lost];
 
     /// The name a scenario writes.
     pub fn name(self) -> &'static str {
@@ -96,6 +100,7 @@ impl FaultKind {
             FaultKind::Saturated => "saturated",
             FaultKind::Freeze => "freeze",
             FaultKind::Kill => "kill",
+            FaultKind::Lost => "lost",
         }
     }
 
@@ -104,6 +109,7 @@ impl FaultKind {
             .iter()
             .chain(&Self::COIL)
             .chain(&Self::PROCESS)
+            .chain(&Self::MESSAGE)
             .copied()
             .find(|k| k.name() == name)
     }
@@ -156,6 +162,9 @@ pub enum FaultTarget {
     /// A node process, by its index in `msgs::PROCESSES` (never 0, the
     /// plant: it is the clock every other process follows).
     Process(usize),
+    /// The messages of a loop topic but the truth (`msgs::Topic::LOOP`):
+    /// what the nodes and the plant read.
+    Message(msgs::Topic),
 }
 
 impl FaultTarget {
@@ -164,11 +173,23 @@ impl FaultTarget {
         let bad = || {
             format!(
                 "target {text:?}: expected base_accel_mps2[0-5], platform_accel_mps2[0-5], \
-                 psd_m[0-7], coil[0-7] or process[NAME] (NAME one of {})",
-                msgs::PROCESSES[1..].join(", ")
+                 psd_m[0-7], coil[0-7], process[NAME] (NAME one of {}) or \
+                 message[TOPIC] (TOPIC one of {})",
+                msgs::PROCESSES[1..].join(", "),
+                message_topics()
+                    .map(|t| t.name())
+                    .collect::<Vec<_>>()
+                    .join(", ")
             )
         };
         let (name, rest) = text.trim().split_once('[').ok_or_else(bad)?;
+        if name == "message" {
+            return rest
+                .strip_suffix(']')
+                .and_then(|n| message_topics().find(|t| t.name() == n.trim()))
+                .map(FaultTarget::Message)
+                .ok_or_else(bad);
+        }
         if name == "process" {
             return rest
                 .strip_suffix(']')
@@ -202,8 +223,17 @@ impl std::fmt::Display for FaultTarget {
             FaultTarget::Sensor(a, i) => write!(f, "{}[{i}]", a.name()),
             FaultTarget::Coil(i) => write!(f, "coil[{i}]"),
             FaultTarget::Process(i) => write!(f, "process[{}]", msgs::PROCESSES[*i]),
+            FaultTarget::Message(t) => write!(f, "message[{}]", t.name()),
         }
     }
+}
+
+/// The topics whose messages a fault can lose: the loop's, but the truth
+/// (no process reads it).
+pub fn message_topics() -> impl Iterator<Item = msgs::Topic> {
+    msgs::Topic::LOOP
+        .into_iter()
+        .filter(|t| *t != msgs::Topic::Truth)
 }
 
 /// Largest |value| a fault may carry: beyond any sensor's range or coil's
@@ -262,6 +292,7 @@ impl FaultFile {
             FaultTarget::Sensor(..) => FaultKind::SENSOR.contains(&kind),
             FaultTarget::Coil(_) => FaultKind::COIL.contains(&kind),
             FaultTarget::Process(_) => FaultKind::PROCESS.contains(&kind),
+            FaultTarget::Message(_) => FaultKind::MESSAGE.contains(&kind),
         };
         if !fits {
             return Err(format!(
@@ -293,6 +324,10 @@ impl FaultFile {
             (FaultKind::Kill, Some(_)) => {
                 return Err("end_s: a killed process does not come back; give no end".into())
             }
+            (FaultKind::Lost, None) => return Err(
+                "end_s: lost messages need an end (a topic lost for good is its process killed)"
+                    .into(),
+            ),
             _ => {}
         }
         let needs_value = matches!(kind, FaultKind::BiasStep | FaultKind::NoiseBurst);
@@ -314,10 +349,11 @@ impl FaultFile {
 fn kinds_text() -> String {
     let names = |ks: &[FaultKind]| ks.iter().map(|k| k.name()).collect::<Vec<_>>().join(", ");
     format!(
-        "a sensor channel can be {}; a coil can be {}; a process can be {}",
+        "a sensor channel can be {}; a coil can be {}; a process can be {}; a message can be {}",
         names(&FaultKind::SENSOR),
         names(&FaultKind::COIL),
-        names(&FaultKind::PROCESS)
+        names(&FaultKind::PROCESS),
+        names(&FaultKind::MESSAGE)
     )
 }
 
@@ -423,7 +459,8 @@ impl Faults {
                 | FaultKind::HalfGain
                 | FaultKind::Saturated
                 | FaultKind::Freeze
-                | FaultKind::Kill => *reading,
+                | FaultKind::Kill
+                | FaultKind::Lost => *reading,
             };
         }
     }
@@ -460,7 +497,8 @@ impl Faults {
                 | FaultKind::BiasStep
                 | FaultKind::NoiseBurst
                 | FaultKind::Freeze
-                | FaultKind::Kill => continue,
+                | FaultKind::Kill
+                | FaultKind::Lost => continue,
             };
             // An open circuit carries nothing at once; a stuck or railed
             // amplifier holds its current whatever the command.
@@ -516,6 +554,29 @@ mod tests {
     }
 
     #[test]
+    fn a_message_fault_names_its_topic() {
+        for topic in message_topics() {
+            let f = fault(&format!("message[{}]:lost@1..1.01", topic.name()));
+            assert_eq!(f.check(20.0), Ok(FaultTarget::Message(topic)));
+            assert_eq!(
+                FaultTarget::Message(topic).to_string(),
+                format!("message[{}]", topic.name())
+            );
+            assert_eq!(fault(&f.compact()), f);
+        }
+        assert_eq!(
+            message_topics().count(),
+            6,
+            "every loop topic but the truth"
+        );
+        let f = fault("message[sensors]:lost@1..2");
+        let mut faults = Faults::new(&[f], 1000.0, 1).unwrap();
+        let mut s = sensors(1.0);
+        faults.apply_sensors(1500, &mut s);
+        assert_eq!(s, sensors(1.0), "the loop loses them, the plant makes them");
+    }
+
+    #[test]
     fn impossible_faults_are_refused_with_a_reason() {
         for (text, why) in [
             ("psd_m[8]:nan@1", "expected"),
@@ -536,6 +597,12 @@ mod tests {
             ("process[estimator]:freeze@1", "needs an end"),
             ("process[allocator]:kill@1..2", "does not come back"),
             ("process[allocator]:kill@1=3", "takes none"),
+            ("message[truth]:lost@1..2", "expected"),
+            ("message[wrench]:lost@1..2", "expected"),
+            ("message[estimate]:lost@1", "need an end"),
+            ("message[estimate]:nan@1", "cannot be nan"),
+            ("coil[0]:lost@1..2", "cannot be lost"),
+            ("message[coils]:lost@1..2=4", "takes none"),
         ] {
             let err = fault(text).check(20.0).expect_err(text);
             assert!(err.contains(why), "{text}: {err}");

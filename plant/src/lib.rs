@@ -57,7 +57,7 @@ use circuit::CircuitDrive;
 use delay::CommandDelay;
 pub use delay::MAX_COMPUTE_LATENCY_TICKS;
 pub use excitation::{Excitation, PlantFile};
-pub use faults::{FaultFile, FaultKind, FaultTarget, Faults};
+pub use faults::{message_topics, FaultFile, FaultKind, FaultTarget, Faults};
 pub use passive::passive_acceleration;
 pub use sensors::{SensorErrors, SensorNoiseFile};
 pub use setup::{PlantSetup, PlantSpec};

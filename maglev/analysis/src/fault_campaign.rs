@@ -5,9 +5,10 @@
 //!
 //! The list ([`single_faults`]) is every sensor channel × {NaN, stuck,
 //! dropout, bias step} and every coil × {open, stuck, half gain, saturated},
-//! and every node process × {frozen for [`FREEZE_S`], killed}, played in one
-//! thread on ticks (`maglev_launch::sim`, `stalls.rs`). Lost and late
-//! messages of a running process are not injected yet (docs/faults.md).
+//! every loop topic's messages lost for [`LOSS_S`], and every node process
+//! × {frozen for [`FREEZE_S`], killed}, the last two played in one thread on
+//! ticks (`maglev_launch::sim`, `stalls.rs`). Late messages are not
+//! injected yet (docs/faults.md).
 //!
 //! Detection today is what the estimator and the supervisor do: a channel
 //! left out by the estimator's range check, an invalid estimate, Safe. A
@@ -34,6 +35,10 @@ pub const PSD_BIAS_STEP_M: f64 = 1e-4;
 /// How long a process is frozen (s): half the heartbeat timeout, so that
 /// the loop must ride it out (the watchdog does not end the run).
 pub const FREEZE_S: f64 = 0.5;
+
+/// How long every message of a topic is lost in the campaign (s): 50 ticks
+/// at the paper's 5 kHz, a burst of drops a loaded reader would see.
+pub const LOSS_S: f64 = 0.01;
 
 /// Every single fault of the campaign, starting at `at_s`.
 pub fn single_faults(at_s: f64) -> Vec<FaultFile> {
@@ -70,6 +75,15 @@ pub fn single_faults(at_s: f64) -> Vec<FaultFile> {
                 value: None,
             });
         }
+    }
+    for topic in plant::message_topics() {
+        list.push(FaultFile {
+            target: format!("message[{}]", topic.name()),
+            kind: FaultKind::Lost,
+            start_s: at_s,
+            end_s: Some(at_s + LOSS_S),
+            value: None,
+        });
     }
     for process in &msgs::PROCESSES[1..] {
         for kind in FaultKind::PROCESS {
@@ -364,11 +378,11 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_list_holds_every_channel_coil_and_process_with_each_kind_once() {
+    fn the_list_holds_every_channel_coil_topic_and_process_with_each_kind_once() {
         let list = single_faults(10.0);
-        // 20 sensor channels × 4 kinds + 8 coils × 4 kinds + 5 node
-        // processes × {freeze, kill}.
-        assert_eq!(list.len(), 20 * 4 + 8 * 4 + 5 * 2);
+        // 20 sensor channels × 4 kinds + 8 coils × 4 kinds + 6 topics lost
+        // + 5 node processes × {freeze, kill}.
+        assert_eq!(list.len(), 20 * 4 + 8 * 4 + 6 + 5 * 2);
         let mut names: Vec<String> = list.iter().map(FaultFile::compact).collect();
         names.sort();
         names.dedup();

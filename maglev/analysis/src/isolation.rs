@@ -398,8 +398,11 @@ impl Analysis {
             // A gap use that is not a number is no evidence of a free gap.
             self.max_gap_fraction = f64::NAN;
         }
-        let now = r.sensors.tick;
+        // The truth is the plant's own, never held: it says the tick (a
+        // lost sensors message leaves the record's sensors held too).
+        let now = r.sensors.tick.max(r.truth.tick);
         let stamps = [
+            r.sensors.tick,
             r.estimate.tick,
             r.supervision.tick,
             r.wrench_abs.tick,

@@ -93,7 +93,7 @@ pub fn has_process_faults(cfg: &Loaded) -> bool {
     cfg.scenario.faults.iter().any(|f| {
         matches!(
             plant::FaultTarget::parse(&f.target),
-            Ok(plant::FaultTarget::Process(_))
+            Ok(plant::FaultTarget::Process(_) | plant::FaultTarget::Message(_))
         )
     })
 }
@@ -177,7 +177,7 @@ impl<'a> Run<'a> {
         if has_process_faults(cfg) {
             if transport != Transport::InProcess {
                 anyhow::bail!(
-                    "process faults (process[NAME]) are played in one thread, on ticks \
+                    "process and message faults (process[NAME], message[TOPIC]) are played in one thread, on ticks \
                      (--transport in-process); on {} stop a process with SIGSTOP or SIGKILL",
                     transport.name()
                 );

@@ -411,6 +411,12 @@ impl ClosedLoop {
             unreachable!("step_with_stalls is called with stalls")
         };
         st.silent.clear();
+        if stalls::is_lost(&st.lost, Topic::Sensors, k) {
+            // The plant published them at the end of the last tick; they
+            // never arrive.
+            bus.sensors.take(k)?;
+            st.silent.push(Topic::Sensors);
+        }
         let stopped = st.stopped_at(k)?;
         let last = st.last.as_ref();
         let mut t = StallTick {
@@ -423,6 +429,7 @@ impl ClosedLoop {
                 records: &mut st.backlog,
                 start: st.backlog_start,
             },
+            lost: &st.lost,
         };
         for (i, stage) in STAGES.into_iter().enumerate() {
             let (stopped, misses) = (stopped[i], &mut st.misses[i + 1]);
@@ -623,6 +630,52 @@ mod tests {
             assert_eq!(r.supervision, supervision, "supervision at tick {k}");
             assert_eq!(r.wrench_abs, wrench_abs, "wrench_abs at tick {k}");
         }
+    }
+
+    /// Lost: the estimates of ticks 500–509 are made but never arrive. The
+    /// estimator goes on as ever; its readers read the last one that came,
+    /// the nodes that wait on it wait (deadline misses), and on the next
+    /// estimate they step the lost ticks on held inputs: none is in the
+    /// backlog.
+    #[test]
+    fn a_lost_message_is_held_for_its_readers_and_left_out_of_the_backlog() {
+        let lost = table2_with(&[
+            "duration_s=0.2",
+            "analysis_window_s=[0.0, 0.2]",
+            "fault=message[estimate]:lost@0.1..0.102",
+        ]);
+        let opts = RunOptions {
+            control_on: true,
+            seed: 3,
+        };
+        let mut faulted = ClosedLoop::new(&lost, opts).unwrap();
+        let mut fresh = Nodes::new(&lost, opts).unwrap();
+        let (start, end) = (500, 510);
+        for tick in faulted.clock.iter() {
+            let r = faulted.step(tick).unwrap();
+            let estimate = fresh
+                .estimator
+                .step(tick, &Estimator::assemble((r.sensors,)));
+            let k = tick.index;
+            if (start..end).contains(&k) {
+                assert_eq!(r.estimate.tick, start - 1, "estimate held at {k}");
+                assert_eq!(r.coils.tick, start - 1, "coils held at {k}");
+                continue;
+            }
+            assert_eq!(r.estimate, estimate, "the estimator goes on: tick {k}");
+            assert_eq!(r.coils.tick, k, "coils at tick {k}");
+        }
+        assert_eq!(
+            faulted.stall_misses().unwrap(),
+            vec![
+                ("plant", 10),
+                ("estimator", 0),
+                ("supervisor", 10),
+                ("controller-abs", 10),
+                ("controller-rel", 10),
+                ("allocator", 10),
+            ]
+        );
     }
 
     /// Killed: the run ends once the process has been silent past the

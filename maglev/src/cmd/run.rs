@@ -123,14 +123,14 @@ pub fn run(a: RunArgs) -> Outcome {
         (true, _) => None,
         (false, Some(p)) => Some(p.clone()),
         (false, None) if process_faults => {
-            say("note: a run with process faults is not recorded (replay cannot feed it the inputs a stopped process left held)\n");
+            say("note: a run with process or message faults is not recorded (replay cannot feed it the inputs a stopped process or a lost message left held)\n");
             None
         }
         (false, None) => Some(default_path(&cfg.name)),
     };
     if process_faults && transport != Transport::InProcess {
         return Err(usage(
-            "process faults (process[NAME]) are played in one thread, on ticks: use --transport \
+            "process and message faults (process[NAME], message[TOPIC]) are played in one thread, on ticks: use --transport \
              in-process (on processes, stop a process with SIGSTOP or SIGKILL)",
         ));
     }

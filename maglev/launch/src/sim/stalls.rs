@@ -21,6 +21,8 @@
 //!   how old).
 //! - A process stopped for longer than the heartbeat timeout ends the run,
 //!   as the watchdog and the launcher end a processes run.
+//! - A lost message (`message[TOPIC]:lost`) is made but never delivered:
+//!   for its readers, and in the backlog, the topic is silent that tick.
 
 use std::collections::VecDeque;
 
@@ -51,6 +53,9 @@ pub(super) struct Stalls {
     /// Per stage (the order of `STAGES`): the ticks `[start, end)` its
     /// process is stopped (`end` = `u64::MAX`: killed).
     stops: [Vec<(u64, u64)>; STAGES.len()],
+    /// Per `message[TOPIC]:lost` fault: the topic and the ticks `[start,
+    /// end)` whose messages of it never arrive.
+    pub(super) lost: Vec<(Topic, u64, u64)>,
     /// Ticks of silence after which the run ends.
     timeout_ticks: u64,
     /// The topics nobody published this tick.
@@ -87,10 +92,17 @@ impl Stalls {
     /// (the loop then runs its plain path).
     pub(super) fn new(faults: &[FaultFile], rate_hz: f64) -> Option<Stalls> {
         let mut stops: [Vec<(u64, u64)>; STAGES.len()] = Default::default();
+        let mut lost = Vec::new();
         let tick_at = |t: f64| (t * rate_hz).round().max(0.0) as u64;
         for f in faults {
-            let Ok(FaultTarget::Process(p)) = FaultTarget::parse(&f.target) else {
-                continue;
+            let p = match FaultTarget::parse(&f.target) {
+                Ok(FaultTarget::Process(p)) => p,
+                Ok(FaultTarget::Message(topic)) => {
+                    let end = f.end_s.map_or(u64::MAX, tick_at);
+                    lost.push((topic, tick_at(f.start_s), end));
+                    continue;
+                }
+                _ => continue,
             };
             let name = msgs::PROCESSES[p];
             let Some(stage) = STAGES.iter().position(|s| s.name() == name) else {
@@ -102,13 +114,14 @@ impl Stalls {
             };
             stops[stage].push((tick_at(f.start_s), end));
         }
-        if stops.iter().all(Vec::is_empty) {
+        if stops.iter().all(Vec::is_empty) && lost.is_empty() {
             return None;
         }
         let timeout_ticks = (timeout_s() * rate_hz).round() as u64;
         let backlog_depth = runtime::ipc::backlog_depth(rate_hz);
         Some(Stalls {
             stops,
+            lost,
             timeout_ticks,
             silent: Vec::with_capacity(STAGES.len() + 2),
             last: None,
@@ -163,6 +176,12 @@ impl Stalls {
     }
 }
 
+/// Whether `topic`'s message of tick `k` is lost (`Stalls::lost`).
+pub(super) fn is_lost(lost: &[(Topic, u64, u64)], topic: Topic, k: u64) -> bool {
+    lost.iter()
+        .any(|&(t, start, end)| t == topic && (start..end).contains(&k))
+}
+
 /// A topic's bit in a backlog record's mask of published topics.
 fn bit(t: Topic) -> u32 {
     1 << t as u32
@@ -192,6 +211,8 @@ pub(super) struct StallTick<'a> {
     pub(super) silent: &'a mut Vec<Topic>,
     pub(super) last: Option<&'a TickRecord>,
     pub(super) backlog: Backlog<'a>,
+    /// `Stalls::lost`.
+    pub(super) lost: &'a [(Topic, u64, u64)],
 }
 
 impl StallTick<'_> {
@@ -223,7 +244,12 @@ impl StallTick<'_> {
         }
         let input = N::assemble(N::INPUTS.peek_or_last(self.bus, k, self.silent, self.last)?);
         let out = node.step(self.tick, &input);
-        self.bus.get_mut(N::OUTPUT).publish(out)?;
+        if is_lost(self.lost, N::OUTPUT.topic, k) {
+            // Made, never delivered: for every reader as if not published.
+            self.silent.push(N::OUTPUT.topic);
+        } else {
+            self.bus.get_mut(N::OUTPUT).publish(out)?;
+        }
         held.input = Some(input);
         held.next = k + 1;
         Ok(())
