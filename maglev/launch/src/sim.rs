@@ -590,6 +590,24 @@ mod tests {
         );
     }
 
+    /// A 0.2 s table2 loop with `fault`, and the same nodes built fresh, to
+    /// be fed by hand what the loop's records say.
+    fn faulted_and_fresh(fault: &str) -> (ClosedLoop, Nodes) {
+        let cfg = table2_with(&[
+            "duration_s=0.2",
+            "analysis_window_s=[0.0, 0.2]",
+            &format!("fault={fault}"),
+        ]);
+        let opts = RunOptions {
+            control_on: true,
+            seed: 3,
+        };
+        (
+            ClosedLoop::new(&cfg, opts).unwrap(),
+            Nodes::new(&cfg, opts).unwrap(),
+        )
+    }
+
     /// Woken, a node steps the ticks it missed on their own messages and
     /// publishes them for the nodes that waited on it, which do the same:
     /// the estimator, the supervisor and the absolute loop end exactly
@@ -598,17 +616,7 @@ mod tests {
     /// stall: capture-release cycles on table2, docs/faults.md.)
     #[test]
     fn a_woken_chain_catches_up_on_its_backlog_as_if_it_had_never_stopped() {
-        let frozen = table2_with(&[
-            "duration_s=0.2",
-            "analysis_window_s=[0.0, 0.2]",
-            "fault=process[estimator]:freeze@0.1..0.12",
-        ]);
-        let opts = RunOptions {
-            control_on: true,
-            seed: 3,
-        };
-        let mut faulted = ClosedLoop::new(&frozen, opts).unwrap();
-        let mut fresh = Nodes::new(&frozen, opts).unwrap();
+        let (mut faulted, mut fresh) = faulted_and_fresh("process[estimator]:freeze@0.1..0.12");
         let (start, end) = (500, 600);
         for tick in faulted.clock.iter() {
             let r = faulted.step(tick).unwrap();
@@ -639,17 +647,7 @@ mod tests {
     /// backlog.
     #[test]
     fn a_lost_message_is_held_for_its_readers_and_left_out_of_the_backlog() {
-        let lost = table2_with(&[
-            "duration_s=0.2",
-            "analysis_window_s=[0.0, 0.2]",
-            "fault=message[estimate]:lost@0.1..0.102",
-        ]);
-        let opts = RunOptions {
-            control_on: true,
-            seed: 3,
-        };
-        let mut faulted = ClosedLoop::new(&lost, opts).unwrap();
-        let mut fresh = Nodes::new(&lost, opts).unwrap();
+        let (mut faulted, mut fresh) = faulted_and_fresh("message[estimate]:lost@0.1..0.102");
         let (start, end) = (500, 510);
         for tick in faulted.clock.iter() {
             let r = faulted.step(tick).unwrap();
