@@ -69,18 +69,12 @@ impl Default for AllocatorFile {
 pub struct AllocatorSpec {
     pub params: model::ParamsFile,
     pub allocator: AllocatorFile,
-    /// Ticks between a command's tick and the tick after which it acts
-    /// (`[plant] compute_latency_ticks`): what the coil check allows for.
-    #[serde(default)]
-    pub command_latency_ticks: u32,
 }
 
 impl AllocatorSpec {
     pub fn build(&self) -> Result<Allocator, String> {
         let params = self.params.to_si().map_err(|e| e.to_string())?;
-        let mut a = Allocator::new(params, &self.allocator).map_err(|e| e.to_string())?;
-        a.command_latency_ticks = self.command_latency_ticks;
-        Ok(a)
+        Allocator::new(params, &self.allocator).map_err(|e| e.to_string())
     }
 }
 
@@ -134,7 +128,6 @@ pub struct Allocator {
     configured_failed: u32,
     tolerance_a: f64,
     check_ticks: u32,
-    command_latency_ticks: u32,
     /// Built on the first step, when the tick's length is known.
     monitor: Option<CoilMonitor>,
     /// Bits of the coils the monitor found faulty.
@@ -178,7 +171,6 @@ impl Allocator {
             configured_failed,
             tolerance_a: cfg.coil_current_tolerance_a,
             check_ticks: cfg.coil_check_ticks,
-            command_latency_ticks: 0,
             monitor: None,
             found_failed: 0,
             last_cmd_a: [0.0; N_COILS],
@@ -198,27 +190,27 @@ impl Allocator {
         self.monitor.as_ref().map_or(0.0, CoilMonitor::peak_ratio)
     }
 
-    /// Feed the coil check this tick's measured currents and last tick's
-    /// command; fly around a coil newly found faulty.
-    fn check_coils(&mut self, tick: Tick, measured_a: &[f64; N_COILS]) {
+    /// Feed the coil check this tick's measured currents and the command
+    /// they answer (`Estimate::coils_tick`); fly around a coil newly found
+    /// faulty.
+    fn check_coils(&mut self, tick: Tick, measured_a: &[f64; N_COILS], coils_tick: u64) {
         if self.tolerance_a <= 0.0 {
             return;
         }
         let start = self.last_cmd_a;
-        let (dt, tau, lat, tol, n) = (
+        let (dt, tau, tol, n) = (
             tick.dt_s,
             self.params.amplifier_time_constant_s,
-            self.command_latency_ticks,
             self.tolerance_a,
             self.check_ticks,
         );
         let monitor = self.monitor.get_or_insert_with(|| {
-            let mut m = CoilMonitor::new(dt, tau, lat, tol, n);
+            let mut m = CoilMonitor::new(dt, tau, tol, n);
             m.start_from(&start);
             m
         });
         // The configured ones carry nothing to compare.
-        let found = monitor.update(measured_a, &self.last_cmd_a) & !self.configured_failed;
+        let found = monitor.update(measured_a, coils_tick) & !self.configured_failed;
         if found != self.found_failed {
             self.found_failed = found;
             for a in 0..N_COILS {
@@ -227,6 +219,15 @@ impl Allocator {
                 }
             }
             self.all_working = false;
+        }
+    }
+
+    /// Remember the command going out, for the next tick and for when the
+    /// coils acknowledge it.
+    fn wrote(&mut self, out: &Coils) {
+        self.last_cmd_a = out.current_cmd_a;
+        if let Some(m) = &mut self.monitor {
+            m.wrote(out.tick, &out.current_cmd_a);
         }
     }
 
@@ -349,7 +350,11 @@ impl Node for Allocator {
     const NAME: &'static str = "allocator";
 
     fn step(&mut self, tick: Tick, input: &AllocatorInput) -> Coils {
-        self.check_coils(tick, &input.estimate.coil_current_a);
+        self.check_coils(
+            tick,
+            &input.estimate.coil_current_a,
+            input.estimate.coils_tick,
+        );
         let mut out = Coils {
             tick: tick.index,
             saturation_scale: 1.0,
@@ -357,7 +362,7 @@ impl Node for Allocator {
             ..Default::default()
         };
         if matches!(input.supervision.mode, Mode::Idle | Mode::Safe) {
-            self.last_cmd_a = out.current_cmd_a;
+            self.wrote(&out);
             return out;
         }
         let requested = Self::blend(input);
@@ -424,7 +429,7 @@ impl Node for Allocator {
         out.requested = requested;
         out.achieved = std::array::from_fn(|i| achieved[i]);
         out.saturation_scale = scale;
-        self.last_cmd_a = out.current_cmd_a;
+        self.wrote(&out);
         out
     }
 
@@ -588,6 +593,7 @@ mod tests {
             }
             let mut i = input(w);
             i.estimate.coil_current_a = current;
+            i.estimate.coils_tick = k.checked_sub(1).unwrap_or(msgs::NO_COMMAND);
             let t = Tick {
                 index: k,
                 dt_s: tick().dt_s,

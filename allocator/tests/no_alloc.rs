@@ -153,6 +153,7 @@ fn allocator_step_does_not_allocate() {
             measured[4] = 1.0;
             let mut i = input(k);
             i.estimate.coil_current_a = measured;
+            i.estimate.coils_tick = k.checked_sub(1).unwrap_or(msgs::NO_COMMAND);
             i
         };
         let mut last = [0.0; 8];

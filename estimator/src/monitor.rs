@@ -225,6 +225,7 @@ mod tests {
             platform_accel_mps2: std::array::from_fn(|c| 1e-3 * w(c + 6)),
             psd_m: std::array::from_fn(|c| 1e-6 * w(c + 12)),
             coil_current_a: [0.0; 8],
+            coils_tick: msgs::NO_COMMAND,
         }
     }
 

@@ -175,6 +175,7 @@ impl Estimator {
         };
         // The allocator checks the coils on them (`allocator::coil_monitor`).
         out.coil_current_a = s.coil_current_a;
+        out.coils_tick = s.coils_tick;
         out
     }
 }

@@ -53,6 +53,7 @@ impl Estimator {
             rejected_channels: s.rejected,
             // Filled in by the step (`node.rs`).
             coil_current_a: [0.0; 8],
+            coils_tick: msgs::NO_COMMAND,
         }
     }
 }

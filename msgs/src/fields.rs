@@ -266,7 +266,7 @@ macro_rules! fields {
 }
 
 fields! {
-    Sensors { tick, base_accel_mps2, platform_accel_mps2, psd_m, coil_current_a }
+    Sensors { tick, base_accel_mps2, platform_accel_mps2, psd_m, coil_current_a, coils_tick }
     Truth {
         tick, base_pose, base_acc, platform_pose, platform_vel, platform_acc, rel_pose,
         coil_current_a, max_gap_fraction,
@@ -274,7 +274,7 @@ fields! {
     Estimate {
         tick, rel_pose, rel_vel, platform_acc, base_acc, abs_vel, abs_disp,
         platform_acc_measured, accel_bias_diff, rel_pose_std, rel_vel_std, base_tilt_rad,
-        valid, rejected_channels, coil_current_a,
+        valid, rejected_channels, coil_current_a, coils_tick,
     }
     Wrench { tick, filtered, unfiltered, centring, sliding }
     Supervision { tick, mode, capture_weight, centring_weight, gap_fraction, max_gap_fraction, collision_ticks }

@@ -56,7 +56,7 @@ macro_rules! stamped {
 
 /// Raw sensor channels, published by the plant (or the hardware bridge) at tick k.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Sensors {
     pub tick: u64,
     /// Three two-axis accelerometers on the base, channels (s1 tangential, s1 z,
@@ -69,7 +69,32 @@ pub struct Sensors {
     /// Each coil's measured current, coils 1–8 (A): what flows at the end of
     /// the last tick. 0 in recordings made before coils were measured.
     pub coil_current_a: [f64; 8],
+    /// The tick of the coils command the amplifiers were driven by over the
+    /// last tick: a DAQ's acknowledgement of the command it applied. Behind
+    /// `tick` by the compute latency, and further when commands were lost or
+    /// late (the amplifiers hold the last they had). [`NO_COMMAND`] before
+    /// the first command (the start-up bias), and in recordings made before
+    /// the field existed (their readers take the default).
+    pub coils_tick: u64,
 }
+
+/// All zero, acknowledging no command.
+impl Default for Sensors {
+    fn default() -> Self {
+        Sensors {
+            tick: 0,
+            base_accel_mps2: [0.0; 6],
+            platform_accel_mps2: [0.0; 6],
+            psd_m: [0.0; 8],
+            coil_current_a: [0.0; 8],
+            coils_tick: NO_COMMAND,
+        }
+    }
+}
+
+/// [`Sensors::coils_tick`] before any command has acted: the amplifiers
+/// carry the start-up bias.
+pub const NO_COMMAND: u64 = u64::MAX;
 
 /// Ground truth from the simulator, for analysis and recording only. No node
 /// other than the analysis may read it.
@@ -97,7 +122,7 @@ pub struct Truth {
 
 /// Output of the estimator at tick k.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Estimate {
     pub tick: u64,
     /// Relative pose X of the platform in the base frame (m, rad), from the PSDs.
@@ -142,6 +167,34 @@ pub struct Estimate {
     /// The coils' measured currents the estimate was made with, passed on
     /// for the allocator's coil checks (A).
     pub coil_current_a: [f64; 8],
+    /// [`Sensors::coils_tick`] of the sensors the estimate was made with:
+    /// which command those currents answer ([`NO_COMMAND`] by default, as in
+    /// recordings made before the field existed: nothing to check against).
+    pub coils_tick: u64,
+}
+
+/// All zero and invalid, acknowledging no command.
+impl Default for Estimate {
+    fn default() -> Self {
+        Estimate {
+            tick: 0,
+            rel_pose: [0.0; 6],
+            rel_vel: [0.0; 6],
+            platform_acc: [0.0; 6],
+            base_acc: [0.0; 6],
+            abs_vel: [0.0; 6],
+            abs_disp: [0.0; 6],
+            platform_acc_measured: [0.0; 6],
+            accel_bias_diff: [0.0; 6],
+            rel_pose_std: [0.0; 6],
+            rel_vel_std: [0.0; 6],
+            base_tilt_rad: [0.0; 2],
+            valid: 0,
+            rejected_channels: 0,
+            coil_current_a: [0.0; 8],
+            coils_tick: NO_COMMAND,
+        }
+    }
 }
 
 /// Output of a sliding-mode controller at tick k: the wrench request of eq. (39)

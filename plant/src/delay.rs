@@ -14,6 +14,9 @@ pub(crate) struct CommandDelay {
     pending: [[f64; N_COILS]; MAX_COMPUTE_LATENCY_TICKS as usize],
     /// The inhibit lines written with each command (`Coils::failed_coils`).
     pending_inhibit: [u64; MAX_COMPUTE_LATENCY_TICKS as usize],
+    /// The tick of each command (`Coils::tick`), acknowledged in the
+    /// sensors once it acts (`Sensors::coils_tick`).
+    pending_tick: [u64; MAX_COMPUTE_LATENCY_TICKS as usize],
     latency: usize,
     next: usize,
 }
@@ -25,21 +28,40 @@ impl CommandDelay {
         CommandDelay {
             pending: [initial_a; MAX_COMPUTE_LATENCY_TICKS as usize],
             pending_inhibit: [0; MAX_COMPUTE_LATENCY_TICKS as usize],
+            pending_tick: [msgs::NO_COMMAND; MAX_COMPUTE_LATENCY_TICKS as usize],
             latency: latency_ticks as usize,
             next: 0,
         }
     }
 
-    /// Take in the command computed this tick and its inhibit lines; give
-    /// the ones that act now.
+    /// Take in the command computed this tick, its inhibit lines and its
+    /// tick; give the ones that act now.
     #[inline]
-    pub(crate) fn pass(&mut self, cmd_a: [f64; N_COILS], inhibit: u64) -> ([f64; N_COILS], u64) {
+    pub(crate) fn pass(&mut self, cmd_a: [f64; N_COILS], inhibit: u64, tick: u64) -> Acting {
         if self.latency == 0 {
-            return (cmd_a, inhibit);
+            return Acting {
+                current_a: cmd_a,
+                inhibit,
+                tick,
+            };
         }
-        let acting = std::mem::replace(&mut self.pending[self.next], cmd_a);
-        let inhibited = std::mem::replace(&mut self.pending_inhibit[self.next], inhibit);
+        let acting = Acting {
+            current_a: std::mem::replace(&mut self.pending[self.next], cmd_a),
+            inhibit: std::mem::replace(&mut self.pending_inhibit[self.next], inhibit),
+            tick: std::mem::replace(&mut self.pending_tick[self.next], tick),
+        };
         self.next = (self.next + 1) % self.latency;
-        (acting, inhibited)
+        acting
     }
+}
+
+/// The command the amplifiers are driven by over a tick.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Acting {
+    /// Commanded currents (A).
+    pub(crate) current_a: [f64; N_COILS],
+    /// Inhibit lines (`Coils::failed_coils`).
+    pub(crate) inhibit: u64,
+    /// The command's tick, or `msgs::NO_COMMAND` for the start-up bias.
+    pub(crate) tick: u64,
 }

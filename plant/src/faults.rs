@@ -624,6 +624,7 @@ mod tests {
             platform_accel_mps2: [v; 6],
             psd_m: [v; 8],
             coil_current_a: [0.0; 8],
+            coils_tick: 0,
         }
     }
 

@@ -137,6 +137,8 @@ pub struct Plant {
     /// every tick.
     still_base_accel: Option<[f64; 6]>,
     delay: CommandDelay,
+    /// The tick of the command that acted over the last tick (`Sensors::coils_tick`).
+    acting_tick: u64,
     /// `drive = "circuit"`: the coil drives that replace the lag.
     circuit: Option<Box<CircuitDrive>>,
     /// The scenario's injected faults (`faults`).
@@ -216,6 +218,7 @@ impl Plant {
             sampled_deriv: None,
             still_base_accel: None,
             delay: CommandDelay::new(setup.compute_latency_ticks, setup.initial_current_a),
+            acting_tick: msgs::NO_COMMAND,
             circuit,
             faults,
         };
@@ -528,6 +531,7 @@ impl Plant {
         let psd_ideal = e.psd_chain.apply(&psd_ideal, rng);
         let mut sensors = Sensors {
             tick: k,
+            coils_tick: self.acting_tick,
             ..Default::default()
         };
         for ch in 0..6 {
@@ -592,8 +596,17 @@ impl Node for Plant {
     /// command, the start-up bias); return the outputs of tick k+1.
     fn step(&mut self, tick: Tick, coils: &Coils) -> PlantOutput {
         let next = tick.next();
-        let (acting, inhibit) = self.delay.pass(coils.current_cmd_a, coils.failed_coils);
-        let env = self.integrate_tick(tick.index, tick.t_s(), next.t_s(), &acting, inhibit);
+        let acting = self
+            .delay
+            .pass(coils.current_cmd_a, coils.failed_coils, coils.tick);
+        let env = self.integrate_tick(
+            tick.index,
+            tick.t_s(),
+            next.t_s(),
+            &acting.current_a,
+            acting.inhibit,
+        );
+        self.acting_tick = acting.tick;
         self.sample(next.index, &env)
     }
 }

@@ -361,13 +361,15 @@ mod tests {
         let mut full = Vec::new();
         encode(&s, &mut full);
         let fields = field_count::<Sensors>();
-        assert_eq!(fields, 5);
-        let older = &full[..prefix_len::<Sensors>(fields - 1)];
-        assert_eq!(older.len(), full.len() - 64);
-        let back: Sensors = decode_prefix(older, fields - 1).unwrap();
+        assert_eq!(fields, 6);
+        // Before the coils were measured: four fields.
+        let older = &full[..prefix_len::<Sensors>(fields - 2)];
+        assert_eq!(older.len(), full.len() - 64 - 8);
+        let back: Sensors = decode_prefix(older, fields - 2).unwrap();
         s.coil_current_a = [0.0; 8];
+        s.coils_tick = msgs::NO_COMMAND;
         assert_eq!(msgs::first_difference(&s, &back), None);
-        assert!(decode_prefix::<Sensors>(&full, fields - 1).is_err());
+        assert!(decode_prefix::<Sensors>(&full, fields - 2).is_err());
         assert!(decode::<Sensors>(older).is_err());
         assert_eq!(prefix_len::<Sensors>(fields), encoded_len::<Sensors>());
     }
@@ -412,14 +414,18 @@ mod tests {
 
     /// The CDR layout follows the alignment rules: Supervision has 4 bytes of
     /// padding after `mode` (then two weights), Estimate packs two u32s
-    /// before its eight coil currents (no padding: they end 8-aligned).
+    /// before its eight coil currents (no padding: they end 8-aligned), then
+    /// the u64 `coils_tick`.
     #[test]
     fn alignment_follows_cdr() {
         assert_eq!(
             encoded_len::<Supervision>(),
             4 + 8 + 4 + 4 + 8 + 8 + 64 + 8 + 8
         );
-        assert_eq!(encoded_len::<Estimate>(), 4 + 8 + 62 * 8 + 4 + 4 + 8 * 8);
+        assert_eq!(
+            encoded_len::<Estimate>(),
+            4 + 8 + 62 * 8 + 4 + 4 + 8 * 8 + 8
+        );
         assert_eq!(encoded_len::<Heartbeat>(), 4 + 4 + 4 + 8 * 4);
     }
 

@@ -160,6 +160,20 @@ fn a_small_file_cannot_take_gigabytes() {
     );
 }
 
+/// A chunk's records field decompressed (`None` when it does not decompress).
+fn decompressed(data: &[u8], compression: Compression) -> Option<Vec<u8>> {
+    match compression {
+        Compression::None => Some(data.to_vec()),
+        Compression::Lz4 => {
+            let mut out = Vec::new();
+            let mut d = lz4::Decoder::new(data).ok()?;
+            std::io::Read::read_to_end(&mut d, &mut out).ok()?;
+            Some(out)
+        }
+        Compression::Zstd => zstd::stream::decode_all(data).ok(),
+    }
+}
+
 /// The records inside an uncompressed chunk's records field, at offsets
 /// relative to it.
 fn inner_records(records_field: &[u8]) -> Vec<Span> {
@@ -178,7 +192,10 @@ fn a_flipped_bit_anywhere_is_never_a_clean_read() {
         let whole = read(&file).unwrap();
         assert_eq!(whole.truncated, None);
         // Inside the third chunk: its CRC fails, none of its messages is
-        // used, and reading stops there.
+        // used, and reading stops there. (A flipped bit in compressed data
+        // can leave the records as they were, a match offset moved onto
+        // equal bytes; then the data section's CRC finds it, after every
+        // message was read, rightly.)
         let third = records(&file)
             .into_iter()
             .filter(|s| s.opcode == OP_CHUNK)
@@ -187,11 +204,23 @@ fn a_flipped_bit_anywhere_is_never_a_clean_read() {
         let f = chunk_fields(&file, third).unwrap();
         let mut bad = file.clone();
         bad[(f.records.start + f.records.end) / 2] ^= 0x04;
+        let content_changed = decompressed(&bad[f.records.clone()], compression)
+            != decompressed(&file[f.records.clone()], compression);
         match read(&bad) {
             Ok(rec) => {
                 let why = rec.truncated.clone().expect("the damage is reported");
                 assert!(why.contains("is damaged"), "{why}");
-                assert!(rec.message_count() < whole.message_count());
+                if content_changed {
+                    assert!(
+                        rec.message_count() < whole.message_count(),
+                        "{}: {} of {} messages: {why}",
+                        compression.name(),
+                        rec.message_count(),
+                        whole.message_count()
+                    );
+                } else {
+                    assert!(why.contains("data section fails its CRC"), "{why}");
+                }
             }
             // A compressed chunk may instead fail to decompress.
             Err(e) => panic!("{e}"),

@@ -80,6 +80,7 @@ fn write(path: &Path, ticks: u64, finish: bool) {
             platform_accel_mps2: fill(k, 6),
             psd_m: fill(k, 12),
             coil_current_a: fill(k, 18),
+            coils_tick: k.saturating_sub(1),
         };
         r.record(Topic::Sensors, 0, seq, t, t + 11, &s).unwrap();
         let truth = Truth {

@@ -263,7 +263,6 @@ impl NodeSpecs {
         let allocator = AllocatorSpec {
             params: params.clone(),
             allocator: c.allocator.clone(),
-            command_latency_ticks: c.plant.compute_latency_ticks,
         };
         // On the ground the run starts levitated: the bias already flows.
         let initial_current_a = if opts.control_on {
@@ -674,6 +673,48 @@ mod tests {
                 ("allocator", 10),
             ]
         );
+    }
+
+    /// Coils lost for 10 ms leave the amplifiers on the last command that
+    /// came, and the plant says so (`Sensors::coils_tick`): the allocator's
+    /// coil check, which takes the currents against the commands that
+    /// acted, finds no coil faulty. (Checked against the newest command
+    /// written, as before the acknowledgement, it found all eight.)
+    #[test]
+    fn lost_coils_are_not_taken_for_failed_coils() {
+        // Past the start-up, once the coils swing with the isolation.
+        let cfg = table2_with(&[
+            "duration_s=2.1",
+            "analysis_window_s=[0.0, 2.1]",
+            "fault=message[coils]:lost@2..2.01",
+        ]);
+        let opts = RunOptions {
+            control_on: true,
+            seed: 3,
+        };
+        let mut faulted = ClosedLoop::new(&cfg, opts).unwrap();
+        let (start, end) = (10_000, 10_050);
+        let mut held_acks = 0;
+        for tick in faulted.clock.iter() {
+            let r = faulted.step(tick).unwrap();
+            let k = tick.index;
+            assert_eq!(r.coils.failed_coils, 0, "a coil found faulty at tick {k}");
+            if (start + 2..end).contains(&k) {
+                assert!(
+                    r.sensors.coils_tick < start,
+                    "tick {k}: {}",
+                    r.sensors.coils_tick
+                );
+                held_acks += 1;
+            } else if k > end + 2 {
+                assert!(
+                    r.sensors.coils_tick + 3 > k,
+                    "tick {k}: {}",
+                    r.sensors.coils_tick
+                );
+            }
+        }
+        assert_eq!(held_acks, 48);
     }
 
     /// Killed: the run ends once the process has been silent past the
