@@ -393,6 +393,56 @@ fn a_frozen_estimator_is_played_on_ticks_the_same_every_time() {
     assert!(f["ended_early_s"].is_null(), "{f}");
 }
 
+/// Issue 12 (Why): "a 0.5 s estimator stall … drives isolation to −6 … −8
+/// at gap use 0.9". Frozen for 0.5 s at 10 s, the estimator catches up on
+/// its backlog and every node after it in turn: over 12–20 s the platform
+/// isolates above Table 2 in every DOF, without a capture. (Main bfcc954,
+/// which stepped the missed ticks on the held input, gave ratio −9.31 here:
+/// `maglev faults --scenario table2 --only process`, docs/faults.md.)
+#[test]
+fn a_half_second_estimator_stall_leaves_isolation_above_table2() {
+    let d = tmp("stall-isolates");
+    let (out, s) = run_with_summary(
+        &d.0,
+        &[
+            "--set",
+            "duration_s=20",
+            "--set",
+            "analysis_window_s=[12.0, 20.0]",
+            "--fault",
+            "process[estimator]:freeze@10..10.5",
+        ],
+    );
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    assert_eq!(s["collisions"], 0);
+    assert!(
+        s["max_gap_fraction"].as_f64().unwrap() < 1.0,
+        "{}",
+        s["max_gap_fraction"]
+    );
+    // The paper's Table 2.
+    let table2 = [
+        ("x", 0.9492),
+        ("y", 0.9638),
+        ("z", 0.9548),
+        ("rx", 0.8566),
+        ("ry", 0.8650),
+        ("rz", 0.8734),
+    ];
+    for (dof, paper) in table2 {
+        let r = s["isolation"][dof]["ratio"].as_f64().unwrap();
+        assert!(
+            r > paper,
+            "{dof}: ratio {r} after the stall (Table 2: {paper})"
+        );
+    }
+    assert_eq!(
+        s["metrics"]["capture_episodes_after_levitate"], 0,
+        "{}",
+        s["metrics"]["transitions"]
+    );
+}
+
 /// A killed process: the run ends 1 s later (the heartbeat timeout), exit
 /// 3, the summary written up to then, the failure naming the process.
 #[test]
@@ -421,9 +471,10 @@ fn a_killed_process_ends_the_run_by_the_watchdog() {
     assert!((ended - 2.0).abs() < 1e-3, "ended at {ended} s");
 }
 
-/// Process faults run in one thread and are not recorded yet: anything
-/// else is a one-line usage error, and a plain `maglev run` with one says
-/// it records nothing (and does not).
+/// Process faults run in one thread (not recorded) and on processes;
+/// message faults in one thread only: anything else is a one-line usage
+/// error, and a plain `maglev run` with one in one thread says it records
+/// nothing (and does not).
 #[test]
 fn process_faults_are_refused_where_they_cannot_be_played() {
     let d = tmp("process-refused");
@@ -439,6 +490,11 @@ fn process_faults_are_refused_where_they_cannot_be_played() {
             "message[coils]:lost@1..1.01",
             &["--transport", "threads"][..],
             "message[TOPIC]",
+        ),
+        (
+            "message[coils]:lost@1..1.01",
+            &["--transport", "processes"][..],
+            "in one thread",
         ),
     ] {
         let out = maglev_in(

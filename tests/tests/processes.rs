@@ -556,3 +556,42 @@ fn real_time_survives_a_frozen_estimator_without_diverging() {
     );
     assert_nothing_left(&run);
 }
+
+/// Issue 12: process faults of a scenario played on processes, by signals
+/// from the launcher (`processes::faults`). In lockstep every tick waits
+/// for every node, so a 0.3 s freeze of the estimator changes no bit of the
+/// run; a kill ends it at once, naming the process and the signal.
+#[test]
+fn process_faults_of_a_scenario_are_signals_on_processes() {
+    let _serial = serial();
+    let short = ["duration_s=0.6", "analysis_window_s=[0.0, 0.6]"];
+    let with = |fault: &str| {
+        let mut sets = short.to_vec();
+        let fault = format!("fault={fault}");
+        sets.push(&fault);
+        load("table2", &sets)
+    };
+    let on = Transport::Processes {
+        wait: Wait::Block,
+        clock: runtime::process::Clock::Lockstep,
+    };
+    let (plain, _) = digests_and_summary(&load("table2", &short), 3, on).unwrap();
+    let frozen_cfg = with("process[estimator]:freeze@0.2..0.5");
+    let start = Instant::now();
+    let (frozen, _) = digests_and_summary(&frozen_cfg, 3, on).unwrap();
+    assert!(start.elapsed() >= Duration::from_millis(300), "no freeze");
+    assert_eq!(frozen.differing_topics(&plain), Vec::<&str>::new());
+    assert_eq!(frozen, plain);
+
+    let err = digests_and_summary(&with("process[controller-rel]:kill@0.2"), 3, on)
+        .expect_err("a killed process ends the run");
+    let msg = format!("{err:#}");
+    assert!(
+        msg.contains("process controller-rel ") && msg.contains("SIGKILL"),
+        "{msg}"
+    );
+    // Lost messages stay in one thread.
+    let err = digests_and_summary(&with("message[coils]:lost@0.2..0.21"), 3, on)
+        .expect_err("message faults are refused on processes");
+    assert!(format!("{err:#}").contains("in one thread"), "{err:#}");
+}

@@ -87,15 +87,47 @@ impl RunProgress {
     }
 }
 
-/// Whether the scenario stops a node process (`process[NAME]:freeze|kill`),
-/// which only the one-thread loop plays (`sim::stalls`).
+/// Whether the scenario stops a node process (`process[NAME]:freeze|kill`)
+/// or loses a topic's messages (`message[TOPIC]:lost`): the first are played
+/// in one thread (`sim::stalls`) and on processes (by signals,
+/// `processes::faults`), the second in one thread only.
 pub fn has_process_faults(cfg: &Loaded) -> bool {
-    cfg.scenario.faults.iter().any(|f| {
+    has_fault(cfg, |t| {
         matches!(
-            plant::FaultTarget::parse(&f.target),
-            Ok(plant::FaultTarget::Process(_) | plant::FaultTarget::Message(_))
+            t,
+            plant::FaultTarget::Process(_) | plant::FaultTarget::Message(_)
         )
     })
+}
+
+/// Whether the scenario loses a topic's messages (`message[TOPIC]:lost`).
+pub fn has_message_faults(cfg: &Loaded) -> bool {
+    has_fault(cfg, |t| matches!(t, plant::FaultTarget::Message(_)))
+}
+
+fn has_fault(cfg: &Loaded, which: impl Fn(&plant::FaultTarget) -> bool) -> bool {
+    cfg.scenario
+        .faults
+        .iter()
+        .any(|f| plant::FaultTarget::parse(&f.target).is_ok_and(|t| which(&t)))
+}
+
+/// Why `transport` cannot play the scenario's faults, if it cannot: threads
+/// play no process or message fault, processes no message fault.
+pub fn fault_refusal(cfg: &Loaded, transport: Transport) -> Option<String> {
+    match transport {
+        Transport::InProcess => None,
+        Transport::Threads if has_process_faults(cfg) => Some(
+            "process and message faults (process[NAME], message[TOPIC]) are played in one \
+             thread (--transport in-process), and process faults on processes (--transport processes)"
+                .into(),
+        ),
+        Transport::Processes { .. } if has_message_faults(cfg) => Some(
+            "message faults (message[TOPIC]) are played in one thread, on ticks (--transport in-process)"
+                .into(),
+        ),
+        _ => None,
+    }
 }
 
 /// A run to be made: the scenario, the options, the transport, whether to
@@ -174,20 +206,14 @@ impl<'a> Run<'a> {
             show_progress,
             mut recorder,
         } = self;
-        if has_process_faults(cfg) {
-            if transport != Transport::InProcess {
-                anyhow::bail!(
-                    "process and message faults (process[NAME], message[TOPIC]) are played in one thread, on ticks \
-                     (--transport in-process); on {} stop a process with SIGSTOP or SIGKILL",
-                    transport.name()
-                );
-            }
-            if recorder.is_some() {
-                anyhow::bail!(
-                    "a run with process faults is not recorded: its held inputs are not in \
-                     the record a replay feeds (run it with --no-record)"
-                );
-            }
+        if let Some(why) = fault_refusal(cfg, transport) {
+            anyhow::bail!("{why}");
+        }
+        if has_process_faults(cfg) && transport == Transport::InProcess && recorder.is_some() {
+            anyhow::bail!(
+                "a run with process faults in one thread is not recorded: its held inputs are \
+                 not in the record a replay feeds (run it with --no-record, or on processes)"
+            );
         }
         let label = format!(
             "{} (control {})",

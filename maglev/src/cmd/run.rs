@@ -118,26 +118,26 @@ pub fn run(a: RunArgs) -> Outcome {
     if let Some(note) = &cfg.window_note {
         say(&format!("{note}\n"));
     }
-    let process_faults = maglev_launch::run::has_process_faults(&cfg);
+    if let Some(why) = maglev_launch::run::fault_refusal(&cfg, transport) {
+        return Err(usage(&why));
+    }
+    // In one thread a stopped process or a lost message is played on held
+    // inputs that no record holds; on processes every message is real.
+    let unrecordable =
+        maglev_launch::run::has_process_faults(&cfg) && transport == Transport::InProcess;
     let record_path = match (a.no_record, &a.record) {
         (true, _) => None,
         (false, Some(p)) => Some(p.clone()),
-        (false, None) if process_faults => {
-            say("note: a run with process or message faults is not recorded (replay cannot feed it the inputs a stopped process or a lost message left held)\n");
+        (false, None) if unrecordable => {
+            say("note: a run with process or message faults in one thread is not recorded (replay cannot feed it the inputs a stopped process or a lost message left held)\n");
             None
         }
         (false, None) => Some(default_path(&cfg.name)),
     };
-    if process_faults && transport != Transport::InProcess {
+    if unrecordable && record_path.is_some() {
         return Err(usage(
-            "process and message faults (process[NAME], message[TOPIC]) are played in one thread, on ticks: use --transport \
-             in-process (on processes, stop a process with SIGSTOP or SIGKILL)",
-        ));
-    }
-    if process_faults && record_path.is_some() {
-        return Err(usage(
-            "a run with process faults cannot be recorded yet: its held inputs are not in the \
-             record a replay feeds (drop --record)",
+            "a run with process faults in one thread cannot be recorded: its held inputs are not in the \
+             record a replay feeds (drop --record, or run it on --transport processes)",
         ));
     }
     let compression = Compression::from(a.compression);

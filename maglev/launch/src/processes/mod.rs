@@ -14,6 +14,7 @@
 //! and the run directory deleted (`runtime::crew`). Starting is in `start`,
 //! observing in `observer`.
 
+mod faults;
 mod observer;
 mod start;
 
@@ -144,6 +145,7 @@ pub fn run_processes_recorded(
     observe: impl FnMut(&TickRecord),
 ) -> anyhow::Result<ProcessRun> {
     let specs = NodeSpecs::new(cfg, opts)?;
+    let mut injections = faults::Injections::new(&cfg.scenario.faults, specs.clock.rate_hz)?;
     let exes: Vec<(&'static str, PathBuf)> = PROCESSES
         .iter()
         .map(|n| node_exe(n, popts.exe_dir.as_deref()).map(|p| (*n, p)))
@@ -171,7 +173,17 @@ pub fn run_processes_recorded(
     start::go(&mut crew, popts.clock)?;
     let go = Instant::now();
     let ticks = specs.clock.ticks;
-    let seen = obs.observe_run(&mut crew, ticks, popts.clock, recorder, observe)?;
+    let seen = obs.observe_run(
+        &mut crew,
+        ticks,
+        popts.clock,
+        recorder,
+        &mut injections,
+        observe,
+    );
+    // A process still stopped takes no `stop` and no SIGTERM.
+    injections.release(&mut crew);
+    let seen = seen?;
     let wall_s = go.elapsed().as_secs_f64();
     let latency = if popts.measure_latency {
         latency_reports(&dir)?

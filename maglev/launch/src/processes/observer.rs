@@ -15,6 +15,7 @@ use runtime::crew::Crew;
 use runtime::ipc::{self, Housekeeping, In, Ipc, IpcError, RunId, Wait};
 use runtime::process::{Clock, HEARTBEAT_TIMEOUT};
 
+use super::faults::Injections;
 use crate::record::RunRecorder;
 use crate::sim::TickRecord;
 
@@ -98,6 +99,26 @@ struct RecordTap<'a>(&'a mut RunRecorder);
 impl<T: Tapped> VisitMut<Inputs, T> for RecordTap<'_> {
     fn visit_mut(&mut self, port: Port<T>, input: &mut In<T>) {
         record_tap(self.0, input, port.topic);
+    }
+}
+
+/// Every loop subscriber receives all it has left (tapped for the
+/// recorder): at the end of a real-time run, what came after the last tick
+/// observed, such as a supervision the allocator did not wait for.
+struct DrainAll(Option<IpcError>);
+
+impl<T: Tapped> VisitMut<Inputs, T> for DrainAll {
+    fn visit_mut(&mut self, _: Port<T>, input: &mut In<T>) {
+        loop {
+            match input.try_recv() {
+                Ok(Some(_)) => {}
+                Ok(None) => break,
+                Err(e) => {
+                    self.0.get_or_insert(e);
+                    break;
+                }
+            }
+        }
     }
 }
 
@@ -369,6 +390,7 @@ impl Observer {
         ticks: u64,
         clock: Clock,
         mut recorder: Option<&mut RunRecorder>,
+        injections: &mut Injections,
         mut observe: impl FnMut(&TickRecord),
     ) -> anyhow::Result<Observed> {
         let mut watch = Watch {
@@ -385,6 +407,7 @@ impl Observer {
         let mut incomplete_ticks = 0u64;
         let mut k = 0u64;
         while k < ticks {
+            injections.act(crew, k);
             let mut failure: Option<anyhow::Error> = None;
             let (coils_in, health, beats) = (
                 &mut self.inputs.coils,
@@ -392,6 +415,7 @@ impl Observer {
                 &mut self.heartbeats,
             );
             let wait_tick = || {
+                injections.act(crew, k);
                 watch.between_waits(crew, health, beats).map_err(|e| {
                     failure = Some(e);
                     IpcError::Stopped
@@ -442,6 +466,8 @@ impl Observer {
             }
             k += 1;
         }
+        // A freeze still on at the last tick ends with it.
+        injections.release(crew);
         self.wind_down(crew, &mut watch, ticks, recorder)?;
         Ok(Observed {
             deadline_misses: PROCESSES
@@ -487,6 +513,11 @@ impl Observer {
         crew.check(false)?;
         watch.drain_beats(&mut self.heartbeats)?;
         while self.trace.try_recv()?.is_some() {}
+        let mut drain = DrainAll(None);
+        self.inputs.each_mut(&mut drain);
+        if let Some(e) = drain.0 {
+            return Err(e.into());
+        }
         if let Some(r) = recorder {
             self.record(
                 r,
