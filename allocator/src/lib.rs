@@ -722,4 +722,44 @@ mod tests {
             .iter()
             .all(|c| *c == 0.0));
     }
+
+    /// Issue 12 (Why): "of the 28 coil pairs, 12 are refused as
+    /// uncontrollable". That is the geometry's, not the allocator's. The
+    /// four horizontal coils (1, 3, 5, 7: pushing along x or y) alone make
+    /// F_x, F_y and M_z; the four vertical ones (2, 4, 6, 8) alone make F_z,
+    /// M_x and M_y. Two lost from one group leave two coils for that group's
+    /// three DOF: B's rank is 5 and some wrench cannot be made by any
+    /// currents. So the 12 refused pairs are exactly the 6 + 6 within a
+    /// group; the 16 mixed pairs fly (on 3 + 3).
+    #[test]
+    fn the_coil_pairs_that_leave_a_wrench_unmade_are_the_geometrys() {
+        let p = Params::paper();
+        let b = effectiveness(&p, glam::DMat3::IDENTITY, DVec3::ZERO);
+        let vertical = |c: u32| p.actuators[(c - 1) as usize].axis == 2;
+        let mut refused = 0;
+        for i in 1..=8u32 {
+            for j in i + 1..=8 {
+                let mut six = b;
+                six.column_mut((i - 1) as usize).fill(0.0);
+                six.column_mut((j - 1) as usize).fill(0.0);
+                let rank = six.rank(1e-9);
+                let built = Allocator::new(
+                    p.clone(),
+                    &AllocatorFile {
+                        failed_coils: vec![i, j],
+                        ..Default::default()
+                    },
+                );
+                let same_group = vertical(i) == vertical(j);
+                assert_eq!(rank < 6, same_group, "coils {i}, {j}: rank {rank}");
+                assert_eq!(built.is_err(), same_group, "coils {i}, {j}");
+                refused += usize::from(same_group);
+            }
+        }
+        assert_eq!(refused, 12);
+        assert_eq!(
+            (1..=8).filter(|&c| vertical(c)).collect::<Vec<_>>(),
+            [2, 4, 6, 8]
+        );
+    }
 }

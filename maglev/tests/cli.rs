@@ -421,3 +421,34 @@ fn a_broken_relation_names_the_key_that_was_set() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("--set: key `supervisor.soft_limit`"), "{err}");
 }
+
+/// Issue 12 (Why): "`--config ok.toml` is blamed on the built-in table2". A
+/// bad value in a configuration file is an error naming that file, its line
+/// and the key, and not the scenario.
+#[test]
+fn a_bad_config_file_is_named_not_the_scenario() {
+    let d = tmp("bad-config");
+    let paper = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/paper.toml");
+    let text = std::fs::read_to_string(paper).unwrap();
+    // `rate_hz` of `[control]` (other tables have one too).
+    let mut lines: Vec<&str> = text.lines().collect();
+    let control = lines.iter().position(|l| *l == "[control]").unwrap();
+    let at = control
+        + lines[control..]
+            .iter()
+            .position(|l| l.starts_with("rate_hz = "))
+            .expect("[control] sets rate_hz");
+    lines[at] = "rate_hz = -5.0";
+    let (line, bad) = (at + 1, lines.join("\n"));
+    let f = d.join("mine.toml");
+    std::fs::write(&f, bad).unwrap();
+    let out = maglev(&["run", "--config", f.to_str().unwrap(), "--quiet"]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.trim_end().lines().count(), 1, "one line: {err}");
+    assert!(
+        err.contains(&format!("mine.toml:{line}")) && err.contains("control.rate_hz"),
+        "{err}"
+    );
+    assert!(!err.contains("table2"), "{err}");
+}

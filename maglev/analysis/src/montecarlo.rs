@@ -63,6 +63,10 @@ pub struct DrawnRun {
     pub max_gap_fraction: f64,
     pub collisions: u64,
     pub capture_episodes_after_levitate: u64,
+    /// Ticks on which the allocator's coil check had found a coil faulty
+    /// (`metrics.failures.failed_coil_ticks`): a healthy dispersed plant
+    /// must show none.
+    pub failed_coil_ticks: u64,
     /// dB at (axis, frequency), in the order of `Options::trans_axes` ×
     /// `Options::trans_hz`.
     pub transmissibility_db: Vec<TransAt>,
@@ -147,6 +151,8 @@ pub struct MonteCarlo {
     pub runs_with_collisions: usize,
     pub capture_episodes_after_levitate: u64,
     pub runs_with_captures: usize,
+    /// Runs in which the coil check found a coil faulty.
+    pub runs_with_failed_coils: usize,
     pub transmissibility: Vec<TransStats>,
     /// Whether each run's stability was analysed (`Options::stability`);
     /// then the runs whose linearised closed loop is stable, and whose
@@ -220,6 +226,7 @@ pub fn monte_carlo(base: &Loaded, opts: &Options) -> anyhow::Result<MonteCarlo> 
             max_gap_fraction: f64::NAN,
             collisions: 0,
             capture_episodes_after_levitate: 0,
+            failed_coil_ticks: 0,
             transmissibility_db: Vec::new(),
             stable: false,
             gain_margin_db: None,
@@ -305,6 +312,7 @@ pub fn monte_carlo(base: &Loaded, opts: &Options) -> anyhow::Result<MonteCarlo> 
                 d.max_gap_fraction = s.max_gap_fraction;
                 d.collisions = s.collisions;
                 d.capture_episodes_after_levitate = s.metrics.capture_episodes_after_levitate;
+                d.failed_coil_ticks = s.metrics.failures.failed_coil_ticks;
             }
             (Job::Stability(i), Measured::Stability(Ok(r))) => {
                 let d = &mut drawn[*i];
@@ -451,6 +459,7 @@ fn aggregate(base: &Loaded, opts: &Options, drawn: Vec<DrawnRun>) -> MonteCarlo 
             .iter()
             .filter(|d| d.capture_episodes_after_levitate > 0)
             .count(),
+        runs_with_failed_coils: ok.iter().filter(|d| d.failed_coil_ticks > 0).count(),
         transmissibility,
         stability_analysed: opts.stability,
         runs_stable: ok.iter().filter(|d| d.stable).count(),
@@ -513,11 +522,13 @@ impl MonteCarlo {
         }
         let _ = writeln!(
             o,
-            "collisions {} (in {} runs), capture episodes after levitate {} (in {} runs)",
+            "collisions {} (in {} runs), capture episodes after levitate {} (in {} runs), \
+             a coil found faulty in {} runs",
             self.collisions,
             self.runs_with_collisions,
             self.capture_episodes_after_levitate,
-            self.runs_with_captures
+            self.runs_with_captures,
+            self.runs_with_failed_coils
         );
         if self.stability_analysed {
             let _ = write!(
@@ -672,6 +683,7 @@ mod tests {
             max_gap_fraction: 0.3,
             collisions: 0,
             capture_episodes_after_levitate: 0,
+            failed_coil_ticks: 0,
             transmissibility_db: vec![],
             stable,
             gain_margin_db: Some(if met { 11.0 } else { 4.0 }),

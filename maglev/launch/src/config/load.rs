@@ -266,7 +266,14 @@ fn check_physics(
     c.sensor_noise
         .chain(c.control.rate_hz)
         .validate(c.control.rate_hz)
-        .map_err(|e| failed(format!("{prefix}sensor_noise.{}", e.key), e.reason))?;
+        .map_err(|e| {
+            // The chain is checked at the tick rate, which is `[control]`'s.
+            let key = match e.key {
+                "rate_hz" => "control.rate_hz".to_string(),
+                k => format!("{prefix}sensor_noise.{k}"),
+            };
+            failed(key, e.reason)
+        })?;
     Ok((params, geometry))
 }
 
