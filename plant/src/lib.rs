@@ -60,7 +60,7 @@ pub use excitation::{Excitation, PlantFile};
 pub use faults::{message_topics, FaultFile, FaultKind, FaultTarget, Faults};
 pub use passive::passive_acceleration;
 pub use sensors::{SensorErrors, SensorNoiseFile};
-pub use setup::{PlantSetup, PlantSpec};
+pub use setup::{PlantError, PlantSetup, PlantSpec};
 pub use signal::{Component, Peaks, Sample, Signal};
 
 /// What the plant publishes at every tick.
@@ -143,24 +143,6 @@ pub struct Plant {
     circuit: Option<Box<CircuitDrive>>,
     /// The scenario's injected faults (`faults`).
     faults: Faults,
-}
-
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum PlantError {
-    #[error("plant.substeps: must be between 1 and 1000, got {0}")]
-    Substeps(u32),
-    #[error("control rate: must be a finite number > 0 Hz, got {0}")]
-    Rate(f64),
-    #[error("plant.compute_latency_ticks: must be at most 64, got {0}")]
-    Latency(u32),
-    #[error("{0}")]
-    Noise(#[from] sensors::NoiseError),
-    #[error("{0}")]
-    Chain(#[from] sensor_chain::ChainError),
-    #[error("{0}")]
-    Drive(#[from] coil_drive::DriveError),
-    #[error("{0}")]
-    Fault(String),
 }
 
 impl Plant {

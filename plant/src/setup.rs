@@ -90,3 +90,22 @@ impl PlantSpec {
         Plant::new(self.setup()?).map_err(|e| e.to_string())
     }
 }
+
+/// Why a plant cannot be built from its setup.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PlantError {
+    #[error("plant.substeps: must be between 1 and 1000, got {0}")]
+    Substeps(u32),
+    #[error("control rate: must be a finite number > 0 Hz, got {0}")]
+    Rate(f64),
+    #[error("plant.compute_latency_ticks: must be at most 64, got {0}")]
+    Latency(u32),
+    #[error("{0}")]
+    Noise(#[from] crate::sensors::NoiseError),
+    #[error("{0}")]
+    Chain(#[from] crate::sensor_chain::ChainError),
+    #[error("{0}")]
+    Drive(#[from] crate::coil_drive::DriveError),
+    #[error("{0}")]
+    Fault(String),
+}
