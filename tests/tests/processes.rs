@@ -472,11 +472,14 @@ fn real_time_counts_the_deadlines_a_frozen_process_misses() {
 /// and the nodes after it do the same on its estimates (`CatchUp::Backlog`).
 /// An earlier backlog-first runtime (64-message readers, then a jump; the
 /// allocator sending the stale coils too) drove the platform to 69 times its
-/// clearance; this asserts the loop does not diverge (gap use < 2). Whether it also
-/// stays clear of contact depends on where in the base's 5 Hz cycle the
-/// freeze falls, i.e. on the scheduler: measured over repeated runs, max gap
-/// use 0.88–0.93 with estimator v1 and 0.89–0.96 with v2 (one run of eight
-/// at 1.59), so that verdict is a measurement (docs/runtime.md), not a test.
+/// clearance. This asserts that the freeze is counted (≥ 100 estimator
+/// misses) and that the run goes to its end; the gap use is printed, not
+/// asserted: whether the loop stays clear of contact depends on where in
+/// the base's 5 Hz cycle the freeze falls, i.e. on the scheduler (measured
+/// over repeated runs: max gap use 0.88–0.93 with estimator v1 and
+/// 0.89–0.96 with v2, one run of eight at 1.59), so that verdict is a
+/// measurement (docs/runtime.md), and the deterministic form is the
+/// one-thread freeze (`maglev/tests/faults.rs`).
 /// (The loop does not isolate again within seconds: the supervisor cycles
 /// through capture; docs/runtime.md.)
 #[test]
