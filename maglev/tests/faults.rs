@@ -519,3 +519,68 @@ fn process_faults_are_refused_where_they_cannot_be_played() {
     );
     assert!(!d.0.join("runs").exists(), "nothing recorded");
 }
+
+/// Issue 12 (Why): "accelerometer saturation is never flagged". Past its
+/// range an accelerometer reads its rail: the estimator leaves the channel
+/// out from the first tick and the summary says which. The base's six
+/// (a 0.4 mg range against table2's base motion) are flown around on the
+/// platform's set and the PSDs, still above Table 2; the platform's six
+/// (5 µg) leave no absolute measurement, so the supervisor centres on the
+/// PSDs (SafeCentre): off the stops, and a failed run, exit 3, saying why.
+#[test]
+fn saturated_accelerometers_are_flagged_and_flown_around_or_centred() {
+    let d = tmp("saturated");
+    let window = [
+        "--set",
+        "duration_s=6",
+        "--set",
+        "analysis_window_s=[3.0, 6.0]",
+    ];
+    let (out, s) = run_with_summary(
+        &d.0,
+        &[
+            &window[..],
+            &["--set", "sensor_noise.base_accel_range_g=0.0004"],
+        ]
+        .concat(),
+    );
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    let f = &s["metrics"]["failures"];
+    assert_eq!(f["rejected_channels_ever"], 0b11_1111, "{f}");
+    assert_eq!(f["first_rejected_channel_s"], 0.0, "{f}");
+    assert_eq!(s["collisions"], 0);
+    let table2 = [
+        ("x", 0.9492),
+        ("y", 0.9638),
+        ("z", 0.9548),
+        ("rx", 0.8566),
+        ("ry", 0.8650),
+        ("rz", 0.8734),
+    ];
+    for (dof, paper) in table2 {
+        let r = s["isolation"][dof]["ratio"].as_f64().unwrap();
+        assert!(r > paper, "{dof}: ratio {r} (Table 2: {paper})");
+    }
+
+    let (out, s) = run_with_summary(
+        &d.0,
+        &[
+            &window[..],
+            &["--set", "sensor_noise.platform_accel_range_g=0.000005"],
+        ]
+        .concat(),
+    );
+    let stderr = text(&out.stderr);
+    assert_eq!(out.status.code(), Some(3), "{stderr}");
+    assert!(stderr.contains("accelerometers out"), "{stderr}");
+    let f = &s["metrics"]["failures"];
+    assert_eq!(f["rejected_channels_ever"], 0b11_1111 << 6, "{f}");
+    assert!(f["safe_centre_ticks"].as_u64().unwrap() > 29_000, "{f}");
+    assert_eq!(f["safe_ticks"], 0, "coils never cut: {f}");
+    assert_eq!(s["collisions"], 0);
+    assert!(
+        s["max_gap_fraction"].as_f64().unwrap() < 0.5,
+        "{}",
+        s["max_gap_fraction"]
+    );
+}
