@@ -54,6 +54,10 @@ pub const MAX_POSITION_ERROR_MM: f64 = 20.0;
 /// Largest axis error accepted (deg): the rotation is applied exactly, but
 /// the estimator's small-error view of it stops meaning much.
 pub const MAX_AXIS_ERROR_DEG: f64 = 10.0;
+/// Radii of the accelerometer and PSD rings (mm): from 2.5 × the largest
+/// position error (a sensor never moved to the centre, where it would see
+/// no rotation) to 2 m (ten times the paper's 200 mm platform).
+pub const RADIUS_BOUNDS_MM: (f64, f64) = (50.0, 2000.0);
 
 /// Move the points `pos_m` by `pos_err_mm` and turn the axes `axis` by
 /// `axis_err_deg`. A zero error leaves the nominal value untouched (same
@@ -110,10 +114,11 @@ pub struct GeometryError {
 
 impl SensorGeometryFile {
     pub fn to_si(&self) -> Result<SensorGeometry, GeometryError> {
-        if !(self.accel_radius_mm.is_finite() && self.accel_radius_mm > 0.0) {
+        let (r_min, r_max) = RADIUS_BOUNDS_MM;
+        if !(r_min..=r_max).contains(&self.accel_radius_mm) {
             return Err(GeometryError {
                 key: "accel_radius_mm",
-                reason: "must be a finite number > 0",
+                reason: "must be a number of mm in [50, 2000]",
             });
         }
         if !self.accel_first_azimuth_deg.is_finite() {
@@ -122,10 +127,10 @@ impl SensorGeometryFile {
                 reason: "must be finite",
             });
         }
-        if !(self.psd_radius_mm.is_finite() && self.psd_radius_mm > 0.0) {
+        if !(r_min..=r_max).contains(&self.psd_radius_mm) {
             return Err(GeometryError {
                 key: "psd_radius_mm",
-                reason: "must be a finite number > 0",
+                reason: "must be a number of mm in [50, 2000]",
             });
         }
         let positions: [(&'static str, &[[f64; 3]]); 3] = [
@@ -190,7 +195,10 @@ impl SensorGeometryFile {
             &mut g.psd_axis,
             &self.psd_axis_error_deg,
         );
-        Ok(g.with_matrices())
+        g.try_with_matrices().map_err(|key| GeometryError {
+            key,
+            reason: "with these errors the sensors' layout does not span six DOF",
+        })
     }
 }
 
@@ -226,12 +234,14 @@ impl SensorGeometry {
             psd_matrix: nalgebra::SMatrix::zeros(),
             psd_matrix_pinv: nalgebra::SMatrix::zeros(),
         }
-        .with_matrices()
+        .try_with_matrices()
+        .unwrap_or_else(|key| panic!("a ring layout spans six DOF ({key})"))
     }
 
     /// This geometry with its channel matrices computed from its positions
-    /// and axes.
-    fn with_matrices(self) -> Self {
+    /// and axes; the key of the errors that broke it if the accelerometers
+    /// or the PSDs do not span six DOF.
+    fn try_with_matrices(self) -> Result<Self, &'static str> {
         let (accel_pos_m, accel_axis) = (self.accel_pos_m, self.accel_axis);
         let (psd_pos_m, psd_axis) = (self.psd_pos_m, self.psd_axis);
         // Channel = n · (a + α × p) = n·a + (p × n)·α.
@@ -245,7 +255,7 @@ impl SensorGeometry {
                 g[(ch, k + 3)] = pn[k];
             }
         }
-        let g_inv = g.try_inverse().expect("accelerometer layout spans six DOF");
+        let g_inv = g.try_inverse().ok_or("platform_accel_position_error_mm")?;
         // PSD: displacement of point p ≈ r + θ × p → n·r + (p × n)·θ.
         let mut h = nalgebra::SMatrix::<f64, 8, 6>::zeros();
         for ch in 0..8 {
@@ -259,14 +269,14 @@ impl SensorGeometry {
         }
         let hth = (h.transpose() * h)
             .try_inverse()
-            .expect("PSD layout spans six DOF");
-        SensorGeometry {
+            .ok_or("psd_position_error_mm")?;
+        Ok(SensorGeometry {
             accel_matrix: g,
             accel_matrix_inv: g_inv,
             psd_matrix: h,
             psd_matrix_pinv: hth * h.transpose(),
             ..self
-        }
+        })
     }
 
     /// Ideal specific-force readings (m/s²) of three accelerometers on a rigid body
@@ -460,5 +470,51 @@ mod tests {
         let mut f = paper_file();
         f.base_accel_axis_error_deg[5] = [f64::NAN, 0.0, 0.0];
         assert_eq!(f.to_si().unwrap_err().key, "base_accel_axis_error_deg");
+    }
+
+    /// `maglev fuzz config --cases 1000000` case 85352 (and 11 more): a
+    /// bit-flipped ring radius of a few fm made a layout that spans no
+    /// rotation, and loading the configuration panicked ("accelerometer
+    /// layout spans six DOF"). A radius outside [50, 2000] mm is now an error
+    /// naming it; inside, the rings span six DOF whatever the mounting
+    /// errors allow.
+    #[test]
+    fn a_ring_radius_out_of_bounds_is_an_error_not_a_panic() {
+        for r in [
+            1.5e-312,
+            1e-3,
+            49.9,
+            2000.1,
+            f64::INFINITY,
+            f64::NAN,
+            -200.0,
+        ] {
+            let mut f = paper_file();
+            f.accel_radius_mm = r;
+            assert_eq!(f.to_si().unwrap_err().key, "accel_radius_mm", "{r}");
+            let mut f = paper_file();
+            f.psd_radius_mm = r;
+            assert_eq!(f.to_si().unwrap_err().key, "psd_radius_mm", "{r}");
+        }
+        // The worst the bounds allow: 50 mm rings, every sensor moved 20 mm
+        // toward the centre and every axis turned by 10°.
+        let mut f = paper_file();
+        f.accel_radius_mm = 50.0;
+        f.psd_radius_mm = 50.0;
+        let g0 = f.to_si().unwrap();
+        for (i, p) in g0.accel_pos_m.iter().enumerate() {
+            let inward = -p.normalize() * 19.999;
+            f.platform_accel_position_error_mm[i] = inward.to_array();
+        }
+        for (i, p) in g0.psd_pos_m.iter().enumerate() {
+            let inward = -p.normalize() * 19.999;
+            f.psd_position_error_mm[i] = inward.to_array();
+        }
+        for row in &mut f.platform_accel_axis_error_deg {
+            *row = [10.0, 0.0, 0.0];
+        }
+        let g = f.to_si().unwrap();
+        assert!(g.accel_matrix_inv.iter().all(|v| v.is_finite()));
+        assert!(g.psd_matrix_pinv.iter().all(|v| v.is_finite()));
     }
 }
