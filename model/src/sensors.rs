@@ -121,10 +121,13 @@ impl SensorGeometryFile {
                 reason: "must be a number of mm in [50, 2000]",
             });
         }
-        if !self.accel_first_azimuth_deg.is_finite() {
+        // Beyond a turn or so the three azimuths, each this plus a third of
+        // a turn, round to one angle (at 1e17° they coincide) and the ring
+        // spans no rotation.
+        if !(-360.0..=360.0).contains(&self.accel_first_azimuth_deg) {
             return Err(GeometryError {
                 key: "accel_first_azimuth_deg",
-                reason: "must be finite",
+                reason: "must be a number of degrees in [-360, 360]",
             });
         }
         if !(r_min..=r_max).contains(&self.psd_radius_mm) {
@@ -473,11 +476,11 @@ mod tests {
     }
 
     /// `maglev fuzz config --cases 1000000` case 85352 (and 11 more): a
-    /// bit-flipped ring radius of a few fm made a layout that spans no
-    /// rotation, and loading the configuration panicked ("accelerometer
-    /// layout spans six DOF"). A radius outside [50, 2000] mm is now an error
-    /// naming it; inside, the rings span six DOF whatever the mounting
-    /// errors allow.
+    /// bit-flipped ring radius of a few fm, or an azimuth of 1e300°, made a
+    /// layout that spans no rotation, and loading the configuration
+    /// panicked ("accelerometer layout spans six DOF"). A radius outside
+    /// [50, 2000] mm or an azimuth outside ±360° is now an error naming it;
+    /// inside, the rings span six DOF whatever the mounting errors allow.
     #[test]
     fn a_ring_radius_out_of_bounds_is_an_error_not_a_panic() {
         for r in [
@@ -495,6 +498,16 @@ mod tests {
             let mut f = paper_file();
             f.psd_radius_mm = r;
             assert_eq!(f.to_si().unwrap_err().key, "psd_radius_mm", "{r}");
+        }
+        // The second finding of that fuzz: a flipped azimuth of 1e300°.
+        for deg in [1e300, -1e20, 360.5, f64::NAN] {
+            let mut f = paper_file();
+            f.accel_first_azimuth_deg = deg;
+            assert_eq!(
+                f.to_si().unwrap_err().key,
+                "accel_first_azimuth_deg",
+                "{deg}"
+            );
         }
         // The worst the bounds allow: 50 mm rings, every sensor moved 20 mm
         // toward the centre and every axis turned by 10°.
