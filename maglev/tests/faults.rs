@@ -393,6 +393,18 @@ fn a_frozen_estimator_is_played_on_ticks_the_same_every_time() {
     assert!(f["ended_early_s"].is_null(), "{f}");
 }
 
+/// Every DOF's isolation ratio in summary `s` above the paper's Table 2.
+fn above_table2(s: &serde_json::Value, when: &str) {
+    let dofs = ["x", "y", "z", "rx", "ry", "rz"];
+    for (dof, paper) in dofs
+        .iter()
+        .zip(maglev_analysis::isolation::PAPER_TABLE2_RATIO)
+    {
+        let r = s["isolation"][dof]["ratio"].as_f64().unwrap();
+        assert!(r > paper, "{dof}: ratio {r} {when} (Table 2: {paper})");
+    }
+}
+
 /// Issue 12 (Why): "a 0.5 s estimator stall … drives isolation to −6 … −8
 /// at gap use 0.9". Frozen for 0.5 s at 10 s, the estimator catches up on
 /// its backlog and every node after it in turn: over 12–20 s the platform
@@ -420,22 +432,7 @@ fn a_half_second_estimator_stall_leaves_isolation_above_table2() {
         "{}",
         s["max_gap_fraction"]
     );
-    // The paper's Table 2.
-    let table2 = [
-        ("x", 0.9492),
-        ("y", 0.9638),
-        ("z", 0.9548),
-        ("rx", 0.8566),
-        ("ry", 0.8650),
-        ("rz", 0.8734),
-    ];
-    for (dof, paper) in table2 {
-        let r = s["isolation"][dof]["ratio"].as_f64().unwrap();
-        assert!(
-            r > paper,
-            "{dof}: ratio {r} after the stall (Table 2: {paper})"
-        );
-    }
+    above_table2(&s, "after the stall");
     assert_eq!(
         s["metrics"]["capture_episodes_after_levitate"], 0,
         "{}",
@@ -549,18 +546,7 @@ fn saturated_accelerometers_are_flagged_and_flown_around_or_centred() {
     assert_eq!(f["rejected_channels_ever"], 0b11_1111, "{f}");
     assert_eq!(f["first_rejected_channel_s"], 0.0, "{f}");
     assert_eq!(s["collisions"], 0);
-    let table2 = [
-        ("x", 0.9492),
-        ("y", 0.9638),
-        ("z", 0.9548),
-        ("rx", 0.8566),
-        ("ry", 0.8650),
-        ("rz", 0.8734),
-    ];
-    for (dof, paper) in table2 {
-        let r = s["isolation"][dof]["ratio"].as_f64().unwrap();
-        assert!(r > paper, "{dof}: ratio {r} (Table 2: {paper})");
-    }
+    above_table2(&s, "base accelerometers saturated");
 
     let (out, s) = run_with_summary(
         &d.0,
